@@ -1,0 +1,201 @@
+"""Costs of a trajectory: a running cost over knots 0..N-1 and a terminal cost at knot N.
+
+The solver sees a cost only through its values and its second-order expansion in the tangent
+coordinates (dx, du), so any cost implementing :class:`RunningCost` / :class:`TerminalCost` works
+without touching the solver. The built-in quadratic costs are
+
+    l(x, u) = e' Q e + (u - u_nom)' R (u - u_nom),   e = diff(x, x_nom)
+    l_f(x)  = e' Qf e
+
+(no 1/2, as in the paper), with ``x_nom`` constant or given per knot.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError, as_array, as_vector, as_weight
+from .state import StateSpace
+
+
+@dataclass(frozen=True)
+class RunningExpansion:
+    """Running-cost values and derivatives along a trajectory of N knots.
+
+    Attributes:
+        l: (N,) values. lx: (N, ndx). lu: (N, nu). lxx: (N, ndx, ndx). luu: (N, nu, nu).
+        lux: (N, nu, ndx).
+    """
+
+    l: np.ndarray
+    lx: np.ndarray
+    lu: np.ndarray
+    lxx: np.ndarray
+    luu: np.ndarray
+    lux: np.ndarray
+
+
+@dataclass(frozen=True)
+class TerminalExpansion:
+    """Terminal-cost value and derivatives: l (float), lx (ndx,), lxx (ndx, ndx)."""
+
+    l: float
+    lx: np.ndarray
+    lxx: np.ndarray
+
+
+class RunningCost(ABC):
+    """A cost summed over knots k = 0..N-1."""
+
+    horizon: int | None = None  # number of knots the cost is defined for; None = any
+
+    @abstractmethod
+    def values(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """(N,) costs of states ``xs`` (N, nx) and inputs ``us`` (N, nu)."""
+
+    @abstractmethod
+    def expand(self, xs: np.ndarray, us: np.ndarray) -> RunningExpansion:
+        """Values and first/second derivatives in (dx, du) at every knot."""
+
+    def describe(self) -> dict:
+        """JSON-serializable summary for result metadata."""
+        return {"type": type(self).__name__}
+
+
+class TerminalCost(ABC):
+    """A cost on the final state x_N."""
+
+    @abstractmethod
+    def value(self, x: np.ndarray) -> float:
+        """Cost of the final state ``x`` (nx,)."""
+
+    @abstractmethod
+    def expand(self, x: np.ndarray) -> TerminalExpansion:
+        """Value and first/second derivatives in dx."""
+
+    def describe(self) -> dict:
+        """JSON-serializable summary for result metadata."""
+        return {"type": type(self).__name__}
+
+
+def _nominal(space: StateSpace, x_nom, name: str) -> np.ndarray:
+    arr = np.asarray(x_nom, dtype=float)
+    if arr.ndim == 1:
+        return space.normalize(as_vector(name, arr, space.nx))
+    if arr.ndim == 2 and arr.shape[1] == space.nx:
+        return space.normalize(as_array(name, arr, arr.shape))
+    raise InputError(f"{name} must have shape ({space.nx},) or (N, {space.nx}), got {arr.shape}")
+
+
+class _TrackingError:
+    """e = diff(x, x_nom) and its Jacobian, shared by the running and terminal costs."""
+
+    def __init__(self, space: StateSpace, x_nom: np.ndarray) -> None:
+        self.space = space
+        self.x_nom = x_nom
+
+    def error(self, xs: np.ndarray) -> np.ndarray:
+        return self.space.diff(xs, self.x_nom)
+
+    def jacobians(self, xs: np.ndarray) -> np.ndarray | None:
+        """(..., ndx, ndx) d e / d dx, or None when it is the identity everywhere."""
+        if self.space.is_euclidean:
+            return None
+        nominal = np.broadcast_to(self.x_nom, xs.shape)
+        flat_x, flat_n = xs.reshape(-1, xs.shape[-1]), nominal.reshape(-1, xs.shape[-1])
+        jac = np.stack(
+            [self.space.diff_jacobian(a, b) for a, b in zip(flat_x, flat_n, strict=True)]
+        )
+        return jac.reshape((*xs.shape[:-1], self.space.ndx, self.space.ndx))
+
+
+class QuadraticRunningCost(RunningCost):
+    """l_k = e_k' Q e_k + (u_k - u_nom)' R (u_k - u_nom) with e_k = diff(x_k, x_nom[k]).
+
+    Args:
+        space: The state space (from ``dynamics.state_space``).
+        nu: Number of inputs.
+        Q: (ndx, ndx) symmetric PSD state weight (a vector is a diagonal).
+        R: (nu, nu) symmetric PSD input weight (a vector is a diagonal, a scalar a multiple of I).
+        x_nom: (nx,) nominal state, or (N, nx) one per knot.
+        u_nom: (nu,) nominal input (default 0).
+    """
+
+    def __init__(self, space: StateSpace, nu: int, Q, R, x_nom, u_nom=None) -> None:
+        self.space = space
+        self.nu = int(nu)
+        self.Q = as_weight("Q", Q, space.ndx)
+        self.R = as_weight("R", R, self.nu)
+        self.x_nom = _nominal(space, x_nom, "x_nom")
+        self.horizon = self.x_nom.shape[0] if self.x_nom.ndim == 2 else None
+        self.u_nom = np.zeros(nu) if u_nom is None else as_vector("u_nom", u_nom, nu)
+        self._err = _TrackingError(space, self.x_nom)
+
+    def values(self, xs, us):
+        e = self._err.error(xs)
+        du = us - self.u_nom
+        return np.einsum("ki,ij,kj->k", e, self.Q, e) + np.einsum("ki,ij,kj->k", du, self.R, du)
+
+    def expand(self, xs, us):
+        n = xs.shape[0]
+        e = self._err.error(xs)
+        du = us - self.u_nom
+        Qe = e @ self.Q
+        l = np.einsum("ki,ki->k", Qe, e) + np.einsum("ki,ij,kj->k", du, self.R, du)
+        jac = self._err.jacobians(xs)
+        if jac is None:
+            lx = 2.0 * Qe
+            lxx = np.broadcast_to(2.0 * self.Q, (n, *self.Q.shape)).copy()
+        else:
+            lx = 2.0 * np.einsum("kij,ki->kj", jac, Qe)
+            lxx = 2.0 * np.einsum("kai,ab,kbj->kij", jac, self.Q, jac)
+        lu = 2.0 * du @ self.R
+        luu = np.broadcast_to(2.0 * self.R, (n, *self.R.shape)).copy()
+        lux = np.zeros((n, self.nu, self.space.ndx))
+        return RunningExpansion(l, lx, lu, lxx, luu, lux)
+
+    def describe(self):
+        return {
+            "type": type(self).__name__,
+            "Q_diagonal": np.diag(self.Q).tolist(),
+            "R_diagonal": np.diag(self.R).tolist(),
+            "x_nom": self.x_nom.tolist() if self.x_nom.ndim == 1 else "per-knot",
+        }
+
+
+class QuadraticTerminalCost(TerminalCost):
+    """l_f = e' Qf e with e = diff(x_N, x_nom).
+
+    Args:
+        space: The state space.
+        Qf: (ndx, ndx) symmetric PSD weight (a vector is a diagonal).
+        x_nom: (nx,) nominal final state.
+    """
+
+    def __init__(self, space: StateSpace, Qf, x_nom) -> None:
+        self.space = space
+        self.Qf = as_weight("Qf", Qf, space.ndx)
+        self.x_nom = space.normalize(as_vector("terminal x_nom", x_nom, space.nx))
+        self._err = _TrackingError(space, self.x_nom)
+
+    def value(self, x):
+        e = self._err.error(x)
+        return float(e @ self.Qf @ e)
+
+    def expand(self, x):
+        e = self._err.error(x)
+        Qe = self.Qf @ e
+        jac = self._err.jacobians(x)
+        if jac is None:
+            return TerminalExpansion(float(e @ Qe), 2.0 * Qe, 2.0 * self.Qf)
+        return TerminalExpansion(float(e @ Qe), 2.0 * jac.T @ Qe, 2.0 * jac.T @ self.Qf @ jac)
+
+    def describe(self):
+        return {
+            "type": type(self).__name__,
+            "Qf_diagonal": np.diag(self.Qf).tolist(),
+            "x_nom": self.x_nom.tolist(),
+        }

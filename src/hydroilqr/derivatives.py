@@ -1,0 +1,166 @@
+"""Jacobians of the discrete dynamics in tangent coordinates, by a pluggable method.
+
+For a knot (x_k, u_k) with x_{k+1} = f(x_k, u_k):
+
+    A_k = d diff(f(x_k (+) dx, u_k), x_{k+1}) / d dx      (ndx, ndx)
+    B_k = d diff(f(x_k, u_k + du), x_{k+1}) / d du         (ndx, nu)
+
+Methods, chosen by name (:data:`DERIVATIVE_METHODS`):
+
+- ``autodiff``: Drake's AutoDiffXd, exact; one autodiff step per knot (ndx + nu partials).
+- ``forward``: one-sided differences, ndx + nu double steps per knot; reuses x_{k+1} from the
+  rollout. O(h) truncation error, poor in stiff contact.
+- ``central``: two-sided differences, 2 (ndx + nu) double steps per knot; O(h^2) error.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Literal, get_args
+
+import numpy as np
+
+from .errors import check_choice
+
+if TYPE_CHECKING:
+    from .dynamics import DrakeDynamics
+
+DerivativeMethod = Literal["autodiff", "forward", "central"]
+DERIVATIVE_METHODS: tuple[str, ...] = get_args(DerivativeMethod)
+
+
+class Differentiator(ABC):
+    """Computes the per-knot Jacobians (A_k, B_k) of a :class:`DrakeDynamics`."""
+
+    name: str = ""
+
+    @abstractmethod
+    def knot(
+        self, dynamics: DrakeDynamics, x: np.ndarray, u: np.ndarray, x_next: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) at one knot; ``x_next`` is f(x, u) as the rollout computed it."""
+
+    def jacobians(
+        self,
+        dynamics: DrakeDynamics,
+        xs: np.ndarray,
+        us: np.ndarray,
+        knots: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians along a trajectory.
+
+        Args:
+            dynamics: The system.
+            xs: (N+1, nx) states of a rollout of ``us`` (xs[k+1] = f(xs[k], us[k])).
+            us: (N, nu) inputs.
+            knots: Indices in [0, N) to compute; all knots when None.
+
+        Returns:
+            A: (len(knots), ndx, ndx) and B: (len(knots), ndx, nu).
+        """
+        knots = np.arange(us.shape[0]) if knots is None else np.asarray(knots, dtype=int)
+        A = np.empty((len(knots), dynamics.ndx, dynamics.ndx))
+        B = np.empty((len(knots), dynamics.ndx, dynamics.nu))
+        for i, k in enumerate(knots):
+            A[i], B[i] = self.knot(dynamics, xs[k], us[k], xs[k + 1])
+        return A, B
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class AutodiffJacobian(Differentiator):
+    """Exact Jacobians from Drake's AutoDiffXd plant."""
+
+    name = "autodiff"
+
+    def knot(self, dynamics, x, u, x_next):
+        del x_next  # autodiff recomputes the value alongside the gradient
+        raw, gradient = dynamics.step_autodiff(x, u)
+        ndx = dynamics.ndx
+        if not dynamics.state_space.is_euclidean:
+            gradient = dynamics.state_space.tangent_projection(raw) @ gradient
+        return gradient[:, :ndx], gradient[:, ndx:]
+
+
+class _FiniteDifference(Differentiator):
+    """Shared perturbation logic; ``relative_step`` scales with the size of each coordinate."""
+
+    def __init__(self, relative_step: float) -> None:
+        if not relative_step > 0.0:
+            raise ValueError("relative_step must be positive")
+        self.relative_step = relative_step
+
+    def _steps(self, dynamics, x, u) -> tuple[np.ndarray, np.ndarray]:
+        space = dynamics.state_space
+        # Rotation-vector coordinates of quaternions sit at 0: unit scale for them.
+        scale_x = np.ones(space.ndx)
+        x_idx, dx_idx = space.euclidean_indices()
+        scale_x[dx_idx] = np.maximum(1.0, np.abs(x[x_idx]))
+        scale_u = np.maximum(1.0, np.abs(u))
+        return self.relative_step * scale_x, self.relative_step * scale_u
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(relative_step={self.relative_step:g})"
+
+
+class ForwardDifference(_FiniteDifference):
+    """One-sided differences around the rollout's own next state."""
+
+    name = "forward"
+
+    def __init__(self, relative_step: float = 1e-7) -> None:
+        super().__init__(relative_step)
+
+    def knot(self, dynamics, x, u, x_next):
+        space = dynamics.state_space
+        hx, hu = self._steps(dynamics, x, u)
+        A = np.empty((space.ndx, space.ndx))
+        B = np.empty((space.ndx, dynamics.nu))
+        for i in range(space.ndx):
+            dx = np.zeros(space.ndx)
+            dx[i] = hx[i]
+            A[:, i] = space.diff(dynamics.step(space.integrate(x, dx), u), x_next) / hx[i]
+        for j in range(dynamics.nu):
+            up = u.copy()
+            up[j] += hu[j]
+            B[:, j] = space.diff(dynamics.step(x, up), x_next) / hu[j]
+        return A, B
+
+
+class CentralDifference(_FiniteDifference):
+    """Two-sided differences: second-order accurate, twice the steps of forward differences."""
+
+    name = "central"
+
+    def __init__(self, relative_step: float = 1e-6) -> None:
+        super().__init__(relative_step)
+
+    def knot(self, dynamics, x, u, x_next):
+        space = dynamics.state_space
+        hx, hu = self._steps(dynamics, x, u)
+        A = np.empty((space.ndx, space.ndx))
+        B = np.empty((space.ndx, dynamics.nu))
+        for i in range(space.ndx):
+            dx = np.zeros(space.ndx)
+            dx[i] = hx[i]
+            plus = dynamics.step(space.integrate(x, dx), u)
+            minus = dynamics.step(space.integrate(x, -dx), u)
+            A[:, i] = (space.diff(plus, x_next) - space.diff(minus, x_next)) / (2.0 * hx[i])
+        for j in range(dynamics.nu):
+            up, um = u.copy(), u.copy()
+            up[j] += hu[j]
+            um[j] -= hu[j]
+            plus, minus = dynamics.step(x, up), dynamics.step(x, um)
+            B[:, j] = (space.diff(plus, x_next) - space.diff(minus, x_next)) / (2.0 * hu[j])
+        return A, B
+
+
+def make_differentiator(method: str) -> Differentiator:
+    """The :class:`Differentiator` for a method name in :data:`DERIVATIVE_METHODS`."""
+    check_choice("derivative method", method, DERIVATIVE_METHODS)
+    return {
+        "autodiff": AutodiffJacobian,
+        "forward": ForwardDifference,
+        "central": CentralDifference,
+    }[method]()

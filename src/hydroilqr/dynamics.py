@@ -1,0 +1,284 @@
+"""Discrete-time multibody dynamics x_{k+1} = f(x_k, u_k) from Drake, with hydroelastic contact.
+
+A :class:`DrakeDynamics` owns a Drake diagram (MultibodyPlant + SceneGraph) built by a
+user-supplied *builder*: a picklable callable ``builder(plant, scene_graph)`` that adds models,
+geometry and welds to a not-yet-finalized plant. Because only the builder and the
+:class:`DynamicsConfig` are needed to rebuild the system, a ``DrakeDynamics`` pickles as that pair
+and another process can reconstruct an identical copy (pydrake objects themselves do not pickle).
+
+State is x = [q; v] in Drake's order; input is the plant's actuation vector (one entry per joint
+actuator, in actuator-index order).
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass, replace
+from typing import Literal, Protocol, get_args
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+
+from .errors import DynamicsError, InputError, as_vector, check_choice
+from .state import StateSpace
+
+ContactApproximation = Literal["lagged", "sap", "similar"]
+ContactModel = Literal["hydroelastic", "hydroelastic_with_fallback", "point"]
+CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
+CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
+
+
+class SystemBuilder(Protocol):
+    """Adds models to a plant. Must be picklable (a module-level function or dataclass)."""
+
+    def __call__(self, plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+        """Populates ``plant`` (not finalized) and registers its geometry with ``scene_graph``."""
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """How the plant is discretized.
+
+    Attributes:
+        time_step: Discrete step dt in seconds (> 0).
+        contact_approximation: Drake's discrete contact solver: ``lagged`` (default; convex,
+            smooth in the state), ``sap`` or ``similar``.
+        contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
+            silent fallback to point contact), ``hydroelastic_with_fallback`` or ``point``.
+    """
+
+    time_step: float
+    contact_approximation: ContactApproximation = "lagged"
+    contact_model: ContactModel = "hydroelastic"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.time_step) and self.time_step > 0.0):
+            raise InputError(
+                f"time_step must be a positive number of seconds, got {self.time_step}"
+            )
+        check_choice("contact approximation", self.contact_approximation, CONTACT_APPROXIMATIONS)
+        check_choice("contact model", self.contact_model, CONTACT_MODELS)
+
+
+def _state_space_of(plant: MultibodyPlant) -> StateSpace:
+    quats, rots = [], []
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_positions() != joint.num_velocities():
+            if joint.type_name() != "quaternion_floating":
+                raise InputError(f"unsupported joint type {joint.type_name()!r} ({joint.name()})")
+            quats.append(joint.position_start())
+            rots.append(joint.velocity_start())
+    order = np.argsort(quats)
+    return StateSpace(
+        plant.num_positions(),
+        plant.num_velocities(),
+        tuple(int(quats[i]) for i in order),
+        tuple(int(rots[i]) for i in order),
+    )
+
+
+class DrakeDynamics:
+    """x_{k+1} = f(x_k, u_k) for a discrete MultibodyPlant, with derivatives.
+
+    Args:
+        builder: Picklable ``builder(plant, scene_graph)`` that populates the plant.
+        config: Time step and contact settings.
+
+    Attributes:
+        plant: The finalized double-valued MultibodyPlant.
+        diagram: The diagram holding ``plant`` and its SceneGraph.
+        state_space: Sizes of x and dx and where the quaternions are.
+        nu: Number of actuation inputs.
+        u_lower, u_upper: Effort limits of the actuators (-inf/inf where none), shape (nu,).
+    """
+
+    def __init__(self, builder: SystemBuilder, config: DynamicsConfig) -> None:
+        if not callable(builder):
+            raise InputError("builder must be callable as builder(plant, scene_graph)")
+        self.builder = builder
+        self.config = config
+        diagram_builder = DiagramBuilder()
+        plant_config = MultibodyPlantConfig(
+            time_step=config.time_step,
+            contact_model=config.contact_model,
+            discrete_contact_approximation=config.contact_approximation,
+            # With sampled output ports the discrete update cannot be evaluated on demand.
+            use_sampled_output_ports=False,
+        )
+        plant, scene_graph = AddMultibodyPlant(plant_config, diagram_builder)
+        try:
+            builder(plant, scene_graph)
+        except InputError:
+            raise
+        except RuntimeError as exc:
+            raise InputError(f"building the system failed: {_one_line(exc)}") from exc
+        if not plant.is_finalized():
+            plant.Finalize()
+        if plant.num_actuated_dofs() == 0:
+            raise InputError("the system has no actuated joints")
+        self.diagram = diagram_builder.Build()
+        self.plant = plant
+        self.scene_graph = scene_graph
+        self.state_space = _state_space_of(plant)
+        self.nu = plant.num_actuated_dofs()
+        self._context = self.diagram.CreateDefaultContext()
+        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
+        # Fix the input once and write through the handle: a second FixValue would leave the
+        # first handle dangling.
+        self._input = plant.get_actuation_input_port().FixValue(
+            self._plant_context, np.zeros(self.nu)
+        )
+        self._ad = None  # autodiff copies, built on first use
+        lower, upper = np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
+        for i, index in enumerate(plant.GetJointActuatorIndices()):
+            limit = plant.get_joint_actuator(index).effort_limit()
+            if np.isfinite(limit) and limit > 0:
+                lower[i], upper[i] = -limit, limit
+        self.u_lower, self.u_upper = lower, upper
+
+    # -- pickling: rebuild from the recipe, never from Drake objects ---------------------------
+    def __reduce__(self):
+        return (DrakeDynamics, (self.builder, self.config))
+
+    def check_picklable(self) -> None:
+        """Raises :class:`InputError` unless the builder can be sent to another process."""
+        try:
+            pickle.dumps(self.builder)
+        except Exception as exc:
+            raise InputError(
+                f"builder {self.builder!r} is not picklable ({_one_line(exc)}); "
+                "use a module-level function or dataclass"
+            ) from exc
+
+    def with_config(self, **changes) -> DrakeDynamics:
+        """A new system from the same builder with some :class:`DynamicsConfig` fields changed."""
+        return DrakeDynamics(self.builder, replace(self.config, **changes))
+
+    # -- sizes ---------------------------------------------------------------------------------
+    @property
+    def nx(self) -> int:
+        """Size of x = [q; v]."""
+        return self.state_space.nx
+
+    @property
+    def ndx(self) -> int:
+        """Size of a tangent vector (2 nv)."""
+        return self.state_space.ndx
+
+    @property
+    def time_step(self) -> float:
+        """dt in seconds."""
+        return self.config.time_step
+
+    @property
+    def plant_context(self):
+        """The plant context used by :meth:`step` (its state is the last stepped x)."""
+        return self._plant_context
+
+    def default_state(self) -> np.ndarray:
+        """The plant's default state [q; v] (unit quaternions, zero velocity unless set)."""
+        context = self.plant.CreateDefaultContext()
+        return self.plant.GetPositionsAndVelocities(context).copy()
+
+    # -- stepping ------------------------------------------------------------------------------
+    def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
+        """Writes x and u into the internal plant context."""
+        self.plant.SetPositionsAndVelocities(self._plant_context, x)
+        self._input.GetMutableData().set_value(u)
+
+    def step_raw(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Drake's next state, quaternions as Drake returns them (not renormalized)."""
+        self.set_state_and_input(x, u)
+        try:
+            return self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value().copy()
+        except RuntimeError as exc:
+            raise DynamicsError(_one_line(exc)) from exc
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
+        return self.state_space.normalize(self.step_raw(x, u))
+
+    def rollout(self, x0, us) -> np.ndarray:
+        """Open-loop simulation: states (N+1, nx) for inputs ``us`` (N, nu)."""
+        x0 = as_vector("x0", x0, self.nx)
+        us = np.asarray(us, dtype=float)
+        if us.ndim != 2 or us.shape[1] != self.nu:
+            raise InputError(f"inputs must have shape (N, {self.nu}), got {us.shape}")
+        xs = np.empty((us.shape[0] + 1, self.nx))
+        xs[0] = self.state_space.normalize(x0)
+        for k, u in enumerate(us):
+            xs[k + 1] = self.step(xs[k], u)
+        return xs
+
+    def step_autodiff(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Drake's raw next state and its gradient with respect to (dx, u), by autodiff.
+
+        Returns:
+            x_next_raw: (nx,) next state, quaternions not renormalized.
+            gradient: (nx, ndx + nu) derivative of x_next_raw with respect to the tangent
+                perturbation dx of x and to u.
+        """
+        if self._ad is None:
+            diagram_ad = self.diagram.ToAutoDiffXd()
+            plant_ad = diagram_ad.GetSubsystemByName(self.plant.get_name())
+            context_ad = diagram_ad.CreateDefaultContext()
+            plant_context_ad = plant_ad.GetMyMutableContextFromRoot(context_ad)
+            fixed = plant_ad.get_actuation_input_port().FixValue(
+                plant_context_ad, InitializeAutoDiff(np.zeros(self.nu))
+            )
+            self._ad = (diagram_ad, plant_ad, context_ad, plant_context_ad, fixed)
+        _, plant_ad, _, plant_context_ad, fixed = self._ad
+        ndx, nu = self.ndx, self.nu
+        if self.state_space.is_euclidean:
+            seeded = InitializeAutoDiff(np.concatenate([x, u]))[:, 0]
+            x_ad, u_ad = seeded[: self.nx], seeded[self.nx :]
+        else:
+            grad_x = np.zeros((self.nx, ndx + nu))
+            grad_x[:, :ndx] = self.state_space.tangent_basis(x)
+            grad_u = np.zeros((nu, ndx + nu))
+            grad_u[:, ndx:] = np.eye(nu)
+            x_ad = InitializeAutoDiff(x.reshape(-1, 1), grad_x)[:, 0]
+            u_ad = InitializeAutoDiff(u.reshape(-1, 1), grad_u)[:, 0]
+        plant_ad.SetPositionsAndVelocities(plant_context_ad, x_ad)
+        fixed.GetMutableData().set_value(u_ad)
+        try:
+            out = plant_ad.EvalUniquePeriodicDiscreteUpdate(plant_context_ad).value()
+        except RuntimeError as exc:
+            raise DynamicsError(_one_line(exc)) from exc
+        value = ExtractValue(out)[:, 0]
+        gradient = ExtractGradient(out)
+        if gradient.shape[1] != ndx + nu:  # a constant output carries no derivatives
+            gradient = np.zeros((self.nx, ndx + nu))
+        return value, gradient
+
+    # -- contact -------------------------------------------------------------------------------
+    def contact_results(self, x: np.ndarray, u: np.ndarray):
+        """Drake ContactResults of the step taken from (x, u)."""
+        self.set_state_and_input(x, u)
+        try:
+            return self.plant.get_contact_results_output_port().Eval(self._plant_context)
+        except RuntimeError as exc:
+            raise DynamicsError(_one_line(exc)) from exc
+
+    def describe(self) -> dict:
+        """JSON-serializable summary for result metadata."""
+        return {
+            "builder": repr(self.builder),
+            "time_step": self.config.time_step,
+            "contact_approximation": self.config.contact_approximation,
+            "contact_model": self.config.contact_model,
+            "state_space": self.state_space.to_dict(),
+            "nu": self.nu,
+            "position_names": list(self.plant.GetPositionNames(add_model_instance_prefix=False)),
+            "velocity_names": list(self.plant.GetVelocityNames(add_model_instance_prefix=False)),
+            "actuator_names": list(self.plant.GetActuatorNames(add_model_instance_prefix=False)),
+        }
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 300 else text[:297] + "..."

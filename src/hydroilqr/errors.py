@@ -1,0 +1,87 @@
+"""Exceptions and input validation.
+
+Every error a user can cause is raised as a :class:`InputError` whose message is a single line
+naming the problem; the CLI prints that line and exits non-zero.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class HydroIlqrError(Exception):
+    """Base class of every error raised on purpose by hydroilqr."""
+
+
+class InputError(HydroIlqrError, ValueError):
+    """Bad user input: wrong shape, non-finite value, bad weight, unknown name, missing file."""
+
+
+class DynamicsError(HydroIlqrError, RuntimeError):
+    """Drake failed to advance the system (e.g. the contact solver did not converge)."""
+
+
+def as_vector(name: str, value, size: int | None = None) -> np.ndarray:
+    """Returns ``value`` as a finite float vector, optionally of length ``size``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.ndim != 1:
+        raise InputError(f"{name} must be a vector, got shape {arr.shape}")
+    if size is not None and arr.shape[0] != size:
+        raise InputError(f"{name} must have length {size}, got {arr.shape[0]}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains NaN or inf")
+    return arr
+
+
+def as_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """Returns ``value`` as a finite float array of exactly ``shape``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    if arr.shape != tuple(shape):
+        raise InputError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains NaN or inf")
+    return arr
+
+
+def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndarray:
+    """Returns a symmetric positive semi-definite (or definite) ``size`` x ``size`` weight.
+
+    A vector is read as the diagonal, a scalar as a multiple of the identity.
+    """
+    arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value
+    arr = np.asarray(arr, dtype=float)
+    if arr.ndim == 0:
+        arr = float(arr) * np.eye(size)
+    elif arr.ndim == 1:
+        if arr.shape[0] != size:
+            raise InputError(f"{name} diagonal must have length {size}, got {arr.shape[0]}")
+        arr = np.diag(arr)
+    arr = as_array(name, arr, (size, size))
+    scale = max(1.0, float(np.max(np.abs(arr)))) if arr.size else 1.0
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-12 * scale):
+        raise InputError(f"{name} must be symmetric")
+    arr = 0.5 * (arr + arr.T)
+    eig_min = float(np.min(np.linalg.eigvalsh(arr))) if size else 0.0
+    if definite and eig_min <= 0.0:
+        raise InputError(f"{name} must be positive definite (smallest eigenvalue {eig_min:.3g})")
+    if eig_min < -1e-10 * scale:
+        raise InputError(
+            f"{name} must be positive semi-definite (smallest eigenvalue {eig_min:.3g})"
+        )
+    return arr
+
+
+def check_choice(name: str, value: str, choices) -> str:
+    """Returns ``value`` if it is one of ``choices``; otherwise raises a one-line error."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise InputError(f"unknown {name} {value!r}; choose one of: {', '.join(choices)}")
+    return value

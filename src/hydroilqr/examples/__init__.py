@@ -1,0 +1,15 @@
+"""The paper's experiments, one module each, registered by CLI name."""
+
+from __future__ import annotations
+
+from ..errors import check_choice
+from .base import Example
+from .cart_pole_wall import EXAMPLE as CART_POLE_WALL
+
+EXAMPLES: dict[str, Example] = {e.name: e for e in (CART_POLE_WALL,)}
+
+
+def get_example(name: str) -> Example:
+    """The registered example called ``name`` (one-line error if unknown)."""
+    check_choice("example", name, EXAMPLES)
+    return EXAMPLES[name]

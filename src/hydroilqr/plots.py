@@ -1,0 +1,98 @@
+"""Figures made from results (they only read results; they never run the solver).
+
+Every function returns PNG bytes, so callers can write them atomically with the result files.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: figures go to files only
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .result import SolveResult
+
+
+def _png(fig) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def convergence_png(results: Mapping[str, SolveResult], title: str = "") -> bytes:
+    """Cost after each iteration (log scale) for one or more labelled solves."""
+    fig, (ax_cost, ax_time) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for label, result in results.items():
+        h = result.history_arrays()
+        iterations = np.concatenate([[0], h["iteration"]])
+        costs = np.concatenate([[result.initial_cost], h["cost"]])
+        ax_cost.semilogy(iterations, costs, marker=".", label=f"{label} ({result.cost:.4g})")
+        elapsed = np.concatenate(
+            [[0.0], np.cumsum(h["time_derivatives"] + h["time_backward"] + h["time_forward"])]
+        )
+        ax_time.semilogy(elapsed, costs, marker=".", label=label)
+    ax_cost.set_xlabel("iteration")
+    ax_cost.set_ylabel("cost")
+    ax_time.set_xlabel("solver time [s]")
+    ax_time.set_ylabel("cost")
+    for ax in (ax_cost, ax_time):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _png(fig)
+
+
+def modulus_sweep_png(
+    moduli: Sequence[float],
+    max_overlap: Sequence[float],
+    costs: Sequence[float],
+    tunnelled: Sequence[bool],
+    title: str = "",
+) -> bytes:
+    """The paper's Fig. 8: maximum tip/wall overlap (top) and optimal cost (bottom) vs modulus."""
+    moduli = np.asarray(moduli, dtype=float)
+    overlap = np.asarray(max_overlap, dtype=float)
+    costs = np.asarray(costs, dtype=float)
+    tunnelled = np.asarray(tunnelled, dtype=bool)
+    fig, (ax_o, ax_c) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    ax_o.loglog(moduli, overlap * 100.0, "o-", color="tab:blue")
+    ax_o.loglog(
+        moduli[tunnelled],
+        overlap[tunnelled] * 100.0,
+        "x",
+        color="tab:red",
+        ms=10,
+        label="tunnelled through the wall",
+    )
+    ax_o.set_ylabel("max overlap [cm]")
+    ax_c.loglog(moduli, costs, "o-", color="tab:green")
+    ax_c.loglog(moduli[tunnelled], costs[tunnelled], "x", color="tab:red", ms=10)
+    ax_c.set_ylabel("optimal cost")
+    ax_c.set_xlabel("hydroelastic modulus [Pa]")
+    for ax in (ax_o, ax_c):
+        ax.grid(True, which="both", alpha=0.3)
+    if np.any(tunnelled):
+        ax_o.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _png(fig)
+
+
+def iteration_time_boxplot_png(samples: Mapping[str, Sequence[float]], title: str = "") -> bytes:
+    """Box plot of seconds per iteration for each labelled example (the paper's Fig. 9)."""
+    labels = list(samples)
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.4 * len(labels)), 3.8))
+    ax.boxplot([np.asarray(samples[k], dtype=float) for k in labels], tick_labels=labels)
+    ax.set_yscale("log")
+    ax.set_ylabel("iteration time [s]")
+    ax.grid(True, which="both", axis="y", alpha=0.3)
+    plt.setp(ax.get_xticklabels(), rotation=20, ha="right")
+    if title:
+        ax.set_title(title)
+    return _png(fig)

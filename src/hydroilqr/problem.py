@@ -1,0 +1,118 @@
+"""The optimal control problem handed to the solver; small and immutable.
+
+minimize_u   sum_{k=0}^{N-1} l(x_k, u_k) + l_f(x_N)
+subject to   x_0 fixed,  x_{k+1} = f(x_k, u_k),  u_lower <= u_k <= u_upper
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .costs import RunningCost, TerminalCost
+from .dynamics import DrakeDynamics
+from .errors import InputError, as_vector
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A trajectory optimization problem.
+
+    Args:
+        dynamics: The discrete-time system.
+        x0: (nx,) initial state (quaternions are normalized).
+        horizon: Number of steps N (inputs u_0..u_{N-1}, states x_0..x_N).
+        running_cost: Cost of knots 0..N-1.
+        terminal_cost: Cost of x_N.
+        u_lower, u_upper: (nu,) input bounds; a scalar broadcasts; None takes the model's
+            actuator effort limits (which may be infinite). Pass ``-np.inf``/``np.inf`` for none.
+        name: Label stored with results.
+    """
+
+    dynamics: DrakeDynamics
+    x0: np.ndarray
+    horizon: int
+    running_cost: RunningCost
+    terminal_cost: TerminalCost
+    u_lower: np.ndarray | float | None = None
+    u_upper: np.ndarray | float | None = None
+    name: str = ""
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        dyn = self.dynamics
+        if not isinstance(self.horizon, int | np.integer) or self.horizon < 1:
+            raise InputError(f"horizon must be a positive integer, got {self.horizon!r}")
+        object.__setattr__(self, "horizon", int(self.horizon))
+        x0 = dyn.state_space.normalize(as_vector("x0", self.x0, dyn.nx))
+        object.__setattr__(self, "x0", x0)
+        if not isinstance(self.running_cost, RunningCost):
+            raise InputError("running_cost must be a hydroilqr RunningCost")
+        if not isinstance(self.terminal_cost, TerminalCost):
+            raise InputError("terminal_cost must be a hydroilqr TerminalCost")
+        h = self.running_cost.horizon
+        if h is not None and h != self.horizon:
+            raise InputError(
+                f"running cost is defined for {h} knots but the horizon is {self.horizon}"
+            )
+        lower = _bound("u_lower", self.u_lower, dyn.u_lower, dyn.nu)
+        upper = _bound("u_upper", self.u_upper, dyn.u_upper, dyn.nu)
+        if np.any(lower > upper):
+            raise InputError("u_lower must not exceed u_upper")
+        object.__setattr__(self, "u_lower", lower)
+        object.__setattr__(self, "u_upper", upper)
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return self.dynamics.nu
+
+    @property
+    def has_bounds(self) -> bool:
+        """True when some input bound is finite."""
+        return bool(np.any(np.isfinite(self.u_lower)) or np.any(np.isfinite(self.u_upper)))
+
+    def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
+        """Total cost of a trajectory (xs (N+1, nx), us (N, nu))."""
+        return float(
+            np.sum(self.running_cost.values(xs[:-1], us)) + self.terminal_cost.value(xs[-1])
+        )
+
+    def check_inputs(self, us) -> np.ndarray:
+        """Validates an input trajectory (N, nu) and clips it to the bounds."""
+        arr = np.asarray(us, dtype=float)
+        if arr.shape != (self.horizon, self.nu):
+            raise InputError(
+                f"initial inputs must have shape ({self.horizon}, {self.nu}), got {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise InputError("initial inputs contain NaN or inf")
+        return np.clip(arr, self.u_lower, self.u_upper)
+
+    def describe(self) -> dict:
+        """JSON-serializable summary for result metadata."""
+        return {
+            "name": self.name,
+            "horizon": self.horizon,
+            "x0": self.x0.tolist(),
+            "u_lower": [None if not np.isfinite(v) else float(v) for v in self.u_lower],
+            "u_upper": [None if not np.isfinite(v) else float(v) for v in self.u_upper],
+            "dynamics": self.dynamics.describe(),
+            "running_cost": self.running_cost.describe(),
+            "terminal_cost": self.terminal_cost.describe(),
+            **({"metadata": self.metadata} if self.metadata else {}),
+        }
+
+
+def _bound(name: str, value, default: np.ndarray, nu: int) -> np.ndarray:
+    if value is None:
+        return default.copy()
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(nu, float(arr))
+    if arr.shape != (nu,):
+        raise InputError(f"{name} must have shape ({nu},), got {arr.shape}")
+    if np.any(np.isnan(arr)):
+        raise InputError(f"{name} contains NaN")
+    return arr

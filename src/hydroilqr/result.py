@@ -1,0 +1,172 @@
+"""What a solve returns: the trajectory, its local feedback policy and the iteration history.
+
+Sign convention (the paper's): the local policy is
+
+    u_k = clip(u_bar_k - eps * kappa_k - K_k diff(x, x_bar_k), u_lower, u_upper)
+
+with eps = 0 once converged. ``diff`` is plain subtraction for states without quaternions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from enum import StrEnum
+
+import numpy as np
+
+from .state import StateSpace
+
+
+class SolveStatus(StrEnum):
+    """Why the solver stopped."""
+
+    CONVERGED = "converged"  # relative/absolute cost change below tolerance
+    CONVERGED_EXPECTED = "converged_expected_reduction"  # model predicts no further decrease
+    MAX_ITERATIONS = "max_iterations"
+    LINE_SEARCH_FAILED = "line_search_failed"  # no step decreased the cost (vanilla stops here)
+    REGULARIZATION_LIMIT = "regularization_limit"  # mu grew past its maximum
+    BACKWARD_PASS_FAILED = "backward_pass_failed"  # Quu not positive definite, no regularization
+
+    @property
+    def converged(self) -> bool:
+        """True for the two converged states."""
+        return self in (SolveStatus.CONVERGED, SolveStatus.CONVERGED_EXPECTED)
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One solver iteration.
+
+    Attributes:
+        iteration: 1-based index.
+        cost: Cost after the iteration (unchanged when the step was rejected).
+        expected_reduction: Reduction the quadratic model predicted for the taken (or last
+            tried) step size.
+        actual_reduction: Cost before minus cost after (0 when rejected).
+        step_size: Accepted line-search step eps (0 when rejected).
+        regularization: mu used in the backward pass.
+        accepted: Whether the cost decreased enough to take the step.
+        line_search_trials: Rollouts tried by the line search.
+        time_derivatives, time_backward, time_forward: Seconds in each phase.
+    """
+
+    iteration: int
+    cost: float
+    expected_reduction: float
+    actual_reduction: float
+    step_size: float
+    regularization: float
+    accepted: bool
+    line_search_trials: int
+    time_derivatives: float
+    time_backward: float
+    time_forward: float
+
+    @property
+    def time_total(self) -> float:
+        """Seconds spent in the iteration."""
+        return self.time_derivatives + self.time_backward + self.time_forward
+
+
+HISTORY_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(IterationRecord))
+
+
+@dataclass(frozen=True)
+class Policy:
+    """The local feedback policy u = clip(u_bar - K diff(x, x_bar)) around a nominal trajectory.
+
+    Attributes:
+        xs: (N+1, nx) nominal states. us: (N, nu) nominal inputs. gains: (N, nu, ndx) K.
+        state_space: For ``diff``. u_lower, u_upper: (nu,) bounds applied to every output.
+        time_step: dt, for :meth:`at_time`.
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    gains: np.ndarray
+    state_space: StateSpace
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    time_step: float
+
+    def __call__(self, k: int, x: np.ndarray) -> np.ndarray:
+        """Input at knot ``k`` (0 <= k < N) for state ``x``."""
+        dx = self.state_space.diff(np.asarray(x, dtype=float), self.xs[k])
+        return np.clip(self.us[k] - self.gains[k] @ dx, self.u_lower, self.u_upper)
+
+    def at_time(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Zero-order-hold policy at time ``t`` seconds (clamped to the horizon)."""
+        k = int(np.clip(np.floor(t / self.time_step + 1e-9), 0, self.us.shape[0] - 1))
+        return self(k, x)
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """A solve's output.
+
+    Attributes:
+        xs: (N+1, nx) optimal states. us: (N, nu) optimal inputs.
+        gains: (N, nu, ndx) feedback gains K (paper sign). feedforward: (N, nu) kappa.
+        cost: Final cost. status: Why the solver stopped.
+        history: One :class:`IterationRecord` per iteration.
+        solve_time: Wall-clock seconds of the whole solve.
+        state_space, u_lower, u_upper, time_step: What :meth:`policy` needs.
+        initial_cost: Cost of the initial guess.
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    gains: np.ndarray
+    feedforward: np.ndarray
+    cost: float
+    status: SolveStatus
+    history: tuple[IterationRecord, ...]
+    solve_time: float
+    state_space: StateSpace
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    time_step: float
+    initial_cost: float
+
+    @property
+    def iterations(self) -> int:
+        """Number of iterations run (accepted or not)."""
+        return len(self.history)
+
+    @property
+    def accepted_iterations(self) -> int:
+        """Number of iterations whose step was taken."""
+        return sum(1 for r in self.history if r.accepted)
+
+    @property
+    def converged(self) -> bool:
+        """True when the solver stopped on a convergence test."""
+        return self.status.converged
+
+    def policy(self) -> Policy:
+        """The local feedback policy around the optimal trajectory."""
+        return Policy(
+            self.xs,
+            self.us,
+            self.gains,
+            self.state_space,
+            self.u_lower,
+            self.u_upper,
+            self.time_step,
+        )
+
+    def history_arrays(self) -> dict[str, np.ndarray]:
+        """The history as one array per field (for npz files and plots)."""
+        rows = [asdict(r) for r in self.history]
+        return {
+            name: np.array([row[name] for row in rows], dtype=float if name != "accepted" else bool)
+            for name in HISTORY_FIELDS
+        }
+
+    def phase_times(self) -> dict[str, float]:
+        """Total seconds per phase over all iterations."""
+        arrays = self.history_arrays()
+        return {
+            phase: float(np.sum(arrays[f"time_{phase}"]))
+            for phase in ("derivatives", "backward", "forward")
+        }

@@ -1,0 +1,492 @@
+"""Iterative LQR with control limits, adaptive regularization and a line search.
+
+Each iteration linearizes the dynamics (A_k, B_k) and expands the cost to second order around the
+current trajectory (x_bar, u_bar), then runs the backward pass (iLQR drops the second derivatives
+of f)::
+
+    Q_x  = l_x + A' V_x'            Q_u  = l_u + B' V_x'
+    Q_xx = l_xx + A' V_xx' A        Q_uu = l_uu + B' V_xx' B        Q_ux = l_ux + B' V_xx' A
+    du*  = argmin 0.5 du'(Q_uu + mu I)du + Q_u'du   s.t. u_lower <= u_bar + du <= u_upper
+    kappa = -du*,  K = (Q_uu + mu I)_ff^{-1} Q_ux,f on the free inputs (0 on clamped ones)
+
+and a forward pass that rolls out u = u_bar - eps kappa - K diff(x, x_bar) for step sizes eps,
+accepting the first whose actual cost reduction is at least ``armijo`` times the reduction the
+quadratic model expects, eps (1 - eps/2) sum kappa' Q_uu kappa for the unconstrained case. A Drake
+failure during a trial rollout rejects that trial. The regularization mu follows Tassa, Erez and
+Todorov (IROS 2012): it grows after a failed line search and shrinks after a success.
+
+``SolverOptions.vanilla()`` is the algorithm of Kurtz & Lin's paper: no regularization, plain
+backtracking (any decrease is accepted, eps halves down to 1e-8), autodiff derivatives, stop when
+the cost improves by less than 1e-2.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from typing import Literal, get_args
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+from .boxqp import solve_box_qp
+from .costs import RunningExpansion, TerminalExpansion
+from .derivatives import DERIVATIVE_METHODS, DerivativeMethod, Differentiator, make_differentiator
+from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
+from .problem import Problem
+from .result import IterationRecord, SolveResult, SolveStatus
+
+Regularization = Literal["control", "state", "none"]
+REGULARIZATIONS: tuple[str, ...] = get_args(Regularization)
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Settings of :class:`ILQR`.
+
+    Attributes:
+        max_iterations: Iterations at most (>= 1); a rejected step counts as an iteration.
+        derivative_method: ``autodiff``, ``forward`` or ``central`` (see ``derivatives.py``).
+        armijo: Fraction of the model's expected reduction a step must achieve, in [0, 1);
+            0 accepts any decrease (the paper's plain backtracking).
+        step_decrease: Factor eps is multiplied by after a rejected trial, in (0, 1).
+        min_step: Smallest eps tried before the line search gives up, in (0, 1].
+        line_search_candidates: Step sizes evaluated per round (>= 1); the acceptable one of
+            lowest cost in a round is taken, so 1 is classic backtracking.
+        regularization: ``control`` (Q_uu + mu I), ``state`` (V_xx' + mu I, i.e.
+            Q_uu + mu B'B and Q_ux + mu B'A; Tassa 2012) or ``none``; mu follows Tassa's schedule.
+        mu_init: First mu (>= 0), relative to diag(Q_uu) for ``control`` regularization.
+        mu_min: Smallest nonzero mu. mu_max: Give up above this.
+        mu_factor: Base factor of the mu schedule (> 1).
+        rel_cost_tolerance: Converged when an accepted step lowers the cost by less than this
+            fraction of it.
+        abs_cost_tolerance: Converged when an accepted step lowers the cost by less than this.
+        expected_reduction_tolerance: Converged when the full step is expected to lower the cost
+            by less than this fraction of it.
+    """
+
+    max_iterations: int = 100
+    derivative_method: DerivativeMethod = "forward"
+    armijo: float = 1e-4
+    step_decrease: float = 0.5
+    min_step: float = 1.0 / 1024.0
+    line_search_candidates: int = 1
+    regularization: Regularization = "control"
+    # Start strongly damped (mu relative to diag(Q_uu)): on contact problems this made the
+    # outcome independent of the derivative method and better than undamped Newton steps.
+    mu_init: float = 20.0
+    mu_min: float = 1e-6
+    mu_max: float = 1e10
+    mu_factor: float = 2.0
+    rel_cost_tolerance: float = 1e-4
+    abs_cost_tolerance: float = 0.0
+    expected_reduction_tolerance: float = 1e-7
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+            raise InputError(
+                f"max_iterations must be a positive integer, got {self.max_iterations!r}"
+            )
+        check_choice("derivative method", self.derivative_method, DERIVATIVE_METHODS)
+        check_choice("regularization", self.regularization, REGULARIZATIONS)
+        _in_range("armijo", self.armijo, 0.0, 1.0, closed_low=True)
+        _in_range("step_decrease", self.step_decrease, 0.0, 1.0)
+        _in_range("min_step", self.min_step, 0.0, 1.0, closed_high=True)
+        for name in (
+            "mu_init",
+            "mu_min",
+            "mu_max",
+            "rel_cost_tolerance",
+            "abs_cost_tolerance",
+            "expected_reduction_tolerance",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0.0):
+                raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not self.mu_factor > 1.0:
+            raise InputError(f"mu_factor must be > 1, got {self.mu_factor!r}")
+
+    @classmethod
+    def vanilla(cls, **changes) -> SolverOptions:
+        """The paper's algorithm, as a baseline: see the module docstring."""
+        base = cls(
+            max_iterations=1000,
+            derivative_method="autodiff",
+            armijo=0.0,
+            step_decrease=0.5,
+            min_step=1e-8,
+            regularization="none",
+            mu_init=0.0,
+            rel_cost_tolerance=0.0,
+            abs_cost_tolerance=1e-2,
+            expected_reduction_tolerance=0.0,
+        )
+        return replace(base, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-serializable copy."""
+        return asdict(self)
+
+
+def _in_range(name, value, low, high, closed_low=False, closed_high=False) -> None:
+    ok_low = value >= low if closed_low else value > low
+    ok_high = value <= high if closed_high else value < high
+    if not (np.isfinite(value) and ok_low and ok_high):
+        raise InputError(
+            f"{name} must be in {'[' if closed_low else '('}{low}, {high}"
+            f"{']' if closed_high else ')'}, got {value!r}"
+        )
+
+
+@dataclass(frozen=True)
+class BackwardPassResult:
+    """Feedforward du* (N, nu), gains K_std (N, nu, ndx) with du = k + K dx, and the model
+    coefficients of the expected change dV(eps) = eps * dV1 + eps^2 * dV2."""
+
+    k: np.ndarray
+    K: np.ndarray
+    dV1: float
+    dV2: float
+
+
+def backward_pass(
+    A: np.ndarray,
+    B: np.ndarray,
+    running: RunningExpansion,
+    terminal: TerminalExpansion,
+    mu: float,
+    du_lower: np.ndarray | None = None,
+    du_upper: np.ndarray | None = None,
+    state_regularization: bool = False,
+) -> BackwardPassResult | None:
+    """The iLQR backward pass (module docstring); None if Q_uu + mu I is not positive definite.
+
+    Args:
+        A: (N, ndx, ndx), B: (N, ndx, nu) dynamics Jacobians.
+        running, terminal: Cost expansions along the trajectory.
+        mu: Regularization added to Q_uu (or to V_xx' with ``state_regularization``).
+        du_lower, du_upper: (N, nu) bounds on du = u - u_bar, or None for no bounds.
+    """
+    N, ndx, nu = B.shape
+    k_ff = np.zeros((N, nu))
+    K_fb = np.zeros((N, nu, ndx))
+    Vx = terminal.lx.copy()
+    Vxx = terminal.lxx.copy()
+    dV1 = dV2 = 0.0
+    bounded = du_lower is not None
+    for t in range(N - 1, -1, -1):
+        At, Bt = A[t], B[t]
+        VxxA = Vxx @ At
+        VxxB = Vxx @ Bt
+        Qx = running.lx[t] + At.T @ Vx
+        Qu = running.lu[t] + Bt.T @ Vx
+        Qxx = running.lxx[t] + At.T @ VxxA
+        Quu = running.luu[t] + Bt.T @ VxxB
+        Qux = running.lux[t] + Bt.T @ VxxA
+        if state_regularization:
+            Quu_reg = Quu + mu * (Bt.T @ Bt)
+            Qux_reg = Qux + mu * (Bt.T @ At)
+        else:
+            # Marquardt scaling: mu is relative to each input's own curvature, so the schedule
+            # is unchanged when the cost is rescaled.
+            diag = np.diag(Quu)
+            scale = np.maximum(diag, 1e-12 * max(float(np.max(np.abs(diag))), 1e-300))
+            Quu_reg, Qux_reg = Quu + mu * np.diag(scale), Qux
+        if bounded and (np.any(np.isfinite(du_lower[t])) or np.any(np.isfinite(du_upper[t]))):
+            warm = k_ff[t + 1] if t + 1 < N else None
+            qp = solve_box_qp(Quu_reg, Qu, du_lower[t], du_upper[t], du0=warm)
+            if not qp.ok:
+                return None
+            k = qp.du
+            K = np.zeros((nu, ndx))
+            if qp.factor is not None:
+                K[qp.free] = -cho_solve(qp.factor, Qux_reg[qp.free], check_finite=False)
+        else:
+            try:
+                factor = cho_factor(Quu_reg, lower=False, check_finite=False)
+            except np.linalg.LinAlgError:
+                return None
+            sol = -cho_solve(factor, np.column_stack([Qu, Qux_reg]), check_finite=False)
+            if not np.all(np.isfinite(sol)):
+                return None
+            k, K = sol[:, 0], sol[:, 1:]
+        k_ff[t], K_fb[t] = k, K
+        Quu_k = Quu @ k
+        dV1 += float(k @ Qu)
+        dV2 += 0.5 * float(k @ Quu_k)
+        Vx = Qx + K.T @ Quu_k + K.T @ Qu + Qux.T @ k
+        Vxx = Qxx + K.T @ Quu @ K + K.T @ Qux + Qux.T @ K
+        Vxx = 0.5 * (Vxx + Vxx.T)
+    return BackwardPassResult(k_ff, K_fb, dV1, dV2)
+
+
+def rollout_policy(
+    problem: Problem,
+    xs_bar: np.ndarray,
+    us_bar: np.ndarray,
+    k: np.ndarray,
+    K: np.ndarray,
+    eps: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Simulates u = clip(u_bar + eps k + K diff(x, x_bar)); raises DynamicsError on failure."""
+    dyn = problem.dynamics
+    space = dyn.state_space
+    lower, upper = problem.u_lower, problem.u_upper
+    xs = np.empty_like(xs_bar)
+    us = np.empty_like(us_bar)
+    xs[0] = problem.x0
+    for t in range(us_bar.shape[0]):
+        dx = space.diff(xs[t], xs_bar[t])
+        us[t] = np.clip(us_bar[t] + eps * k[t] + K[t] @ dx, lower, upper)
+        xs[t + 1] = dyn.step(xs[t], us[t])
+        if not np.all(np.isfinite(xs[t + 1])):
+            raise DynamicsError(f"non-finite state at step {t + 1}")
+    return xs, us
+
+
+class ILQR:
+    """The iLQR solver. It keeps its own working state; the problem is never modified.
+
+    Args:
+        options: Solver settings.
+        differentiator: Overrides ``options.derivative_method`` with a custom strategy.
+    """
+
+    def __init__(
+        self, options: SolverOptions | None = None, differentiator: Differentiator | None = None
+    ) -> None:
+        self.options = options or SolverOptions()
+        self.differentiator = differentiator or make_differentiator(self.options.derivative_method)
+
+    def solve(
+        self,
+        problem: Problem,
+        us0=None,
+        callback: Callable[[IterationRecord], None] | None = None,
+    ) -> SolveResult:
+        """Optimizes the inputs of ``problem`` from the initial guess ``us0`` (N, nu; 0 if None).
+
+        Args:
+            problem: The problem.
+            us0: Initial input trajectory, clipped to the bounds.
+            callback: Called with each :class:`IterationRecord` as it completes.
+
+        Raises:
+            InputError: Bad initial guess. HydroIlqrError: the initial guess cannot be simulated.
+        """
+        opts = self.options
+        start = time.perf_counter()
+        dyn = problem.dynamics
+        N, nu = problem.horizon, problem.nu
+        us = problem.check_inputs(np.zeros((N, nu)) if us0 is None else us0)
+        try:
+            xs = dyn.rollout(problem.x0, us)
+        except DynamicsError as exc:
+            raise HydroIlqrError(f"the initial guess cannot be simulated: {exc}") from exc
+        cost = problem.cost(xs, us)
+        if not np.isfinite(cost):
+            raise HydroIlqrError("the cost of the initial guess is not finite")
+        initial_cost = cost
+        adaptive = opts.regularization != "none"
+        state_reg = opts.regularization == "state"
+        mu = opts.mu_init if adaptive else 0.0
+        delta = 1.0
+        bounded = problem.has_bounds
+        history: list[IterationRecord] = []
+        status = SolveStatus.MAX_ITERATIONS
+        gains = np.zeros((N, nu, dyn.ndx))
+        feedforward = np.zeros((N, nu))
+        A = B = None
+        for iteration in range(1, opts.max_iterations + 1):
+            t0 = t1 = time.perf_counter()
+            if A is None:  # a rejected step leaves the trajectory, hence its Jacobians, unchanged
+                A, B = self.differentiator.jacobians(dyn, xs, us)
+                t1 = time.perf_counter()
+            running = problem.running_cost.expand(xs[:-1], us)
+            terminal = problem.terminal_cost.expand(xs[-1])
+            lo = problem.u_lower - us if bounded else None
+            hi = problem.u_upper - us if bounded else None
+            bp = backward_pass(A, B, running, terminal, mu, lo, hi, state_reg)
+            while bp is None and adaptive and mu <= opts.mu_max:
+                mu, delta = _increase(mu, delta, opts)
+                bp = backward_pass(A, B, running, terminal, mu, lo, hi, state_reg)
+            t2 = time.perf_counter()
+            if bp is None:
+                status = (
+                    SolveStatus.REGULARIZATION_LIMIT
+                    if adaptive
+                    else SolveStatus.BACKWARD_PASS_FAILED
+                )
+                history.append(
+                    IterationRecord(
+                        iteration, cost, 0.0, 0.0, 0.0, mu, False, 0, t1 - t0, t2 - t1, 0.0
+                    )
+                )
+                break
+            gains, feedforward = -bp.K, -bp.k
+            full_expected = -(bp.dV1 + bp.dV2)
+            if (
+                opts.expected_reduction_tolerance > 0.0
+                and full_expected <= opts.expected_reduction_tolerance * max(abs(cost), 1e-12)
+            ):
+                history.append(
+                    IterationRecord(
+                        iteration,
+                        cost,
+                        full_expected,
+                        0.0,
+                        0.0,
+                        mu,
+                        False,
+                        0,
+                        t1 - t0,
+                        t2 - t1,
+                        0.0,
+                    )
+                )
+                status = SolveStatus.CONVERGED_EXPECTED
+                _notify(callback, history[-1])
+                break
+            accepted, eps, expected, trials = _line_search(opts, problem, xs, us, cost, bp)
+            t3 = time.perf_counter()
+            if accepted is None:
+                history.append(
+                    IterationRecord(
+                        iteration,
+                        cost,
+                        expected,
+                        0.0,
+                        0.0,
+                        mu,
+                        False,
+                        trials,
+                        t1 - t0,
+                        t2 - t1,
+                        t3 - t2,
+                    )
+                )
+                _notify(callback, history[-1])
+                if not adaptive:
+                    status = SolveStatus.LINE_SEARCH_FAILED
+                    break
+                mu, delta = _increase(mu, delta, opts)
+                if mu > opts.mu_max:
+                    status = SolveStatus.REGULARIZATION_LIMIT
+                    break
+                continue
+            xs, us, new_cost = accepted
+            reduction = cost - new_cost
+            history.append(
+                IterationRecord(
+                    iteration,
+                    new_cost,
+                    expected,
+                    reduction,
+                    eps,
+                    mu,
+                    True,
+                    trials,
+                    t1 - t0,
+                    t2 - t1,
+                    t3 - t2,
+                )
+            )
+            _notify(callback, history[-1])
+            previous, cost = cost, new_cost
+            A = B = None
+            if adaptive:
+                mu, delta = _decrease(mu, delta, opts)
+            if reduction < opts.abs_cost_tolerance or (
+                reduction < opts.rel_cost_tolerance * abs(previous)
+            ):
+                status = SolveStatus.CONVERGED
+                break
+        return SolveResult(
+            xs=xs,
+            us=us,
+            gains=gains,
+            feedforward=feedforward,
+            cost=float(cost),
+            status=status,
+            history=tuple(history),
+            solve_time=time.perf_counter() - start,
+            state_space=dyn.state_space,
+            u_lower=problem.u_lower.copy(),
+            u_upper=problem.u_upper.copy(),
+            time_step=dyn.time_step,
+            initial_cost=float(initial_cost),
+        )
+
+
+def _line_search(
+    opts: SolverOptions, problem: Problem, xs, us, cost: float, bp: BackwardPassResult
+):
+    """Tries step sizes 1, d, d^2, ... (d = ``step_decrease``) down to ``min_step``.
+
+    Step sizes are tried in rounds of ``line_search_candidates``; within a round the acceptable
+    trial of lowest cost wins. A trial is acceptable when its cost is finite, lower than
+    ``cost``, and lower by at least ``armijo`` times the model's expected reduction.
+
+    Returns:
+        ((xs, us, cost) or None, eps, expected reduction at eps, number of trials).
+    """
+    steps = []
+    eps = 1.0
+    while eps >= opts.min_step:
+        steps.append(eps)
+        eps *= opts.step_decrease
+    batch = max(1, opts.line_search_candidates)
+    trials = 0
+    expected = -(bp.dV1 + bp.dV2)
+    last_eps = 1.0
+    for start in range(0, len(steps), batch):
+        best = None
+        for eps in steps[start : start + batch]:
+            trials += 1
+            exp_eps = -(eps * bp.dV1 + eps**2 * bp.dV2)
+            new_xs, new_us, new_cost = _trial(problem, xs, us, bp, eps)
+            reduction = cost - new_cost
+            ok = (
+                np.isfinite(new_cost)
+                and reduction > 0.0
+                and (reduction >= opts.armijo * max(exp_eps, 0.0))
+            )
+            if ok and (best is None or new_cost < best[0][2]):
+                best = ((new_xs, new_us, new_cost), eps, exp_eps)
+            last_eps, expected = eps, exp_eps
+        if best is not None:
+            return best[0], best[1], best[2], trials
+    return None, last_eps, expected, trials
+
+
+def _trial(problem: Problem, xs, us, bp: BackwardPassResult, eps: float):
+    """Rollout and cost of one step size; cost is inf when Drake fails."""
+    try:
+        new_xs, new_us = rollout_policy(problem, xs, us, bp.k, bp.K, eps)
+        return new_xs, new_us, problem.cost(new_xs, new_us)
+    except DynamicsError:
+        return None, None, np.inf
+
+
+def _increase(mu: float, delta: float, opts: SolverOptions) -> tuple[float, float]:
+    delta = max(opts.mu_factor, delta * opts.mu_factor)
+    return max(opts.mu_min, mu * delta), delta
+
+
+def _decrease(mu: float, delta: float, opts: SolverOptions) -> tuple[float, float]:
+    delta = min(1.0 / opts.mu_factor, delta / opts.mu_factor)
+    mu = mu * delta
+    return (mu if mu >= opts.mu_min else 0.0), delta
+
+
+def _notify(callback, record: IterationRecord) -> None:
+    if callback is not None:
+        callback(record)
+
+
+def solve(
+    problem: Problem, us0=None, options: SolverOptions | None = None, callback=None
+) -> SolveResult:
+    """Convenience wrapper: ``ILQR(options).solve(problem, us0, callback)``."""
+    return ILQR(options).solve(problem, us0, callback)

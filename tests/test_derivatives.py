@@ -1,0 +1,116 @@
+"""Every derivative method against an independent central-difference reference."""
+
+import numpy as np
+import pytest
+from systems import FloatingBodyOnGround
+
+from hydroilqr import DrakeDynamics, DynamicsConfig, make_differentiator
+from hydroilqr.examples.cart_pole_wall import CartPoleWallBuilder
+from hydroilqr.state import quat_exp
+
+# (method, relative tolerance on the Jacobian's max entry). Forward differences carry an O(h)
+# error that is large in stiff contact. On the floating body, Drake's autodiff through the contact
+# solve differs from the converged (step-size independent) central difference by up to ~1e-3 at
+# some states, in all three contact approximations, so it gets the same looser bound there.
+METHODS = [("autodiff", 1e-5), ("central", 1e-5), ("forward", 2e-3)]
+FLOATING_METHODS = [("autodiff", 3e-3), ("central", 1e-5), ("forward", 3e-3)]
+
+
+def reference_jacobian(dyn, x, u, h=1e-6):
+    """Plain central differences in tangent coordinates, written independently of the library."""
+    space = dyn.state_space
+    x_next = dyn.step(x, u)
+    cols = []
+    for i in range(dyn.ndx):
+        e = np.zeros(dyn.ndx)
+        e[i] = h
+        plus = space.diff(dyn.step(space.integrate(x, e), u), x_next)
+        minus = space.diff(dyn.step(space.integrate(x, -e), u), x_next)
+        cols.append((plus - minus) / (2 * h))
+    for j in range(dyn.nu):
+        e = np.zeros(dyn.nu)
+        e[j] = h
+        cols.append((space.diff(dyn.step(x, u + e), x_next)
+                     - space.diff(dyn.step(x, u - e), x_next)) / (2 * h))
+    J = np.column_stack(cols)
+    return J[:, : dyn.ndx], J[:, dyn.ndx :]
+
+
+def in_contact(dyn, x, u) -> bool:
+    return dyn.contact_results(x, u).num_hydroelastic_contacts() > 0
+
+
+@pytest.fixture(scope="module")
+def cart_pole():
+    return DrakeDynamics(CartPoleWallBuilder(modulus=2e6), DynamicsConfig(0.01))
+
+
+@pytest.fixture(scope="module")
+def floating():
+    return DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
+
+
+def cart_pole_state(rng, contact: bool) -> np.ndarray:
+    cart = rng.uniform(-0.1, 0.1)
+    if contact:
+        tip_x = -0.40 - rng.uniform(0.006, 0.02)  # sphere passes the wall face at x = -0.45
+        theta = np.pi + np.arcsin((cart - tip_x) / 0.5)
+    else:
+        theta = np.pi + rng.uniform(-0.3, 0.2)
+    return np.array([cart, theta, rng.normal(0, 0.3), rng.normal(0, 0.5)])
+
+
+def floating_state(rng, dyn, contact: bool) -> np.ndarray:
+    x = np.zeros(dyn.nx)
+    quat = quat_exp(rng.normal(0.0, 0.15, size=3))
+    x[:4] = quat
+    w, v = quat[0], quat[1:]
+    R = (w * w - v @ v) * np.eye(3) + 2 * np.outer(v, v) + 2 * w * np.array(
+        [[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    corners = np.array([[sx * 0.15, sy * 0.1, sz * 0.05] for sx in (-1, 1) for sy in (-1, 1)
+                        for sz in (-1, 1)])
+    lowest = np.min(corners @ R.T, axis=0)[2]
+    depth = rng.uniform(0.001, 0.003) if contact else -0.05
+    x[4:7] = [rng.normal(0, 0.1), rng.normal(0, 0.1), -lowest - depth]
+    x[7] = rng.uniform(-1, 1)  # hinge angle
+    x[8:] = rng.normal(0, 0.1, size=dyn.state_space.nv)
+    return x
+
+
+@pytest.mark.parametrize("contact", [True, False], ids=["contact", "free"])
+@pytest.mark.parametrize(("method", "rtol"), METHODS)
+def test_cart_pole_jacobians(cart_pole, rng, method, rtol, contact):
+    diff = make_differentiator(method)
+    for _ in range(3):
+        x, u = cart_pole_state(rng, contact), rng.normal(0, 5, size=1)
+        assert in_contact(cart_pole, x, u) == contact
+        A_ref, B_ref = reference_jacobian(cart_pole, x, u)
+        A, B = diff.knot(cart_pole, x, u, cart_pole.step(x, u))
+        scale = max(np.abs(A_ref).max(), 1.0)
+        assert np.abs(A - A_ref).max() <= rtol * scale
+        assert np.abs(B - B_ref).max() <= rtol * max(np.abs(B_ref).max(), 1e-3)
+
+
+@pytest.mark.parametrize("contact", [True, False], ids=["contact", "free"])
+@pytest.mark.parametrize(("method", "rtol"), FLOATING_METHODS)
+def test_floating_base_jacobians(floating, rng, method, rtol, contact):
+    assert floating.ndx == 14 and floating.nx == 15
+    diff = make_differentiator(method)
+    for _ in range(2):
+        x, u = floating_state(rng, floating, contact), rng.normal(0, 0.5, size=1)
+        assert in_contact(floating, x, u) == contact
+        A_ref, B_ref = reference_jacobian(floating, x, u)
+        A, B = diff.knot(floating, x, u, floating.step(x, u))
+        scale = max(np.abs(A_ref).max(), 1.0)
+        assert np.abs(A - A_ref).max() <= rtol * scale
+        assert np.abs(B - B_ref).max() <= rtol * max(np.abs(B_ref).max(), 1e-3)
+
+
+def test_trajectory_jacobians_select_knots(cart_pole):
+    us = np.zeros((6, 1))
+    xs = cart_pole.rollout(np.array([0.0, np.pi + 0.5, 0.0, 0.0]), us)
+    diff = make_differentiator("forward")
+    A_all, B_all = diff.jacobians(cart_pole, xs, us)
+    A_sel, B_sel = diff.jacobians(cart_pole, xs, us, knots=[1, 4])
+    assert A_all.shape == (6, 4, 4) and B_all.shape == (6, 4, 1)
+    assert np.array_equal(A_sel, A_all[[1, 4]]) and np.array_equal(B_sel, B_all[[1, 4]])

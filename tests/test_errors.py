@@ -1,0 +1,123 @@
+"""Bad input gets a one-line error naming the problem."""
+
+import numpy as np
+import pytest
+from pydrake.multibody.parsing import Parser
+from systems import DoubleIntegrator, NonHydroelasticPair
+
+from hydroilqr import (
+    ILQR,
+    DrakeDynamics,
+    DynamicsConfig,
+    HydroIlqrError,
+    InputError,
+    Problem,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    SolverOptions,
+)
+from hydroilqr.examples import get_example
+from hydroilqr.resources import model_file
+
+
+@pytest.fixture(scope="module")
+def dyn():
+    return DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.1))
+
+
+def one_line(exc_info, *words):
+    text = str(exc_info.value)
+    assert "\n" not in text
+    for w in words:
+        assert w in text, text
+
+
+def make(dyn, Q=None, R=None, Qf=None, x0=(0.0, 0.0), horizon=5, **kw):
+    Q = np.eye(2) if Q is None else Q
+    R = np.eye(1) if R is None else R
+    Qf = np.eye(2) if Qf is None else Qf
+    running = QuadraticRunningCost(dyn.state_space, dyn.nu, Q, R, np.zeros(2))
+    terminal = QuadraticTerminalCost(dyn.state_space, Qf, np.zeros(2))
+    return Problem(dyn, np.asarray(x0), horizon, running, terminal, **kw)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"x0": (0.0, 0.0, 1.0)}, ["x0", "length 2"]),
+        ({"x0": (np.nan, 0.0)}, ["x0", "NaN"]),
+        ({"Q": np.ones((3, 3))}, ["Q", "shape"]),
+        ({"Q": np.array([[1.0, 2.0], [0.0, 1.0]])}, ["Q", "symmetric"]),
+        ({"Q": np.diag([1.0, -1.0])}, ["Q", "positive semi-definite"]),
+        ({"R": np.array([[-1.0]])}, ["R", "positive semi-definite"]),
+        ({"Qf": np.diag([np.inf, 1.0])}, ["Qf", "NaN or inf"]),
+        ({"horizon": 0}, ["horizon"]),
+        ({"u_lower": 1.0, "u_upper": -1.0}, ["u_lower"]),
+        ({"u_lower": np.zeros(3)}, ["u_lower", "shape"]),
+    ],
+)
+def test_problem_validation(dyn, kwargs, words):
+    with pytest.raises(InputError) as err:
+        make(dyn, **kwargs)
+    one_line(err, *words)
+
+
+def test_initial_guess_validation(dyn):
+    problem = make(dyn)
+    with pytest.raises(InputError) as err:
+        ILQR().solve(problem, np.zeros((4, 1)))
+    one_line(err, "initial inputs", "shape")
+    with pytest.raises(InputError) as err:
+        ILQR().solve(problem, np.full((5, 1), np.nan))
+    one_line(err, "NaN")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"derivative_method": "magic"}, ["derivative method", "magic", "autodiff"]),
+        ({"regularization": "lots"}, ["regularization", "lots"]),
+        ({"max_iterations": 0}, ["max_iterations"]),
+        ({"armijo": 1.5}, ["armijo"]),
+        ({"mu_init": np.nan}, ["mu_init"]),
+    ],
+)
+def test_option_validation(kwargs, words):
+    with pytest.raises(InputError) as err:
+        SolverOptions(**kwargs)
+    one_line(err, *words)
+
+
+def test_dynamics_config_validation():
+    with pytest.raises(InputError) as err:
+        DynamicsConfig(0.01, contact_approximation="tamsi")
+    one_line(err, "contact approximation", "tamsi", "lagged")
+    with pytest.raises(InputError) as err:
+        DynamicsConfig(-0.01)
+    one_line(err, "time_step")
+
+
+def test_unknown_example():
+    with pytest.raises(InputError) as err:
+        get_example("cart-pole-floor")
+    one_line(err, "example", "cart-pole-floor", "cart-pole-wall")
+
+
+def _missing_file_builder(plant, scene_graph):
+    Parser(plant).AddModels(str(model_file("/nonexistent/robot.urdf")))
+
+
+def test_missing_model_file():
+    with pytest.raises(InputError) as err:
+        DrakeDynamics(_missing_file_builder, DynamicsConfig(0.01))
+    one_line(err, "model file not found", "/nonexistent/robot.urdf")
+
+
+def test_unsupported_geometry_pair_is_reported_not_crashed():
+    dyn = DrakeDynamics(NonHydroelasticPair(), DynamicsConfig(0.01))
+    running = QuadraticRunningCost(dyn.state_space, dyn.nu, np.eye(2), np.eye(1), np.zeros(2))
+    terminal = QuadraticTerminalCost(dyn.state_space, np.eye(2), np.zeros(2))
+    problem = Problem(dyn, np.array([0.05, 0.0]), 3, running, terminal)
+    with pytest.raises(HydroIlqrError) as err:
+        ILQR().solve(problem)
+    one_line(err, "initial guess cannot be simulated")

@@ -1,0 +1,112 @@
+"""Result files round-trip; the CLI reports errors in one line and writes no partial file."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hydroilqr import ILQR, SolverOptions
+from hydroilqr.cli import main
+from hydroilqr.examples.cart_pole_wall import make_problem
+from hydroilqr.io import load_result, save_result, write_files_atomically
+
+
+@pytest.fixture(scope="module")
+def short_result():
+    problem = make_problem(horizon=30)
+    options = SolverOptions(max_iterations=3)
+    return problem, options, ILQR(options).solve(problem)
+
+
+def test_result_round_trip(tmp_path, short_result):
+    problem, options, result = short_result
+    save_result(tmp_path, result, problem, options, summary={"metric": 1.5})
+    loaded = load_result(tmp_path)
+    r = loaded.result
+    assert np.array_equal(r.xs, result.xs) and np.array_equal(r.us, result.us)
+    assert np.array_equal(r.gains, result.gains)
+    assert r.history == result.history
+    assert r.status == result.status and r.cost == result.cost
+    meta = loaded.metadata
+    assert meta["options"]["max_iterations"] == 3
+    assert meta["problem"]["horizon"] == 30
+    assert meta["summary"]["metric"] == 1.5
+    assert meta["versions"]["drake"].startswith("1.")
+    # The reloaded policy reproduces the nominal input at the nominal state.
+    policy = r.policy()
+    assert np.allclose(policy(5, r.xs[5]), r.us[5])
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+
+
+def test_atomic_write_leaves_nothing_partial(tmp_path):
+    (tmp_path / "a.txt").write_bytes(b"old")
+    with pytest.raises(TypeError):
+        write_files_atomically({tmp_path / "a.txt": b"new", tmp_path / "b.txt": object()})
+    assert (tmp_path / "a.txt").read_bytes() == b"old"
+    assert sorted(os.listdir(tmp_path)) == ["a.txt"]
+
+
+def run_cli(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse errors and --help
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["solve", "cart-pole-wall", "--modulus", "-5"], ["modulus", "-5"]),
+        (["solve", "cart-pole-wall", "--modulus", "abc"], ["--modulus"]),
+        (["solve", "cart-pole-floor"], ["invalid choice", "cart-pole-floor"]),
+        (["solve", "cart-pole-wall", "--derivatives", "magic"], ["--derivatives", "magic"]),
+        (["solve", "cart-pole-wall", "--frobnicate"], ["unrecognized", "--frobnicate"]),
+        (["solve", "cart-pole-wall", "--horizon", "0"], ["horizon"]),
+        (["sweep-modulus", "--min", "1e6", "--max", "1e5", "--count", "2"], ["--min"]),
+    ],
+)
+def test_cli_errors_are_one_line_and_write_nothing(tmp_path, capsys, argv, words):
+    out_dir = tmp_path / "out"
+    code, _, err = run_cli(capsys, *argv, "-o", str(out_dir))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    for w in words:
+        assert w in lines[0]
+    assert not out_dir.exists()
+
+
+def test_cli_help(capsys):
+    for argv in (["--help"], ["solve", "--help"], ["solve", "cart-pole-wall", "--help"],
+                 ["sweep-modulus", "--help"]):
+        code, out, _ = run_cli(capsys, *argv)
+        assert code == 0 and "usage" in out
+
+
+def test_cli_solve_writes_result_files(tmp_path, capsys):
+    out_dir = tmp_path / "run"
+    code, out, _ = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "30",
+                           "--max-iterations", "3", "--derivatives", "central", "-o", str(out_dir))
+    assert code == 0
+    line = json.loads(out.strip().splitlines()[-1])
+    assert line["iterations"] <= 3
+    assert {"result.npz", "result.json", "convergence.png"} <= set(os.listdir(out_dir))
+    meta = json.loads((out_dir / "result.json").read_text())
+    assert meta["options"]["derivative_method"] == "central"
+    assert meta["example"] == "cart-pole-wall"
+    assert (out_dir / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_process_exit_status_without_traceback(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall",
+         "--contact-approximation", "tamsi", "-o", str(tmp_path / "x")],
+        capture_output=True, text=True, check=False)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
