@@ -52,7 +52,8 @@ def derivative_cases(problem, repeat: int) -> list[dict]:
     out = []
     for method in DERIVATIVE_METHODS:
         diff = make_differentiator(method)
-        for label, knots in (("contact", np.flatnonzero(contact)), ("free", np.flatnonzero(~contact))):
+        groups = (("contact", np.flatnonzero(contact)), ("free", np.flatnonzero(~contact)))
+        for label, knots in groups:
             if len(knots) == 0:
                 continue
             samples = []
@@ -61,7 +62,7 @@ def derivative_cases(problem, repeat: int) -> list[dict]:
                 diff.jacobians(dyn, xs, us, knots)
                 samples.append((time.perf_counter() - start) / len(knots))
             out.append({"case": "derivatives", "example": "cart-pole-wall", "method": method,
-                        "knots": label, "count": int(len(knots)),
+                        "knots": label, "count": len(knots),
                         "time_per_knot_ms": 1e3 * statistics.median(samples)})
     return out
 

@@ -22,6 +22,6 @@ def model_file(path: str | Path) -> Path:
     p = Path(path).expanduser()
     if not p.is_file():
         raise InputError(f"model file not found: {p}")
-    if p.suffix.lower() not in (".urdf", ".sdf", ".xml", ".dmd.yaml"):
+    if not p.name.lower().endswith((".urdf", ".sdf", ".xml", ".dmd.yaml")):
         raise InputError(f"unsupported model file type {p.suffix!r}: {p}")
     return p
