@@ -89,6 +89,12 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
         default="lagged",
         help="Drake discrete contact solver (default lagged)",
     )
+    g.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        help="worker processes for derivatives and line search (default 1)",
+    )
     g.add_argument("--verbose", "-v", action="store_true", help="print a table row per iteration")
 
 
@@ -100,6 +106,8 @@ def _options(args: argparse.Namespace) -> SolverOptions:
         changes["regularization"] = args.regularization
     if args.max_iterations:
         changes["max_iterations"] = args.max_iterations
+    if getattr(args, "workers", 1) > 1:
+        changes["workers"] = args.workers
     if args.solver == "vanilla":
         return SolverOptions.vanilla(**changes)
     return SolverOptions(**changes)
@@ -174,7 +182,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     options = _options(args)
     problem, us0 = example.build(args)
     callback = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
-    result = ILQR(options).solve(problem, us0, callback=callback)
+    with ILQR(options) as solver:
+        result = solver.solve(problem, us0, callback=callback)
     summary = example.summarize(problem, result.xs, result.us)
     out = args.output or Path("results") / example.name
     png = convergence_png({args.solver: result}, title=example.name)
@@ -210,6 +219,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .sweeps import log_moduli, modulus_sweep, points_csv, tunnelling_onset
 
     options = _options(args)
+    if args.jobs > 1 and options.workers > 1:
+        raise InputError("use either --jobs (parallel solves) or --workers (parallel derivatives)")
     if args.moduli:
         moduli = np.array(sorted(args.moduli))
     else:

@@ -133,6 +133,7 @@ class DrakeDynamics:
             self._plant_context, np.zeros(self.nu)
         )
         self._ad = None  # autodiff copies, built on first use
+        self._recipe: bytes | None = None
         lower, upper = np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
         for i, index in enumerate(plant.GetJointActuatorIndices()):
             limit = plant.get_joint_actuator(index).effort_limit()
@@ -141,18 +142,26 @@ class DrakeDynamics:
         self.u_lower, self.u_upper = lower, upper
 
     # -- pickling: rebuild from the recipe, never from Drake objects ---------------------------
-    def __reduce__(self):
-        return (DrakeDynamics, (self.builder, self.config))
+    @property
+    def recipe(self) -> bytes:
+        """Pickled (class, builder, config): all another process needs to rebuild this system."""
+        if self._recipe is None:
+            try:
+                self._recipe = pickle.dumps((type(self), self.builder, self.config))
+            except Exception as exc:
+                raise InputError(
+                    f"builder {self.builder!r} is not picklable ({_one_line(exc)}); "
+                    "use a module-level function or dataclass"
+                ) from exc
+            from .parallel import register_system
 
-    def check_picklable(self) -> None:
-        """Raises :class:`InputError` unless the builder can be sent to another process."""
-        try:
-            pickle.dumps(self.builder)
-        except Exception as exc:
-            raise InputError(
-                f"builder {self.builder!r} is not picklable ({_one_line(exc)}); "
-                "use a module-level function or dataclass"
-            ) from exc
+            register_system(self._recipe, self)
+        return self._recipe
+
+    def __reduce__(self):
+        from .parallel import system_from_recipe
+
+        return (system_from_recipe, (self.recipe,))
 
     def with_config(self, **changes) -> DrakeDynamics:
         """A new system from the same builder with some :class:`DynamicsConfig` fields changed."""

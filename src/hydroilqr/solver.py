@@ -34,6 +34,7 @@ from .boxqp import solve_box_qp
 from .costs import RunningExpansion, TerminalExpansion
 from .derivatives import DERIVATIVE_METHODS, DerivativeMethod, Differentiator, make_differentiator
 from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
+from .parallel import ParallelDifferentiator, WorkerPool
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
 
@@ -52,8 +53,6 @@ class SolverOptions:
             0 accepts any decrease (the paper's plain backtracking).
         step_decrease: Factor eps is multiplied by after a rejected trial, in (0, 1).
         min_step: Smallest eps tried before the line search gives up, in (0, 1].
-        line_search_candidates: Step sizes evaluated per round (>= 1); the acceptable one of
-            lowest cost in a round is taken, so 1 is classic backtracking.
         regularization: ``control`` (Q_uu + mu I), ``state`` (V_xx' + mu I, i.e.
             Q_uu + mu B'B and Q_ux + mu B'A; Tassa 2012) or ``none``; mu follows Tassa's schedule.
         mu_init: First mu (>= 0), relative to diag(Q_uu) for ``control`` regularization.
@@ -64,6 +63,8 @@ class SolverOptions:
         abs_cost_tolerance: Converged when an accepted step lowers the cost by less than this.
         expected_reduction_tolerance: Converged when the full step is expected to lower the cost
             by less than this fraction of it.
+        workers: Worker processes for derivatives and line-search trials (>= 1; 1 = serial).
+            Results are identical for every value; see ``parallel.py``.
     """
 
     max_iterations: int = 100
@@ -71,7 +72,6 @@ class SolverOptions:
     armijo: float = 1e-4
     step_decrease: float = 0.5
     min_step: float = 1.0 / 1024.0
-    line_search_candidates: int = 1
     regularization: Regularization = "control"
     # Start strongly damped (mu relative to diag(Q_uu)): on contact problems this made the
     # outcome independent of the derivative method and better than undamped Newton steps.
@@ -82,6 +82,7 @@ class SolverOptions:
     rel_cost_tolerance: float = 1e-4
     abs_cost_tolerance: float = 0.0
     expected_reduction_tolerance: float = 1e-7
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
@@ -104,6 +105,8 @@ class SolverOptions:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not (isinstance(self.workers, int) and self.workers >= 1):
+            raise InputError(f"workers must be a positive integer, got {self.workers!r}")
         if not self.mu_factor > 1.0:
             raise InputError(f"mu_factor must be > 1, got {self.mu_factor!r}")
 
@@ -248,16 +251,44 @@ def rollout_policy(
 class ILQR:
     """The iLQR solver. It keeps its own working state; the problem is never modified.
 
+    With ``options.workers > 1`` (or a ``pool``) the Jacobians are computed in contiguous chunks
+    of knots by worker processes and line-search step sizes are tried speculatively in parallel,
+    the first acceptable one in decreasing order winning exactly as in the serial search. The
+    pool is started once and reused by every :meth:`solve`; call :meth:`close` (or use ``with``)
+    to stop it.
+
     Args:
         options: Solver settings.
         differentiator: Overrides ``options.derivative_method`` with a custom strategy.
+        pool: A :class:`~hydroilqr.parallel.WorkerPool` to use (and not close); by default one is
+            started when ``options.workers > 1``.
     """
 
     def __init__(
-        self, options: SolverOptions | None = None, differentiator: Differentiator | None = None
+        self,
+        options: SolverOptions | None = None,
+        differentiator: Differentiator | None = None,
+        pool: WorkerPool | None = None,
     ) -> None:
         self.options = options or SolverOptions()
-        self.differentiator = differentiator or make_differentiator(self.options.derivative_method)
+        inner = differentiator or make_differentiator(self.options.derivative_method)
+        self._owns_pool = pool is None and self.options.workers > 1
+        self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
+        self.differentiator = (
+            inner if self.pool is None else ParallelDifferentiator(inner, self.pool)
+        )
+
+    def close(self) -> None:
+        """Stops the worker processes this solver started."""
+        if self._owns_pool and self.pool is not None:
+            self.pool.close()
+            self.pool = None
+
+    def __enter__(self) -> ILQR:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def solve(
         self,
@@ -348,7 +379,9 @@ class ILQR:
                 status = SolveStatus.CONVERGED_EXPECTED
                 _notify(callback, history[-1])
                 break
-            accepted, eps, expected, trials = _line_search(opts, problem, xs, us, cost, bp)
+            accepted, eps, expected, trials = _line_search(
+                opts, problem, xs, us, cost, bp, self.pool
+            )
             t3 = time.perf_counter()
             if accepted is None:
                 history.append(
@@ -420,13 +453,20 @@ class ILQR:
 
 
 def _line_search(
-    opts: SolverOptions, problem: Problem, xs, us, cost: float, bp: BackwardPassResult
+    opts: SolverOptions,
+    problem: Problem,
+    xs,
+    us,
+    cost: float,
+    bp: BackwardPassResult,
+    pool: WorkerPool | None = None,
 ):
-    """Tries step sizes 1, d, d^2, ... (d = ``step_decrease``) down to ``min_step``.
+    """Backtracking over eps = 1, d, d^2, ... (d = ``step_decrease``) down to ``min_step``.
 
-    Step sizes are tried in rounds of ``line_search_candidates``; within a round the acceptable
-    trial of lowest cost wins. A trial is acceptable when its cost is finite, lower than
-    ``cost``, and lower by at least ``armijo`` times the model's expected reduction.
+    The first acceptable eps wins: its cost is finite, lower than ``cost`` and lower by at least
+    ``armijo`` times the model's expected reduction. With a pool, step sizes after the first are
+    rolled out ``pool.size`` at a time and the same rule picks among them, so the outcome equals
+    the serial one.
 
     Returns:
         ((xs, us, cost) or None, eps, expected reduction at eps, number of trials).
@@ -436,37 +476,52 @@ def _line_search(
     while eps >= opts.min_step:
         steps.append(eps)
         eps *= opts.step_decrease
-    batch = max(1, opts.line_search_candidates)
-    trials = 0
-    expected = -(bp.dV1 + bp.dV2)
-    last_eps = 1.0
-    for start in range(0, len(steps), batch):
-        best = None
-        for eps in steps[start : start + batch]:
+    # The full step is tried alone, here, since it is usually accepted; after a rejection the
+    # next ``pool.size`` steps are rolled out at once (the largest here, the rest by workers).
+    batch = 1 if pool is None else pool.size
+    groups = [steps[:1]] + [steps[i : i + batch] for i in range(1, len(steps), batch)]
+    trial = _Trial(problem, xs, us, bp)
+    trials, expected, last_eps = 0, -(bp.dV1 + bp.dV2), 1.0
+    for group in groups:
+        futures = [pool.executor.submit(trial, eps) for eps in group[1:]] if pool else []
+        outcomes = _lazy_outcomes(trial(group[0]), futures)
+        for eps, (new_xs, new_us, new_cost) in zip(group, outcomes, strict=True):
             trials += 1
             exp_eps = -(eps * bp.dV1 + eps**2 * bp.dV2)
-            new_xs, new_us, new_cost = _trial(problem, xs, us, bp, eps)
             reduction = cost - new_cost
-            ok = (
+            last_eps, expected = eps, exp_eps
+            if (
                 np.isfinite(new_cost)
                 and reduction > 0.0
                 and (reduction >= opts.armijo * max(exp_eps, 0.0))
-            )
-            if ok and (best is None or new_cost < best[0][2]):
-                best = ((new_xs, new_us, new_cost), eps, exp_eps)
-            last_eps, expected = eps, exp_eps
-        if best is not None:
-            return best[0], best[1], best[2], trials
+            ):
+                return (new_xs, new_us, new_cost), eps, exp_eps, trials
     return None, last_eps, expected, trials
 
 
-def _trial(problem: Problem, xs, us, bp: BackwardPassResult, eps: float):
-    """Rollout and cost of one step size; cost is inf when Drake fails."""
-    try:
-        new_xs, new_us = rollout_policy(problem, xs, us, bp.k, bp.K, eps)
-        return new_xs, new_us, problem.cost(new_xs, new_us)
-    except DynamicsError:
-        return None, None, np.inf
+def _lazy_outcomes(first, futures):
+    yield first
+    for f in futures:
+        yield f.result()
+
+
+@dataclass(frozen=True)
+class _Trial:
+    """One line-search rollout as a picklable callable of eps; cost is inf if Drake fails."""
+
+    problem: Problem
+    xs: np.ndarray
+    us: np.ndarray
+    bp: BackwardPassResult
+
+    def __call__(self, eps: float):
+        try:
+            new_xs, new_us = rollout_policy(
+                self.problem, self.xs, self.us, self.bp.k, self.bp.K, eps
+            )
+            return new_xs, new_us, self.problem.cost(new_xs, new_us)
+        except DynamicsError:
+            return None, None, np.inf
 
 
 def _increase(mu: float, delta: float, opts: SolverOptions) -> tuple[float, float]:

@@ -74,7 +74,8 @@ class SweepPoint:
 def solve_modulus_case(case: ModulusCase) -> SweepPoint:
     """Solves the cart-pole-with-wall problem at one tip modulus."""
     problem = make_problem(modulus=case.modulus, contact_approximation=case.contact_approximation)
-    result = ILQR(case.options).solve(problem)
+    with ILQR(case.options) as solver:
+        result = solver.solve(problem)
     summary = summarize(result.xs)
     return SweepPoint(
         modulus=case.modulus,

@@ -1,0 +1,74 @@
+"""Parallel derivatives and line search give the serial results bit for bit."""
+
+import itertools
+import pickle
+
+import numpy as np
+import pytest
+from systems import FloatingBodyOnGround
+
+from hydroilqr import ILQR, DrakeDynamics, DynamicsConfig, SolverOptions, make_differentiator
+from hydroilqr.examples.cart_pole_wall import make_problem
+from hydroilqr.parallel import ParallelDifferentiator, WorkerPool, contiguous_chunks
+
+
+def test_contiguous_chunks_cover_everything_in_order():
+    for count in (1, 5, 99):
+        for parts in (1, 2, 3, 8, 200):
+            chunks = contiguous_chunks(count, parts)
+            assert chunks[0][0] == 0 and chunks[-1][1] == count
+            assert all(a[1] == b[0] for a, b in itertools.pairwise(chunks))
+            assert len(chunks) == min(parts, count)
+
+
+def test_dynamics_pickle_as_recipe_and_rebuild():
+    dyn = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
+    clone = pickle.loads(pickle.dumps(dyn))
+    assert clone is dyn  # this process already holds the system for that recipe
+    x = dyn.default_state()
+    x[6] = 0.3
+    assert np.array_equal(clone.step(x, np.zeros(1)), dyn.step(x, np.zeros(1)))
+
+
+@pytest.fixture(scope="module")
+def pools():
+    made = {n: WorkerPool(n) for n in (1, 2, 3)}
+    yield made
+    for pool in made.values():
+        pool.close()
+
+
+@pytest.mark.parametrize("method", ["autodiff", "forward", "central"])
+def test_parallel_jacobians_equal_serial(pools, method):
+    dyn = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
+    x0 = dyn.default_state()
+    x0[6] = 0.045  # resting on the ground, in contact
+    us = np.sin(np.arange(12))[:, None] * 0.3
+    xs = dyn.rollout(x0, us)
+    serial = make_differentiator(method)
+    A, B = serial.jacobians(dyn, xs, us)
+    for workers, pool in pools.items():
+        Ap, Bp = ParallelDifferentiator(serial, pool).jacobians(dyn, xs, us)
+        assert np.array_equal(A, Ap) and np.array_equal(B, Bp), workers
+    Ak, Bk = ParallelDifferentiator(serial, pools[2]).jacobians(dyn, xs, us, knots=[3, 4, 9])
+    assert np.array_equal(Ak, A[[3, 4, 9]]) and np.array_equal(Bk, B[[3, 4, 9]])
+
+
+def test_parallel_solve_equals_serial(pools):
+    problem = make_problem(horizon=60)
+    options = SolverOptions(max_iterations=15)
+    serial = ILQR(options).solve(problem)
+    assert any(r.line_search_trials > 1 for r in serial.history)  # the parallel search is used
+    for pool in pools.values():
+        parallel = ILQR(options, pool=pool).solve(problem)
+        assert np.array_equal(parallel.xs, serial.xs)
+        assert np.array_equal(parallel.gains, serial.gains)
+        assert [r.cost for r in parallel.history] == [r.cost for r in serial.history]
+        assert [r.step_size for r in parallel.history] == [r.step_size for r in serial.history]
+
+
+def test_solver_owns_and_closes_its_pool():
+    with ILQR(SolverOptions(workers=2, max_iterations=2)) as solver:
+        assert solver.pool is not None and solver.pool.size == 2
+        solver.solve(make_problem(horizon=20))
+    assert solver.pool is None
