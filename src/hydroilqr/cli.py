@@ -170,7 +170,97 @@ def build_parser() -> argparse.ArgumentParser:
         default=Path("results/sweep-modulus"),
         help="output directory (default results/sweep-modulus)",
     )
+    play_p = sub.add_parser("playback", help="execute a saved plan in a finer simulation",
+                            description="Execute a saved plan open loop in a separate simulation "
+                            "(1 ms steps by default) with PD+ or the plan's iLQR policy.")
+    play_p.add_argument("result", type=Path, help="result directory written by 'solve'")
+    play_p.add_argument("--controller", choices=("pd", "ilqr"), default="pd",
+                        help="pd: PD+ on the joints (the paper); ilqr: the local feedback policy")
+    play_p.add_argument("--speed", type=_positive_float, default=1.0,
+                        help="execution speed relative to the plan, in (0, 1] (paper: 0.5)")
+    play_p.add_argument("--standard", action="store_true",
+                        help="run PD+ at half and full speed and the iLQR policy at full speed")
+    play_p.add_argument("--time-step", type=_positive_float, default=0.001,
+                        help="simulation step in s (default 0.001)")
+    play_p.add_argument("--reference-period", type=_positive_float, default=None,
+                        help="s between reference updates (default: one plan knot, dt / speed)")
+    play_p.add_argument("--kp", type=float, default=500.0, help="PD+ stiffness (500)")
+    play_p.add_argument("--kd", type=float, default=5.0, help="PD+ damping (5)")
+    play_p.add_argument("--mismatch", type=_mismatch, default={},
+                        help="model mismatch, e.g. mass=0.1,friction=-0.2,modulus=0.5 (+10 %% ...)")
+    play_p.add_argument("--output", "-o", type=Path, default=None,
+                        help="output directory (default RESULT/playback)")
     return parser
+
+
+def _mismatch(text: str) -> dict[str, float]:
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"expected name=fraction, got {item!r}")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"expected a number in {item!r}") from exc
+        if not np.isfinite(out[key.strip()]) or out[key.strip()] <= -1.0:
+            raise argparse.ArgumentTypeError(f"mismatch fraction must be > -1, got {item!r}")
+    return out
+
+
+def _cmd_playback(args: argparse.Namespace) -> int:
+    from .io import json_bytes, load_result, npz_bytes, write_files_atomically
+    from .playback import PlaybackConfig, play
+    from .plots import tracked_paths_png
+
+    loaded = load_result(args.result)
+    meta = loaded.metadata
+    example = get_example(meta.get("example", ""))
+    params = meta.get("problem", {}).get("metadata", {}).get("params")
+    if params is None:
+        raise InputError(f"{args.result} does not record its problem parameters")
+    problem = example.rebuild(params)
+    plan = loaded.result
+    system = example.playback_system(problem, args.time_step, args.mismatch)
+    configs = (
+        [("PD+ half speed", PlaybackConfig("pd", 0.5, args.reference_period, args.kp, args.kd)),
+         ("PD+ full speed", PlaybackConfig("pd", 1.0, args.reference_period, args.kp, args.kd)),
+         ("iLQR policy", PlaybackConfig("ilqr", 1.0, args.reference_period, args.kp, args.kd))]
+        if args.standard
+        else [(f"{args.controller} x{args.speed:g}",
+               PlaybackConfig(args.controller, args.speed, args.reference_period, args.kp,
+                              args.kd))]
+    )
+    plan_points = example.tracked_point(problem, plan.xs)
+    runs, report, arrays = {}, [], {}
+    for i, (label, config) in enumerate(configs):
+        run = play(plan, system, config)
+        points = example.tracked_point(problem, run.xs)
+        runs[label] = (run.times, points)
+        entry = {"label": label, "controller": config.controller, "speed": config.speed,
+                 "saturated_fraction": run.saturated_fraction}
+        if points is not None:
+            entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
+            entry["final_position"] = points[-1].tolist()
+        report.append(entry)
+        arrays.update({f"run{i}_times": run.times, f"run{i}_xs": run.xs, f"run{i}_us": run.us})
+        print(json.dumps(entry))
+    out = args.output or args.result / "playback"
+    files = {out / "playback.npz": npz_bytes(arrays),
+             out / "playback.json": json_bytes({"format": "hydroilqr-playback/1", "runs": report,
+                                                "mismatch": args.mismatch,
+                                                "time_step": args.time_step,
+                                                "plan_final_position": None if plan_points is None
+                                                else plan_points[-1].tolist()})}
+    if plan_points is not None:
+        target = meta.get("summary", {}).get("ball_target")
+        files[out / "playback.png"] = tracked_paths_png(
+            np.arange(len(plan_points)) * plan.time_step, plan_points,
+            {k: v for k, v in runs.items() if v[1] is not None}, target,
+            title=f"{example.name}: planned vs executed")
+    write_files_atomically(files)
+    print(json.dumps({"output": str(out)}))
+    return 0
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
@@ -287,6 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_solve(args)
         if args.command == "sweep-modulus":
             return _cmd_sweep(args)
+        if args.command == "playback":
+            return _cmd_playback(args)
         raise InputError(f"unknown command {args.command!r}")
     except HydroIlqrError as exc:
         print(f"hydroilqr: error: {exc}", file=sys.stderr)

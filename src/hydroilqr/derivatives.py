@@ -11,10 +11,13 @@ Methods, chosen by name (:data:`DERIVATIVE_METHODS`):
 - ``forward``: one-sided differences, ndx + nu double steps per knot; reuses x_{k+1} from the
   rollout. O(h) truncation error, poor in stiff contact.
 - ``central``: two-sided differences, 2 (ndx + nu) double steps per knot; O(h^2) error.
+- ``auto``: times ``autodiff`` and ``forward`` on a few knots of the first trajectory it sees and
+  keeps the faster (differences win with few partials, autodiff from roughly 15 on).
 """
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Literal, get_args
 
@@ -25,7 +28,7 @@ from .errors import check_choice
 if TYPE_CHECKING:
     from .dynamics import DrakeDynamics
 
-DerivativeMethod = Literal["autodiff", "forward", "central"]
+DerivativeMethod = Literal["auto", "autodiff", "forward", "central"]
 DERIVATIVE_METHODS: tuple[str, ...] = get_args(DerivativeMethod)
 
 
@@ -156,10 +159,58 @@ class CentralDifference(_FiniteDifference):
         return A, B
 
 
+class AutoSelect(Differentiator):
+    """Picks ``autodiff`` or ``forward`` by their measured cost on the first trajectory.
+
+    The choice is made once, in the process that first calls :meth:`jacobians`, on
+    ``probe_knots`` evenly spaced knots (both methods on the same knots), and then kept, so every
+    later call (and every worker it is shipped to) uses the same method.
+
+    Attributes:
+        chosen: The chosen differentiator (None until the first call).
+        timings: Seconds per knot measured for each candidate.
+    """
+
+    name = "auto"
+
+    def __init__(self, probe_knots: int = 4) -> None:
+        self.probe_knots = probe_knots
+        self.chosen: Differentiator | None = None
+        self.timings: dict[str, float] = {}
+
+    def choose(self, dynamics, xs, us) -> Differentiator:
+        """Times the candidates (once) and returns the faster."""
+        if self.chosen is None:
+            n = us.shape[0]
+            knots = np.unique(np.linspace(0, n - 1, min(self.probe_knots, n)).round().astype(int))
+            best = None
+            for candidate in (ForwardDifference(), AutodiffJacobian()):
+                candidate.jacobians(dynamics, xs, us, knots[:1])  # first-use set-up untimed
+                start = time.perf_counter()
+                candidate.jacobians(dynamics, xs, us, knots)
+                self.timings[candidate.name] = (time.perf_counter() - start) / len(knots)
+                if best is None or self.timings[candidate.name] < self.timings[best.name]:
+                    best = candidate
+            self.chosen = best
+        return self.chosen
+
+    def knot(self, dynamics, x, u, x_next):
+        if self.chosen is None:
+            raise RuntimeError("AutoSelect.knot called before a trajectory was seen")
+        return self.chosen.knot(dynamics, x, u, x_next)
+
+    def jacobians(self, dynamics, xs, us, knots=None):
+        return self.choose(dynamics, xs, us).jacobians(dynamics, xs, us, knots)
+
+    def __repr__(self) -> str:
+        return f"AutoSelect(chosen={self.chosen!r})"
+
+
 def make_differentiator(method: str) -> Differentiator:
     """The :class:`Differentiator` for a method name in :data:`DERIVATIVE_METHODS`."""
     check_choice("derivative method", method, DERIVATIVE_METHODS)
     return {
+        "auto": AutoSelect,
         "autodiff": AutodiffJacobian,
         "forward": ForwardDifference,
         "central": CentralDifference,

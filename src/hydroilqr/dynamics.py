@@ -273,6 +273,20 @@ class DrakeDynamics:
         except RuntimeError as exc:
             raise DynamicsError(_one_line(exc)) from exc
 
+    def contact_pairs(self, x: np.ndarray, u: np.ndarray) -> list[tuple[str, str, int]]:
+        """(body, body, number of contact-surface faces) for each hydroelastic contact of a step."""
+        results = self.contact_results(x, u)
+        inspector = self.scene_graph.model_inspector()
+        pairs = []
+        for i in range(results.num_hydroelastic_contacts()):
+            surface = results.hydroelastic_contact_info(i).contact_surface()
+            names = [
+                self.plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).name()
+                for gid in (surface.id_M(), surface.id_N())
+            ]
+            pairs.append((names[0], names[1], surface.num_faces()))
+        return pairs
+
     def describe(self) -> dict:
         """JSON-serializable summary for result metadata."""
         return {

@@ -132,6 +132,7 @@ def result_metadata(
         "iterations": result.iterations,
         "accepted_iterations": result.accepted_iterations,
         "solve_time": result.solve_time,
+        "derivative_method": result.derivative_method,
         "phase_times": result.phase_times(),
         "state_space": result.state_space.to_dict(),
         "versions": versions(),
@@ -222,6 +223,7 @@ def load_result(directory: str | Path) -> LoadedResult:
         initial_cost=float(meta["initial_cost"])
         if meta.get("initial_cost") is not None
         else np.nan,
+        derivative_method=meta.get("derivative_method", ""),
     )
     return LoadedResult(result, meta, directory)
 

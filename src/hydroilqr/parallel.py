@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .derivatives import Differentiator
+from .derivatives import AutoSelect, Differentiator
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -138,6 +138,9 @@ class ParallelDifferentiator(Differentiator):
     def jacobians(self, dynamics, xs, us, knots=None):
         knots = np.arange(us.shape[0]) if knots is None else np.asarray(knots, dtype=int)
         recipe = dynamics.recipe
+        # An AutoSelect decides here, once, so every worker runs the same method.
+        inner = self.inner.choose(dynamics, xs, us) if isinstance(self.inner, AutoSelect) else (
+            self.inner)
         futures = []
         for start, stop in contiguous_chunks(len(knots), self.pool.size * self.chunks_per_worker):
             chunk = knots[start:stop]
@@ -146,7 +149,7 @@ class ParallelDifferentiator(Differentiator):
                 self.pool.executor.submit(
                     _jacobian_chunk,
                     recipe,
-                    self.inner,
+                    inner,
                     xs[lo : hi + 2],
                     us[lo : hi + 1],
                     chunk - lo,

@@ -96,3 +96,33 @@ def iteration_time_boxplot_png(samples: Mapping[str, Sequence[float]], title: st
     if title:
         ax.set_title(title)
     return _png(fig)
+
+
+def tracked_paths_png(plan_times: np.ndarray, plan_points: np.ndarray,
+                      runs: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                      target: Sequence[float] | None = None, title: str = "") -> bytes:
+    """Planned vs executed path of a tracked point (x, y, z against time; the paper's Fig. 7).
+
+    Args:
+        plan_times: (N+1,) plan times in s (on the execution clock of each run, see below).
+        plan_points: (N+1, 3) planned positions.
+        runs: label -> (times (M+1,), points (M+1, 3)); times are execution times divided by
+            nothing: each run is drawn on normalized time t / t_end so that half-speed runs
+            line up with the plan.
+        target: Optional (3,) target position, drawn as dashed lines.
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
+    span = plan_times[-1] if plan_times[-1] > 0 else 1.0
+    for i, (ax, label) in enumerate(zip(axes, ("x", "y", "z"), strict=True)):
+        ax.plot(plan_times / span, plan_points[:, i], "k-", lw=2.5, label="planned")
+        for name, (times, points) in runs.items():
+            ax.plot(times / (times[-1] or 1.0), points[:, i], lw=1.3, label=name)
+        if target is not None:
+            ax.axhline(target[i], color="grey", ls="--", lw=1, label="target")
+        ax.set_xlabel("normalized time t / T")
+        ax.set_ylabel(f"{label} [m]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _png(fig)

@@ -112,6 +112,7 @@ class SolveResult:
         solve_time: Wall-clock seconds of the whole solve.
         state_space, u_lower, u_upper, time_step: What :meth:`policy` needs.
         initial_cost: Cost of the initial guess.
+        derivative_method: The Jacobian method used (what ``auto`` chose, if it was asked for).
     """
 
     xs: np.ndarray
@@ -127,6 +128,7 @@ class SolveResult:
     u_upper: np.ndarray
     time_step: float
     initial_cost: float
+    derivative_method: str = ""
 
     @property
     def iterations(self) -> int:

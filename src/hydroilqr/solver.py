@@ -48,7 +48,8 @@ class SolverOptions:
 
     Attributes:
         max_iterations: Iterations at most (>= 1); a rejected step counts as an iteration.
-        derivative_method: ``autodiff``, ``forward`` or ``central`` (see ``derivatives.py``).
+        derivative_method: ``auto`` (the faster of autodiff and forward differences, measured
+            on the first trajectory), ``autodiff``, ``forward`` or ``central``.
         armijo: Fraction of the model's expected reduction a step must achieve, in [0, 1);
             0 accepts any decrease (the paper's plain backtracking).
         step_decrease: Factor eps is multiplied by after a rejected trial, in (0, 1).
@@ -58,8 +59,10 @@ class SolverOptions:
         mu_init: First mu (>= 0), relative to diag(Q_uu) for ``control`` regularization.
         mu_min: Smallest nonzero mu. mu_max: Give up above this.
         mu_factor: Base factor of the mu schedule (> 1).
-        rel_cost_tolerance: Converged when an accepted step lowers the cost by less than this
-            fraction of it.
+        damping_step: An accepted step shorter than this raises mu instead of lowering it.
+        rel_cost_tolerance: Converged when a full step (eps = 1) lowers the cost by less than
+            this fraction of it, or ``stall_iterations`` accepted steps in a row do together.
+        stall_iterations: See ``rel_cost_tolerance`` (>= 1).
         abs_cost_tolerance: Converged when an accepted step lowers the cost by less than this.
         expected_reduction_tolerance: Converged when the full step is expected to lower the cost
             by less than this fraction of it.
@@ -68,7 +71,7 @@ class SolverOptions:
     """
 
     max_iterations: int = 100
-    derivative_method: DerivativeMethod = "forward"
+    derivative_method: DerivativeMethod = "auto"
     armijo: float = 1e-4
     step_decrease: float = 0.5
     min_step: float = 1.0 / 1024.0
@@ -79,7 +82,9 @@ class SolverOptions:
     mu_min: float = 1e-6
     mu_max: float = 1e10
     mu_factor: float = 2.0
+    damping_step: float = 0.25
     rel_cost_tolerance: float = 1e-4
+    stall_iterations: int = 3
     abs_cost_tolerance: float = 0.0
     expected_reduction_tolerance: float = 1e-7
     workers: int = 1
@@ -105,6 +110,9 @@ class SolverOptions:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not (isinstance(self.stall_iterations, int) and self.stall_iterations >= 1):
+            raise InputError(f"stall_iterations must be >= 1, got {self.stall_iterations!r}")
+        _in_range("damping_step", self.damping_step, 0.0, 1.0, closed_low=True, closed_high=True)
         if not (isinstance(self.workers, int) and self.workers >= 1):
             raise InputError(f"workers must be a positive integer, got {self.workers!r}")
         if not self.mu_factor > 1.0:
@@ -325,6 +333,7 @@ class ILQR:
         delta = 1.0
         bounded = problem.has_bounds
         history: list[IterationRecord] = []
+        recent: list[float] = []  # relative cost reductions of the accepted iterations
         status = SolveStatus.MAX_ITERATIONS
         gains = np.zeros((N, nu, dyn.ndx))
         feedforward = np.zeros((N, nu))
@@ -428,10 +437,21 @@ class ILQR:
             _notify(callback, history[-1])
             previous, cost = cost, new_cost
             A = B = None
+            recent.append(reduction / max(abs(previous), 1e-300))
             if adaptive:
-                mu, delta = _decrease(mu, delta, opts)
+                # A step cut far back means the model overreached: damp more, as a trust region
+                # would shrink, instead of relaxing because the (tiny) step happened to pass.
+                if eps < opts.damping_step:
+                    mu, delta = _increase(mu, delta, opts)
+                else:
+                    mu, delta = _decrease(mu, delta, opts)
+            # Relative progress counts as convergence after a full step (the model's own answer)
+            # or when several accepted steps in a row all make negligible progress.
+            stalled = len(recent) >= opts.stall_iterations and sum(
+                recent[-opts.stall_iterations :]
+            ) < opts.rel_cost_tolerance
             if reduction < opts.abs_cost_tolerance or (
-                reduction < opts.rel_cost_tolerance * abs(previous)
+                (eps == 1.0 and recent[-1] < opts.rel_cost_tolerance) or stalled
             ):
                 status = SolveStatus.CONVERGED
                 break
@@ -449,6 +469,7 @@ class ILQR:
             u_upper=problem.u_upper.copy(),
             time_step=dyn.time_step,
             initial_cost=float(initial_cost),
+            derivative_method=_method_name(self.differentiator),
         )
 
 
@@ -522,6 +543,12 @@ class _Trial:
             return new_xs, new_us, self.problem.cost(new_xs, new_us)
         except DynamicsError:
             return None, None, np.inf
+
+
+def _method_name(differentiator: Differentiator) -> str:
+    inner = getattr(differentiator, "inner", differentiator)
+    chosen = getattr(inner, "chosen", None)
+    return f"{chosen.name} (auto)" if chosen is not None else inner.name
 
 
 def _increase(mu: float, delta: float, opts: SolverOptions) -> tuple[float, float]:

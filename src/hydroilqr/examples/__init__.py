@@ -5,8 +5,9 @@ from __future__ import annotations
 from ..errors import check_choice
 from .base import Example
 from .cart_pole_wall import EXAMPLE as CART_POLE_WALL
+from .kinova_ball import EXAMPLE as KINOVA_BALL
 
-EXAMPLES: dict[str, Example] = {e.name: e for e in (CART_POLE_WALL,)}
+EXAMPLES: dict[str, Example] = {e.name: e for e in (CART_POLE_WALL, KINOVA_BALL)}
 
 
 def get_example(name: str) -> Example:

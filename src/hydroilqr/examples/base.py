@@ -1,4 +1,4 @@
-"""The interface every example exposes to the CLI, sweeps and benchmarks."""
+"""The interface every example exposes to the CLI, sweeps, playback and benchmarks."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from ..dynamics import DrakeDynamics
+from ..errors import InputError
 from ..problem import Problem
 
 
@@ -24,6 +26,25 @@ class Example(ABC):
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         """The problem and initial input guess (N, nu) for parsed CLI ``args``."""
 
+    def rebuild(self, params: dict) -> Problem:
+        """The problem again from the ``params`` its metadata stored (for playback/viewing)."""
+        raise InputError(f"example {self.name!r} cannot rebuild its problem from a result")
+
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         """Task metrics of a trajectory, stored in the result metadata."""
         return {}
+
+    def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray | None:
+        """(len(xs), 3) path of the point that matters (ball, base) for plots; None if none."""
+        return None
+
+    def playback_system(self, problem: Problem, time_step: float,
+                        mismatch: dict[str, float] | None = None) -> DrakeDynamics:
+        """The execution system for playback: the planning system at ``time_step``.
+
+        ``mismatch`` maps parameter names to relative changes (0.1 = +10 %); examples that
+        support model mismatch override this.
+        """
+        if mismatch:
+            raise InputError(f"example {self.name!r} has no model-mismatch parameters")
+        return problem.dynamics.with_config(time_step=time_step)

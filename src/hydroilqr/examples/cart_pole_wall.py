@@ -185,5 +185,13 @@ class CartPoleWallExample(Example):
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         return summarize(xs)
 
+    def rebuild(self, params: dict) -> Problem:
+        return make_problem(CartPoleWallParams(**{k: tuple(v) if isinstance(v, list) else v
+                                                  for k, v in params.items()}))
+
+    def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray:
+        tip = tip_position(xs)
+        return np.column_stack([tip[:, 0], np.zeros(len(xs)), tip[:, 1]])
+
 
 EXAMPLE = CartPoleWallExample()

@@ -1,0 +1,152 @@
+"""Open-loop playback of a plan in a separate, finer simulation (the paper's hardware stand-in).
+
+The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepped at a finer
+``time_step`` (1 ms), possibly with a mismatched model, by one of two controllers:
+
+    pd:    u = u_bar - Kp (q_J - q_bar_J) - Kd (v_J - s v_bar_J)     (PD+, joints only)
+    ilqr:  u = u_bar - K diff(x, x_bar)                               (the plan's local policy)
+
+References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
+speed s, and updated every ``reference_period`` seconds of execution time (by default once per
+plan knot: 20 ms at the paper's half speed); the velocity reference is scaled by s because the
+plan is stretched in time. Torques are clipped to
+the actuators' effort limits, as a real arm's drives would saturate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .dynamics import DrakeDynamics
+from .errors import InputError, check_choice
+from .result import SolveResult
+
+Controller = Literal["pd", "ilqr"]
+CONTROLLERS = ("pd", "ilqr")
+
+
+@dataclass(frozen=True)
+class PlaybackConfig:
+    """How a plan is executed.
+
+    Attributes:
+        controller: ``pd`` (PD+ on the actuated joints) or ``ilqr`` (the plan's feedback policy).
+        speed: Execution speed relative to the plan, in (0, 1] (0.5 = half speed).
+        reference_period: Seconds of execution time between reference updates (> 0); None
+            updates once per plan knot, i.e. every dt / speed (20 ms at half speed, as in the
+            paper).
+        kp, kd: PD+ gains (N m/rad, N m s/rad).
+        clip_to_effort_limits: Saturate commands at the actuators' effort limits.
+    """
+
+    controller: Controller = "pd"
+    speed: float = 1.0
+    reference_period: float | None = None
+    kp: float = 500.0
+    kd: float = 5.0
+    clip_to_effort_limits: bool = True
+
+    def __post_init__(self) -> None:
+        check_choice("controller", self.controller, CONTROLLERS)
+        if not (np.isfinite(self.speed) and 0.0 < self.speed <= 1.0):
+            raise InputError(f"speed must be in (0, 1], got {self.speed!r}")
+        if self.reference_period is not None and not (
+            np.isfinite(self.reference_period) and self.reference_period > 0.0
+        ):
+            raise InputError(f"reference_period must be > 0 s, got {self.reference_period!r}")
+        for name in ("kp", "kd"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
+                raise InputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class PlaybackResult:
+    """An executed trajectory.
+
+    Attributes:
+        times: (M+1,) execution times in s. xs: (M+1, nx) executed states. us: (M, nu) commands.
+        plan_times: (N+1,) plan knot times mapped to execution time (t_k / speed).
+        saturated_fraction: Fraction of commands clipped at an effort limit.
+        config: The playback settings.
+    """
+
+    times: np.ndarray
+    xs: np.ndarray
+    us: np.ndarray
+    plan_times: np.ndarray
+    saturated_fraction: float
+    config: PlaybackConfig
+
+
+def actuated_indices(dynamics: DrakeDynamics) -> tuple[np.ndarray, np.ndarray]:
+    """Indices in q and in v of the actuated joints, in actuator order."""
+    plant = dynamics.plant
+    q_idx, v_idx = [], []
+    for index in plant.GetJointActuatorIndices():
+        joint = plant.get_joint_actuator(index).joint()
+        if joint.num_velocities() != 1:
+            raise InputError(f"PD playback needs 1-dof actuated joints; {joint.name()} is not")
+        q_idx.append(joint.position_start())
+        v_idx.append(joint.velocity_start())
+    return np.array(q_idx), np.array(v_idx)
+
+
+def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
+         x0: np.ndarray | None = None) -> PlaybackResult:
+    """Executes ``plan`` on ``system`` (a finer-step copy of the planning system).
+
+    Args:
+        plan: The optimized trajectory and policy.
+        system: The execution system; its state layout must match the plan's.
+        config: Controller and timing.
+        x0: Start state (default the plan's x_0).
+
+    Raises:
+        InputError: Mismatched systems or settings. DynamicsError: the simulation failed.
+    """
+    if system.nx != plan.xs.shape[1] or system.nu != plan.us.shape[1]:
+        raise InputError("the playback system's state/input sizes differ from the plan's")
+    dt_plan, dt = plan.time_step, system.time_step
+    if dt > dt_plan + 1e-12:
+        raise InputError(f"playback step {dt} s must not be coarser than the plan's {dt_plan} s")
+    n_plan = plan.us.shape[0]
+    duration = n_plan * dt_plan / config.speed
+    steps = round(duration / dt)
+    policy = plan.policy()
+    q_idx, v_idx = actuated_indices(system)
+    nq = system.state_space.nq
+    lower, upper = (system.u_lower, system.u_upper) if config.clip_to_effort_limits else (
+        np.full(system.nu, -np.inf), np.full(system.nu, np.inf))
+    xs = np.empty((steps + 1, system.nx))
+    us = np.empty((steps, system.nu))
+    xs[0] = plan.xs[0] if x0 is None else x0
+    period = config.reference_period or dt_plan / config.speed
+    next_update, k = 0.0, 0
+    saturated = 0
+    for i in range(steps):
+        t = i * dt
+        if t + 1e-12 >= next_update:
+            k = min(int(np.floor(config.speed * t / dt_plan + 1e-9)), n_plan - 1)
+            next_update += period
+        x = xs[i]
+        if config.controller == "ilqr":
+            u = policy.us[k] - policy.gains[k] @ system.state_space.diff(x, policy.xs[k])
+        else:
+            q_err = x[q_idx] - plan.xs[k, q_idx]
+            v_err = x[nq + v_idx] - config.speed * plan.xs[k, nq + v_idx]
+            u = plan.us[k] - config.kp * q_err - config.kd * v_err
+        clipped = np.clip(u, lower, upper)
+        saturated += int(np.any(clipped != u))
+        us[i] = clipped
+        xs[i + 1] = system.step(x, clipped)
+    return PlaybackResult(
+        times=np.arange(steps + 1) * dt,
+        xs=xs,
+        us=us,
+        plan_times=np.arange(n_plan + 1) * dt_plan / config.speed,
+        saturated_fraction=saturated / max(steps, 1),
+        config=config,
+    )

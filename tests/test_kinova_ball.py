@@ -1,0 +1,86 @@
+"""Kinova arm + ball: derivatives in contact, a short solve moves the ball, playback."""
+
+import numpy as np
+import pytest
+
+from hydroilqr import ILQR, SolverOptions, make_differentiator
+from hydroilqr.examples.kinova_ball import (
+    SCENARIOS,
+    ball_positions,
+    gravity_compensation,
+    make_problem,
+    params_from_dict,
+    summarize,
+)
+from hydroilqr.playback import PlaybackConfig, play
+
+
+@pytest.fixture(scope="module")
+def forward_solve():
+    problem = make_problem(scenario="forward", horizon=20)
+    options = SolverOptions(max_iterations=20, derivative_method="autodiff")
+    result = ILQR(options).solve(problem, gravity_compensation(problem))
+    return problem, result
+
+
+def test_problem_layout_and_initial_guess():
+    problem = make_problem(scenario="left", horizon=5)
+    dyn = problem.dynamics
+    assert (dyn.nx, dyn.ndx, dyn.nu) == (27, 26, 7)
+    assert dyn.state_space.quaternion_starts == (7,)
+    assert np.allclose(ball_positions(problem, problem.x0[None])[0], SCENARIOS["left"].ball_start)
+    us = gravity_compensation(problem)
+    assert us.shape == (5, 7)
+    # Gravity compensation holds the arm: one step barely moves the joints.
+    x1 = dyn.step(problem.x0, us[0])
+    assert np.max(np.abs(x1[:7] - problem.x0[:7])) < 1e-4
+    assert np.array_equal(dyn.u_upper, [39.0] * 4 + [9.0] * 3)
+    params = problem.metadata["params"]
+    assert params_from_dict(params).scenario == "left"
+
+
+def test_derivatives_in_ball_contact(forward_solve, rng):
+    problem, result = forward_solve
+    dyn = problem.dynamics
+
+    def arm_ball(k):
+        return [p for p in dyn.contact_pairs(result.xs[k], result.us[k])
+                if "ball" in p[:2] and "world" not in p[:2]]
+
+    knots = [k for k in range(problem.horizon) if arm_ball(k)]
+    assert knots, "the push never touches the ball"
+    k = knots[len(knots) // 2]
+    x = result.xs[k].copy()
+    x[14:] += rng.normal(0, 0.02, size=13)  # a generic (non-symmetric) state near the push
+    u = result.us[k] + rng.normal(0, 0.1, size=7)
+    assert arm_ball(k)
+    x_next = dyn.step(x, u)
+    A, B = make_differentiator("autodiff").knot(dyn, x, u, x_next)
+    Ac, Bc = make_differentiator("central").knot(dyn, x, u, x_next)
+    assert np.abs(A - Ac).max() <= 3e-3 * np.abs(Ac).max()
+    assert np.abs(B - Bc).max() <= 3e-3 * np.abs(Bc).max()
+
+
+def test_short_forward_push_moves_the_ball_forward(forward_solve):
+    problem, result = forward_solve
+    assert result.cost < result.initial_cost
+    ball = ball_positions(problem, result.xs)
+    assert ball[-1, 0] - ball[0, 0] > 0.02  # moved forward by at least 2 cm in 0.2 s
+    assert abs(ball[-1, 1] - ball[0, 1]) < 0.5 * (ball[-1, 0] - ball[0, 0])
+    summary = summarize(problem, result.xs, result.us)
+    assert summary["max_torque_over_limit"] <= 1.0 + 1e-9
+    assert np.all(np.abs(result.us) <= problem.u_upper + 1e-12)
+
+
+def test_playback_with_the_policy_reproduces_the_plan(forward_solve):
+    problem, result = forward_solve
+    same = play(result, problem.dynamics, PlaybackConfig(controller="ilqr", speed=1.0))
+    assert np.allclose(same.xs, result.xs, atol=1e-9)
+    fine = problem.dynamics.with_config(time_step=0.001)
+    run = play(result, fine, PlaybackConfig(controller="ilqr"))
+    assert run.xs.shape == (201, 27)
+    planned, executed = ball_positions(problem, result.xs), ball_positions(problem, run.xs)
+    assert np.linalg.norm(executed[-1] - planned[-1]) < 0.02
+    pd_half = play(result, fine, PlaybackConfig(controller="pd", speed=0.5))
+    assert pd_half.times[-1] == pytest.approx(0.4)
+    assert ball_positions(problem, pd_half.xs)[-1, 0] > planned[0, 0]
