@@ -110,3 +110,27 @@ def test_cli_process_exit_status_without_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_cli_mpc_view_and_figures(tmp_path, capsys):
+    out = tmp_path / "mpc"
+    code, stdout, _ = run_cli(capsys, "mpc", "mini-cheetah", "--window", "6", "--resolves", "2",
+                              "--shift", "2", "--max-iterations", "1", "--derivatives", "forward",
+                              "--no-progress", "-o", str(out))
+    assert code == 0
+    line = json.loads(stdout.strip().splitlines()[-1])
+    assert line["resolves"] == 2 and line["upright"] is True
+    assert {"mpc.npz", "mpc.json", "velocity.png", "gait.png"} <= set(os.listdir(out))
+    assert not (out / "checkpoint.npz").exists()  # a finished run leaves no checkpoint
+    code, _, err = run_cli(capsys, "mpc", "mini-cheetah", "--window", "6", "--resolves", "2",
+                           "--shift", "2", "--resume", "--no-progress", "-o", str(out))
+    assert code == 2 and "no checkpoint" in err and len(err.strip().splitlines()) == 1
+    code, _, _ = run_cli(capsys, "view", str(out), "--snapshots", "0,4")
+    assert code == 0
+    html = (out / "view.html").read_text()
+    assert "<html" in html.lower() and (out / "snapshot_0004.png").is_file()
+    fig = tmp_path / "fig9.png"
+    code, _, _ = run_cli(capsys, "figure", "iteration-times", str(out), "-o", str(fig))
+    assert code == 0 and fig.read_bytes()[:4] == b"\x89PNG"
+    code, _, err = run_cli(capsys, "view", str(tmp_path / "missing"))
+    assert code == 2 and "no hydroilqr result" in err

@@ -23,6 +23,7 @@ from .derivatives import DERIVATIVE_METHODS
 from .dynamics import CONTACT_APPROXIMATIONS
 from .errors import HydroIlqrError, InputError
 from .examples import EXAMPLES, get_example
+from .examples.base import Example
 from .solver import ILQR, REGULARIZATIONS, SolverOptions
 
 
@@ -170,6 +171,46 @@ def build_parser() -> argparse.ArgumentParser:
         default=Path("results/sweep-modulus"),
         help="output directory (default results/sweep-modulus)",
     )
+    mpc_p = sub.add_parser("mpc", help="receding-horizon run (gait discovery)",
+                           description="Solve a window, execute its first steps, shift and warm "
+                           "start, again and again; checkpoints after every resolve.")
+    mpc_examples = mpc_p.add_subparsers(dest="example", required=True, parser_class=_Parser,
+                                        metavar="EXAMPLE")
+    for example in EXAMPLES.values():
+        if type(example).receding_horizon is Example.receding_horizon:
+            continue
+        ex_p = mpc_examples.add_parser(example.name, help=example.description)
+        example.add_arguments(ex_p)
+        ex_p.add_argument("--resolves", type=_positive_int, default=100,
+                          help="number of windows solved (100)")
+        ex_p.add_argument("--shift", type=_positive_int, default=4,
+                          help="steps executed per resolve (4)")
+        ex_p.add_argument("--resume", action="store_true",
+                          help="continue an interrupted run from its checkpoint in --output")
+        ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
+        _add_solver_arguments(ex_p)
+        ex_p.add_argument("--output", "-o", type=Path, default=None,
+                          help=f"output directory (default results/{example.name}-mpc)")
+
+    view_p = sub.add_parser("view", help="Meshcat playback of a result (HTML, live, PNGs)",
+                            description="Show a saved trajectory in Meshcat with the hydroelastic "
+                            "contact surfaces: a standalone HTML file, a live server, snapshots.")
+    view_p.add_argument("result", type=Path, help="result directory (solve or mpc)")
+    view_p.add_argument("--html", type=Path, default=None,
+                        help="HTML file to write (default RESULT/view.html)")
+    view_p.add_argument("--live", action="store_true",
+                        help="also play it in a live Meshcat server (prints the URL)")
+    view_p.add_argument("--loops", type=_positive_int, default=1, help="live repetitions (1)")
+    view_p.add_argument("--snapshots", type=str, default=None,
+                        help="comma-separated knots to render as PNG (e.g. 0,25,49)")
+
+    fig_p = sub.add_parser("figure", help="paper figures from saved results",
+                           description="iteration-times: box plot of seconds per iteration "
+                           "(Fig. 9); base-velocity: forward velocity vs desired (Fig. 4).")
+    fig_p.add_argument("kind", choices=("iteration-times", "base-velocity"))
+    fig_p.add_argument("results", type=Path, nargs="+", help="result directories")
+    fig_p.add_argument("--output", "-o", type=Path, required=True, help="PNG file to write")
+
     play_p = sub.add_parser("playback", help="execute a saved plan in a finer simulation",
                             description="Execute a saved plan open loop in a separate simulation "
                             "(1 ms steps by default) with PD+ or the plan's iLQR policy.")
@@ -260,6 +301,154 @@ def _cmd_playback(args: argparse.Namespace) -> int:
             title=f"{example.name}: planned vs executed")
     write_files_atomically(files)
     print(json.dumps({"output": str(out)}))
+    return 0
+
+
+def _cmd_mpc(args: argparse.Namespace) -> int:
+    from .io import json_bytes, npz_bytes, versions, write_files_atomically
+    from .mpc import STATS_FIELDS, RecedingHorizon, RecedingHorizonConfig, clear_checkpoint
+    from .plots import base_velocity_png, gait_diagram_png
+    from .progress import progress_bar
+
+    example = get_example(args.example)
+    options = _options(args)
+    setup = example.receding_horizon(args)
+    config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
+                                   max_iterations=args.max_iterations or 8)
+    out = args.output or Path("results") / f"{example.name}-mpc"
+    identity = {"example": example.name, "params": setup.identity,
+                "options": options.to_dict()}
+    # The pool is started before the progress bar's thread: forked workers inherit no threads.
+    with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
+        task = bar.add_task(f"{example.name} resolves", total=config.resolves)
+        if args.resume:
+            from .mpc import CHECKPOINT_JSON
+
+            done = json.loads((out / CHECKPOINT_JSON).read_text())["next_resolve"] if (
+                out / CHECKPOINT_JSON).is_file() else 0
+            bar.update(task, completed=done)
+        driver = RecedingHorizon(solver, setup.make_problem, config)
+        result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
+                            identity=identity, on_resolve=lambda st: bar.advance(task))
+    summary = setup.summarize(result.xs, result.us) if setup.summarize else {}
+    contacts = np.array(summary.pop("contacts", []), dtype=bool)
+    times = np.arange(len(result.xs)) * result.time_step
+    stats = [dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True))
+             for s in result.stats]
+    iterations = [s["iterations"] for s in stats]
+    meta = {
+        "format": "hydroilqr-mpc/1", "example": example.name, "params": setup.identity,
+        "config": asdict(config), "options": options.to_dict(), "summary": summary,
+        "derivative_method": result.derivative_method, "wall_time": result.wall_time,
+        "iterations_per_resolve_mean": float(np.mean(iterations)),
+        "seconds_per_iteration_mean": float(np.mean(result.iteration_times)),
+        "stats": stats, "versions": versions(),
+    }
+    arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
+              "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
+              "contacts": contacts}
+    files = {out / "mpc.npz": npz_bytes(arrays), out / "mpc.json": json_bytes(meta)}
+    nq = setup.dynamics.state_space.nq
+    if setup.dynamics.state_space.quaternion_starts:
+        v_des = setup.identity.get("v_des", 0.0)
+        files[out / "velocity.png"] = base_velocity_png(
+            {f"v_des {v_des:g}": (times, result.xs[:, nq + 3], v_des)},
+            title=f"{example.name}: forward base velocity")
+    if contacts.size:
+        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
+                                                   title=f"{example.name}: foot contact")
+    write_files_atomically(files)
+    clear_checkpoint(out)
+    print(_json_line({"example": example.name, "resolves": config.resolves,
+                      "wall_time_s": round(result.wall_time, 2),
+                      "iterations_per_resolve": round(meta["iterations_per_resolve_mean"], 2),
+                      "seconds_per_iteration": round(meta["seconds_per_iteration_mean"], 4),
+                      "output": str(out), **summary}))
+    return 0
+
+
+def _json_line(data: dict) -> str:
+    """One JSON line with non-finite numbers as null (valid JSON, unlike json.dumps' NaN)."""
+    from .io import clean_json
+
+    return json.dumps(clean_json(data))
+
+
+def _load_trajectory(directory: Path):
+    """(example, problem rebuilt from the stored parameters, xs, dt) of a solve or mpc result."""
+    from .io import load_result
+
+    mpc_json = directory / "mpc.json"
+    if mpc_json.is_file():
+        meta = json.loads(mpc_json.read_text())
+        example = get_example(meta["example"])
+        with np.load(directory / "mpc.npz") as data:
+            xs, dt = data["xs"], float(data["time_step"])
+        return example, example.rebuild(meta["params"]), xs, dt, meta
+    loaded = load_result(directory)
+    meta = loaded.metadata
+    example = get_example(meta.get("example", ""))
+    params = meta.get("problem", {}).get("metadata", {}).get("params")
+    if params is None:
+        raise InputError(f"{directory} does not record its problem parameters")
+    return example, example.rebuild(params), loaded.result.xs, loaded.result.time_step, meta
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from .io import write_files_atomically
+    from .viewer import play_live, record_html, snapshot_pngs
+
+    example, problem, xs, dt, _ = _load_trajectory(args.result)
+    files = {}
+    html_path = args.html or args.result / "view.html"
+    files[html_path] = record_html(problem.dynamics, xs, dt, title=example.name).encode()
+    if args.snapshots:
+        try:
+            knots = [int(k) for k in args.snapshots.split(",") if k.strip()]
+        except ValueError as exc:
+            raise InputError(f"--snapshots must be comma-separated knot numbers: {exc}") from exc
+        for k, png in zip(knots, snapshot_pngs(problem.dynamics, xs, knots), strict=True):
+            files[args.result / f"snapshot_{k:04d}.png"] = png
+    write_files_atomically(files)
+    print(json.dumps({"html": str(html_path), "snapshots": len(files) - 1}))
+    if args.live:
+        url = play_live(problem.dynamics, xs, dt, loops=args.loops)
+        print(json.dumps({"live": url}))
+    return 0
+
+
+def _cmd_figure(args: argparse.Namespace) -> int:
+    from .io import load_result, write_files_atomically
+    from .plots import base_velocity_png, iteration_time_boxplot_png
+
+    if args.kind == "iteration-times":
+        samples = {}
+        for directory in args.results:
+            if (directory / "mpc.json").is_file():
+                meta = json.loads((directory / "mpc.json").read_text())
+                with np.load(directory / "mpc.npz") as data:
+                    times = data["iteration_times"]
+                label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
+            else:
+                loaded = load_result(directory)
+                h = loaded.result.history_arrays()
+                times = h["time_derivatives"] + h["time_backward"] + h["time_forward"]
+                summary = loaded.metadata.get("summary", {})
+                label = loaded.metadata.get("example", directory.name)
+                if "scenario" in summary:
+                    label = f"{label} {summary['scenario']}"
+            samples[label] = times
+        png = iteration_time_boxplot_png(samples, title="seconds per iteration")
+    else:
+        runs = {}
+        for directory in args.results:
+            _, problem, xs, dt, meta = _load_trajectory(directory)
+            nq = problem.dynamics.state_space.nq
+            v_des = meta.get("params", {}).get("v_des", 0.0)
+            runs[f"v_des {v_des:g}"] = (np.arange(len(xs)) * dt, xs[:, nq + 3], v_des)
+        png = base_velocity_png(runs, title="forward base velocity")
+    write_files_atomically({args.output: png})
+    print(json.dumps({"figure": str(args.output)}))
     return 0
 
 
@@ -379,6 +568,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_sweep(args)
         if args.command == "playback":
             return _cmd_playback(args)
+        if args.command == "mpc":
+            return _cmd_mpc(args)
+        if args.command == "view":
+            return _cmd_view(args)
+        if args.command == "figure":
+            return _cmd_figure(args)
         raise InputError(f"unknown command {args.command!r}")
     except HydroIlqrError as exc:
         print(f"hydroilqr: error: {exc}", file=sys.stderr)

@@ -84,18 +84,19 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 def json_bytes(data: dict) -> bytes:
     """Pretty JSON as bytes; non-finite floats become null."""
-    return (json.dumps(_clean(data), indent=2, sort_keys=False) + "\n").encode()
+    return (json.dumps(clean_json(data), indent=2, sort_keys=False) + "\n").encode()
 
 
-def _clean(value):
+def clean_json(value):
+    """``value`` with arrays as lists, numpy scalars as Python, non-finite floats as None."""
     if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
+        return {str(k): clean_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
+        return [clean_json(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
+        return clean_json(value.tolist())
     if isinstance(value, np.generic):
-        return _clean(value.item())
+        return clean_json(value.item())
     if isinstance(value, float) and not np.isfinite(value):
         return None
     if isinstance(value, SolveStatus):

@@ -126,3 +126,46 @@ def tracked_paths_png(plan_times: np.ndarray, plan_points: np.ndarray,
     if title:
         fig.suptitle(title)
     return _png(fig)
+
+
+def base_velocity_png(runs: Mapping[str, tuple[np.ndarray, np.ndarray, float]],
+                      title: str = "") -> bytes:
+    """Forward base velocity against time, actual (solid) and desired (dashed): paper Fig. 4.
+
+    Args:
+        runs: label -> (times (M,), forward velocities (M,), desired velocity).
+    """
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for i, (label, (times, velocity, desired)) in enumerate(runs.items()):
+        color = f"C{i}"
+        ax.plot(times, velocity, color=color, lw=1.5, label=f"{label} actual")
+        ax.axhline(desired, color=color, ls="--", lw=1.2, label=f"{label} desired")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("forward base velocity [m/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    if title:
+        ax.set_title(title)
+    return _png(fig)
+
+
+def gait_diagram_png(times: np.ndarray, contacts: np.ndarray, labels: Sequence[str],
+                     title: str = "") -> bytes:
+    """Foot contact over time: one row per foot, a bar where the foot touches the ground."""
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(labels) + 1.2))
+    dt = times[1] - times[0] if len(times) > 1 else 1.0
+    for row in range(len(labels)):
+        on = contacts[:, row]
+        starts = np.flatnonzero(on & ~np.concatenate([[False], on[:-1]]))
+        ends = np.flatnonzero(on & ~np.concatenate([on[1:], [False]]))
+        ax.broken_barh([(times[a], times[b] - times[a] + dt) for a, b in zip(starts, ends,
+                                                                               strict=True)],
+                       (row - 0.4, 0.8), color=f"C{row}")
+    ax.set_yticks(range(len(labels)), labels)
+    ax.set_ylim(-0.6, len(labels) - 0.4)
+    ax.invert_yaxis()
+    ax.set_xlabel("time [s]")
+    ax.grid(True, axis="x", alpha=0.3)
+    if title:
+        ax.set_title(title)
+    return _png(fig)

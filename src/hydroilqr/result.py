@@ -113,6 +113,7 @@ class SolveResult:
         state_space, u_lower, u_upper, time_step: What :meth:`policy` needs.
         initial_cost: Cost of the initial guess.
         derivative_method: The Jacobian method used (what ``auto`` chose, if it was asked for).
+        final_regularization: mu when the solver stopped (to warm-start the next solve).
     """
 
     xs: np.ndarray
@@ -129,6 +130,7 @@ class SolveResult:
     time_step: float
     initial_cost: float
     derivative_method: str = ""
+    final_regularization: float = 0.0
 
     @property
     def iterations(self) -> int:

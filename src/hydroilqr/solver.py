@@ -303,6 +303,9 @@ class ILQR:
         problem: Problem,
         us0=None,
         callback: Callable[[IterationRecord], None] | None = None,
+        *,
+        mu0: float | None = None,
+        max_iterations: int | None = None,
     ) -> SolveResult:
         """Optimizes the inputs of ``problem`` from the initial guess ``us0`` (N, nu; 0 if None).
 
@@ -310,6 +313,9 @@ class ILQR:
             problem: The problem.
             us0: Initial input trajectory, clipped to the bounds.
             callback: Called with each :class:`IterationRecord` as it completes.
+            mu0: Start regularization instead of ``options.mu_init`` (a warm-started resolve
+                passes the previous solve's ``final_regularization``).
+            max_iterations: Iteration cap instead of ``options.max_iterations``.
 
         Raises:
             InputError: Bad initial guess. HydroIlqrError: the initial guess cannot be simulated.
@@ -329,7 +335,7 @@ class ILQR:
         initial_cost = cost
         adaptive = opts.regularization != "none"
         state_reg = opts.regularization == "state"
-        mu = opts.mu_init if adaptive else 0.0
+        mu = (opts.mu_init if mu0 is None else float(mu0)) if adaptive else 0.0
         delta = 1.0
         bounded = problem.has_bounds
         history: list[IterationRecord] = []
@@ -338,7 +344,8 @@ class ILQR:
         gains = np.zeros((N, nu, dyn.ndx))
         feedforward = np.zeros((N, nu))
         A = B = None
-        for iteration in range(1, opts.max_iterations + 1):
+        cap = opts.max_iterations if max_iterations is None else int(max_iterations)
+        for iteration in range(1, cap + 1):
             t0 = t1 = time.perf_counter()
             if A is None:  # a rejected step leaves the trajectory, hence its Jacobians, unchanged
                 A, B = self.differentiator.jacobians(dyn, xs, us)
@@ -470,6 +477,7 @@ class ILQR:
             time_step=dyn.time_step,
             initial_cost=float(initial_cost),
             derivative_method=_method_name(self.differentiator),
+            final_regularization=float(mu),
         )
 
 

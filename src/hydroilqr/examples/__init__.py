@@ -6,8 +6,9 @@ from ..errors import check_choice
 from .base import Example
 from .cart_pole_wall import EXAMPLE as CART_POLE_WALL
 from .kinova_ball import EXAMPLE as KINOVA_BALL
+from .mini_cheetah import EXAMPLE as MINI_CHEETAH
 
-EXAMPLES: dict[str, Example] = {e.name: e for e in (CART_POLE_WALL, KINOVA_BALL)}
+EXAMPLES: dict[str, Example] = {e.name: e for e in (CART_POLE_WALL, KINOVA_BALL, MINI_CHEETAH)}
 
 
 def get_example(name: str) -> Example:

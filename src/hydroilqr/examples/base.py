@@ -4,12 +4,35 @@ from __future__ import annotations
 
 import argparse
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..dynamics import DrakeDynamics
 from ..errors import InputError
 from ..problem import Problem
+
+
+@dataclass(frozen=True)
+class RecedingHorizonSetup:
+    """What the receding-horizon driver needs from an example.
+
+    Attributes:
+        make_problem: ``make_problem(k0, x_start)`` -> the window problem at absolute knot k0.
+        x0: Start state. us0: Initial guess of the first window (window, nu).
+        dynamics: The system. window: Steps per window.
+        identity: JSON-able parameters (a resumed run must match them).
+        summarize: ``summarize(xs, us)`` -> task metrics of the stitched trajectory.
+    """
+
+    make_problem: Callable[[int, np.ndarray], Problem]
+    x0: np.ndarray
+    us0: np.ndarray
+    dynamics: DrakeDynamics
+    window: int
+    identity: dict = field(default_factory=dict)
+    summarize: Callable[[np.ndarray, np.ndarray], dict] | None = None
 
 
 class Example(ABC):
@@ -25,6 +48,10 @@ class Example(ABC):
     @abstractmethod
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         """The problem and initial input guess (N, nu) for parsed CLI ``args``."""
+
+    def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
+        """The set-up of ``hydroilqr mpc`` for this example, from parsed CLI ``args``."""
+        raise InputError(f"example {self.name!r} has no receding-horizon task")
 
     def rebuild(self, params: dict) -> Problem:
         """The problem again from the ``params`` its metadata stored (for playback/viewing)."""

@@ -1,0 +1,271 @@
+"""Receding-horizon optimization: solve a window, execute its first steps, shift, warm start.
+
+For resolve r = 0..R-1 the window starts at knot k0 = r * shift from the state reached so far:
+
+    1. problem = make_problem(k0, x_start)            (the target may move with k0)
+    2. solve it from the warm start (the previous window's inputs shifted by ``shift``, the last
+       input repeated), at most ``max_iterations`` iterations
+    3. execute the first ``shift`` steps of the solution: they join the stitched trajectory and
+       x_start becomes the state after them
+
+The regularization mu is carried from one resolve to the next: a warm start is already close to
+optimal, so it should not restart from the heavy damping of a cold solve.
+
+With the planning model as the executed model, step 3 is exactly the plan's first ``shift``
+states. After every resolve the driver can write a checkpoint; a run resumed from it computes
+exactly the same trajectory as an uninterrupted one (the checkpoint stores the warm start and the
+state bit for bit, and the derivative method ``auto`` chose).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .io import json_bytes, npz_bytes, write_files_atomically
+from .problem import Problem
+from .result import SolveResult
+from .solver import ILQR
+
+CHECKPOINT_NPZ = "checkpoint.npz"
+CHECKPOINT_JSON = "checkpoint.json"
+
+
+@dataclass(frozen=True)
+class RecedingHorizonConfig:
+    """Window settings.
+
+    Attributes:
+        window: Steps N per window (>= 1).
+        shift: Steps executed per resolve, 1 <= shift <= window.
+        resolves: Number of windows solved (>= 1).
+        max_iterations: Iteration cap of each resolve (>= 1).
+    """
+
+    window: int = 40
+    shift: int = 4
+    resolves: int = 100
+    max_iterations: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("window", "shift", "resolves", "max_iterations"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise InputError(f"{name} must be a positive integer, got {value!r}")
+        if self.shift > self.window:
+            raise InputError(f"shift ({self.shift}) must not exceed the window ({self.window})")
+
+
+@dataclass(frozen=True)
+class ResolveStats:
+    """One resolve: its iterations, final cost, status and timings."""
+
+    resolve: int
+    iterations: int
+    cost: float
+    initial_cost: float
+    status: str
+    solve_time: float
+    time_derivatives: float
+    time_backward: float
+    time_forward: float
+
+
+STATS_FIELDS = tuple(f.name for f in fields(ResolveStats))
+
+
+@dataclass(frozen=True)
+class RecedingHorizonResult:
+    """The stitched trajectory.
+
+    Attributes:
+        xs: (R * shift + 1, nx) executed states. us: (R * shift, nu) executed inputs.
+        gains: (R * shift, nu, ndx) feedback gains of the executed steps (paper sign).
+        stats: One :class:`ResolveStats` per resolve.
+        iteration_times: Seconds of every iteration of every resolve (for box plots).
+        derivative_method: The Jacobian method used.
+        time_step: dt in s.
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    gains: np.ndarray
+    stats: tuple[ResolveStats, ...]
+    iteration_times: np.ndarray
+    derivative_method: str
+    time_step: float
+
+    @property
+    def wall_time(self) -> float:
+        """Total solver seconds over all resolves."""
+        return float(sum(s.solve_time for s in self.stats))
+
+
+class RecedingHorizon:
+    """Drives :class:`~hydroilqr.solver.ILQR` in receding horizon (see module docstring).
+
+    Args:
+        solver: The solver (its worker pool, if any, is reused by every resolve).
+        make_problem: ``make_problem(k0, x_start)`` -> the window's :class:`Problem` with horizon
+            ``config.window`` starting at absolute knot ``k0`` from ``x_start``.
+        config: Window settings.
+    """
+
+    def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
+                 config: RecedingHorizonConfig) -> None:
+        self.solver = solver
+        self.make_problem = make_problem
+        self.config = config
+
+    def run(
+        self,
+        x0: np.ndarray,
+        us0: np.ndarray,
+        checkpoint_dir: str | Path | None = None,
+        resume: bool = False,
+        on_resolve: Callable[[ResolveStats], None] | None = None,
+        identity: dict | None = None,
+    ) -> RecedingHorizonResult:
+        """Runs all resolves (or the remaining ones when resuming).
+
+        Args:
+            x0: (nx,) start state. us0: (window, nu) initial guess of the first window.
+            checkpoint_dir: Where to write a checkpoint after every resolve (None: no
+                checkpoints).
+            resume: Continue from the checkpoint in ``checkpoint_dir``.
+            on_resolve: Called after each resolve (e.g. to advance a progress bar).
+            identity: JSON-able description of the run (problem parameters); a resume refuses
+                a checkpoint written by a run with a different identity or config.
+        """
+        cfg = self.config
+        meta = {"config": asdict(cfg), "identity": identity or {}}
+        state = _State.start(np.asarray(x0, dtype=float), np.asarray(us0, dtype=float))
+        if resume:
+            if checkpoint_dir is None:
+                raise InputError("--resume needs the output directory of the interrupted run")
+            state = _State.load(Path(checkpoint_dir), meta)
+            self._restore_method(state.method)
+        for r in range(state.next_resolve, cfg.resolves):
+            k0 = r * cfg.shift
+            problem = self.make_problem(k0, state.x)
+            if problem.horizon != cfg.window:
+                raise InputError(f"make_problem gave horizon {problem.horizon}, not {cfg.window}")
+            result = self.solver.solve(problem, state.guess, mu0=state.mu,
+                                       max_iterations=cfg.max_iterations)
+            state.advance(r, result, cfg, self.solver.differentiator)
+            if checkpoint_dir is not None:
+                state.save(Path(checkpoint_dir), meta)
+            if on_resolve is not None:
+                on_resolve(state.stats[-1])
+        return state.result()
+
+    def _restore_method(self, method: str) -> None:
+        """Makes an ``auto`` differentiator keep the method the interrupted run had chosen."""
+        from .derivatives import AutoSelect, make_differentiator
+
+        inner = getattr(self.solver.differentiator, "inner", self.solver.differentiator)
+        if isinstance(inner, AutoSelect) and method:
+            inner.chosen = make_differentiator(method)
+
+
+def _method_of(differentiator) -> str:
+    inner = getattr(differentiator, "inner", differentiator)
+    chosen = getattr(inner, "chosen", None)
+    return (chosen or inner).name
+
+
+@dataclass
+class _State:
+    """Everything a resumed run needs, bit for bit."""
+
+    next_resolve: int
+    x: np.ndarray
+    guess: np.ndarray
+    xs: list
+    us: list
+    gains: list
+    stats: list
+    iteration_times: list
+    method: str
+    time_step: float
+    mu: float | None = None  # regularization carried from one resolve to the next
+
+    @classmethod
+    def start(cls, x0: np.ndarray, us0: np.ndarray) -> _State:
+        return cls(0, x0, us0, [x0], [], [], [], [], "", 0.0)
+
+    def advance(self, r: int, result: SolveResult, cfg: RecedingHorizonConfig,
+                differentiator) -> None:
+        s = cfg.shift
+        self.xs.extend(result.xs[1 : s + 1])
+        self.us.extend(result.us[:s])
+        self.gains.extend(result.gains[:s])
+        self.x = result.xs[s].copy()
+        self.guess = np.concatenate([result.us[s:], np.repeat(result.us[-1:], s, axis=0)])
+        h = result.history_arrays()
+        phases = {p: float(np.sum(h[f"time_{p}"])) for p in ("derivatives", "backward", "forward")}
+        self.stats.append(ResolveStats(r, result.iterations, result.cost, result.initial_cost,
+                                       result.status.value, result.solve_time,
+                                       phases["derivatives"], phases["backward"],
+                                       phases["forward"]))
+        self.iteration_times.extend(
+            (h["time_derivatives"] + h["time_backward"] + h["time_forward"]).tolist())
+        self.method = _method_of(differentiator)
+        self.time_step = result.time_step
+        self.mu = result.final_regularization
+        self.next_resolve = r + 1
+
+    def save(self, directory: Path, meta: dict) -> None:
+        arrays = {
+            "x": self.x, "guess": self.guess, "xs": np.array(self.xs), "us": np.array(self.us),
+            "gains": np.array(self.gains), "iteration_times": np.array(self.iteration_times),
+            "stats": np.array([[getattr(s, f) for f in STATS_FIELDS if f != "status"]
+                               for s in self.stats]),
+        }
+        info = {**meta, "next_resolve": self.next_resolve, "method": self.method,
+                "time_step": self.time_step, "status": [s.status for s in self.stats],
+                "mu": self.mu}
+        write_files_atomically({directory / CHECKPOINT_NPZ: npz_bytes(arrays),
+                                directory / CHECKPOINT_JSON: json_bytes(info)})
+
+    @classmethod
+    def load(cls, directory: Path, meta: dict) -> _State:
+        npz, js = directory / CHECKPOINT_NPZ, directory / CHECKPOINT_JSON
+        if not (npz.is_file() and js.is_file()):
+            raise InputError(f"no checkpoint to resume in {directory}")
+        info = json.loads(js.read_text())
+        for key in ("config", "identity"):
+            if info.get(key) != json.loads(json_bytes(meta[key])):
+                raise InputError(f"the checkpoint in {directory} is from a run with a different "
+                                 f"{key}; remove it or use another output directory")
+        with np.load(npz) as data:
+            a = {k: data[k] for k in data.files}
+        numeric = [f for f in STATS_FIELDS if f != "status"]
+        stats = []
+        for row, status in zip(a["stats"], info["status"], strict=True):
+            values = dict(zip(numeric, row.tolist(), strict=True))
+            values["resolve"] = int(values["resolve"])
+            values["iterations"] = int(values["iterations"])
+            stats.append(ResolveStats(status=status, **values))
+        return cls(int(info["next_resolve"]), a["x"], a["guess"], list(a["xs"]), list(a["us"]),
+                   list(a["gains"]), stats, a["iteration_times"].tolist(), info["method"],
+                   float(info["time_step"]), info.get("mu"))
+
+    def result(self) -> RecedingHorizonResult:
+        return RecedingHorizonResult(
+            xs=np.array(self.xs), us=np.array(self.us), gains=np.array(self.gains),
+            stats=tuple(self.stats), iteration_times=np.array(self.iteration_times),
+            derivative_method=self.method, time_step=self.time_step)
+
+
+def clear_checkpoint(directory: str | Path) -> None:
+    """Removes a finished run's checkpoint files."""
+    for name in (CHECKPOINT_NPZ, CHECKPOINT_JSON):
+        path = Path(directory) / name
+        if path.exists():
+            path.unlink()

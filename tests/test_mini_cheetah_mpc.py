@@ -1,0 +1,105 @@
+"""Mini Cheetah in receding horizon: derivatives, warm starts, bit-exact resume, gait metrics."""
+
+import numpy as np
+import pytest
+
+from hydroilqr import ILQR, SolverOptions, make_differentiator
+from hydroilqr.examples.mini_cheetah import (
+    MiniCheetahParams,
+    MiniCheetahTask,
+    foot_contacts,
+    gait_metrics,
+)
+from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
+
+WINDOW = 10
+OPTIONS = SolverOptions(derivative_method="forward")
+
+
+@pytest.fixture(scope="module")
+def task():
+    return MiniCheetahTask(MiniCheetahParams(v_des=1.0, window=WINDOW))
+
+
+def test_model_sizes_and_standing_guess(task):
+    dyn = task.dynamics
+    assert (dyn.nx, dyn.ndx, dyn.nu) == (37, 36, 12)
+    xs = dyn.rollout(task.x0, task.initial_guess())
+    assert np.max(np.abs(xs[-1, :19] - task.x0[:19])) < 2e-3  # holds still for 50 ms
+    contacts = foot_contacts(dyn, xs, task.initial_guess())
+    assert contacts.all()  # all four feet carry it
+
+
+def test_derivatives_with_feet_in_contact(task, rng):
+    dyn = task.dynamics
+    x = task.x0.copy()
+    x[19:] = rng.normal(0, 0.05, size=18)  # generic velocities
+    x[7:19] += rng.normal(0, 0.01, size=12)
+    u = task.u_hold + rng.normal(0, 0.2, size=12)
+    assert len(dyn.contact_pairs(x, u)) == 4
+    x_next = dyn.step(x, u)
+    A, B = make_differentiator("autodiff").knot(dyn, x, u, x_next)
+    Ac, Bc = make_differentiator("central").knot(dyn, x, u, x_next)
+    assert np.abs(A - Ac).max() <= 3e-3 * np.abs(Ac).max()
+    assert np.abs(B - Bc).max() <= 3e-3 * np.abs(Bc).max()
+
+
+def run(task, resolves, checkpoint=None, resume=False, stop_after=None):
+    config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=resolves, max_iterations=2)
+
+    def on_resolve(stats):
+        if stop_after is not None and stats.resolve == stop_after:
+            raise KeyboardInterrupt  # the run is killed right after this resolve's checkpoint
+
+    driver = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config)
+    return driver.run(task.x0, task.initial_guess(), checkpoint_dir=checkpoint, resume=resume,
+                      on_resolve=on_resolve, identity={"v_des": 1.0})
+
+
+def test_resume_after_interrupt_is_bit_exact(task, tmp_path):
+    full = run(task, 3)
+    assert full.xs.shape == (7, 37) and full.us.shape == (6, 12) and len(full.stats) == 3
+    with pytest.raises(KeyboardInterrupt):
+        run(task, 3, checkpoint=tmp_path, stop_after=0)
+    resumed = run(task, 3, checkpoint=tmp_path, resume=True)
+    assert np.array_equal(resumed.xs, full.xs)
+    assert np.array_equal(resumed.us, full.us)
+    assert np.array_equal(resumed.gains, full.gains)
+    assert [s.cost for s in resumed.stats] == [s.cost for s in full.stats]
+
+
+def test_resume_refuses_a_different_run(task, tmp_path):
+    run(task, 1, checkpoint=tmp_path)
+    config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=1, max_iterations=2)
+    driver = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config)
+    from hydroilqr import InputError
+
+    with pytest.raises(InputError, match="different identity"):
+        driver.run(task.x0, task.initial_guess(), checkpoint_dir=tmp_path, resume=True,
+                   identity={"v_des": 0.5})
+
+
+def test_warm_start_needs_fewer_iterations_than_cold(task):
+    solver = ILQR(SolverOptions(derivative_method="forward", rel_cost_tolerance=1e-3))
+    first = solver.solve(task.window_problem(0, task.x0), task.initial_guess(), max_iterations=30)
+    shift = 2
+    x_start = first.xs[shift]
+    problem = task.window_problem(shift, x_start)
+    warm_guess = np.concatenate([first.us[shift:], np.repeat(first.us[-1:], shift, axis=0)])
+    warm = solver.solve(problem, warm_guess, mu0=first.final_regularization, max_iterations=30)
+    cold = solver.solve(problem, task.initial_guess(), max_iterations=30)
+    assert warm.converged and warm.iterations < cold.iterations
+    assert warm.initial_cost < cold.initial_cost
+
+
+def test_gait_metrics_recognise_a_trot():
+    t = np.arange(200)
+    phase = (t // 20) % 2 == 0
+    trot = np.column_stack([phase, ~phase, ~phase, phase])  # fl & hr together, fr & hl together
+    metrics = gait_metrics(trot)
+    assert metrics["trot_like"]
+    assert metrics["correlation_diagonal"] == pytest.approx(1.0)
+    assert metrics["correlation_lateral"] == pytest.approx(-1.0)
+    pace = np.column_stack([phase, ~phase, phase, ~phase])  # same-side legs together
+    assert not gait_metrics(pace)["trot_like"]
+    assert gait_metrics(np.ones((50, 4), dtype=bool))["duty_factor"]["fl"] == 1.0
