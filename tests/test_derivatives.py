@@ -114,3 +114,35 @@ def test_trajectory_jacobians_select_knots(cart_pole):
     A_sel, B_sel = diff.jacobians(cart_pole, xs, us, knots=[1, 4])
     assert A_all.shape == (6, 4, 4) and B_all.shape == (6, 4, 1)
     assert np.array_equal(A_sel, A_all[[1, 4]]) and np.array_equal(B_sel, B_all[[1, 4]])
+
+
+def test_keypoints_exact_at_keypoints_and_interpolated_between(cart_pole):
+    from hydroilqr.derivatives import KeypointDifferentiator
+
+    us = np.sin(np.arange(30))[:, None] * 20
+    xs = cart_pole.rollout(np.array([0.0, np.pi + 0.6, 0.0, 0.0]), us)
+    exact = make_differentiator("central")
+    A, B = exact.jacobians(cart_pole, xs, us)
+    fixed = KeypointDifferentiator(exact, interval=4)
+    Ak, Bk = fixed.jacobians(cart_pole, xs, us)
+    keys = fixed.last_keypoints
+    assert list(keys) == [0, 4, 8, 12, 16, 20, 24, 28, 29]
+    assert np.array_equal(Ak[keys], A[keys]) and np.array_equal(Bk[keys], B[keys])
+    assert np.allclose(Ak[2], 0.5 * (A[0] + A[4]))  # linear in between
+    adaptive = KeypointDifferentiator(exact, interval=8, adaptive=True, tolerance=0.05)
+    Aa, _ = adaptive.jacobians(cart_pole, xs, us)
+    assert len(adaptive.last_keypoints) > len(range(0, 30, 8)) + 1  # it refined somewhere
+    assert np.array_equal(Aa[adaptive.last_keypoints], A[adaptive.last_keypoints])
+    # Refinement only makes interpolation better than the fixed grid it started from.
+    coarse = KeypointDifferentiator(exact, interval=8).jacobians(cart_pole, xs, us)[0]
+    assert np.abs(Aa - A).max() <= np.abs(coarse - A).max()
+
+
+def test_keypoints_are_off_by_default():
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.derivatives import KeypointDifferentiator
+
+    assert SolverOptions().keypoints == "off"
+    assert not isinstance(ILQR().differentiator, KeypointDifferentiator)
+    assert isinstance(ILQR(SolverOptions(keypoints="adaptive")).differentiator,
+                      KeypointDifferentiator)

@@ -12,8 +12,6 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
 from dataclasses import asdict
 from pathlib import Path
 
@@ -99,6 +97,16 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--verbose", "-v", action="store_true", help="print a table row per iteration")
 
 
+def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("scale-out")
+    g.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where the independent solves run (default local)")
+    g.add_argument("--jobs", type=_positive_int, default=1,
+                   help="local processes, or LocalCluster workers for dask (default 1)")
+    g.add_argument("--scheduler", default=None,
+                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+
+
 def _options(args: argparse.Namespace) -> SolverOptions:
     changes = {}
     if args.derivatives:
@@ -160,9 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="explicit comma-separated moduli in Pa (overrides --count/--min/--max)",
     )
-    sweep_p.add_argument(
-        "--jobs", type=_positive_int, default=1, help="solves run in parallel processes (default 1)"
-    )
+    _add_executor_arguments(sweep_p)
     _add_solver_arguments(sweep_p)
     sweep_p.add_argument(
         "--output",
@@ -171,6 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=Path("results/sweep-modulus"),
         help="output directory (default results/sweep-modulus)",
     )
+    grid_p = sub.add_parser("sweep-kinova", help="Kinova scenarios x torque limits grid",
+                            description="Solve every Kinova-ball scenario with and/or without "
+                            "torque limits, fanned out over local processes or a Dask cluster.")
+    grid_p.add_argument("--scenarios", default="forward,left,lift",
+                        help="comma-separated scenarios (default forward,left,lift)")
+    grid_p.add_argument("--limits", choices=("both", "on", "off"), default="both",
+                        help="torque limits: both, on or off (default both)")
+    _add_executor_arguments(grid_p)
+    _add_solver_arguments(grid_p)
+    grid_p.add_argument("--output", "-o", type=Path, default=Path("results/sweep-kinova"),
+                        help="output directory (default results/sweep-kinova)")
+
     mpc_p = sub.add_parser("mpc", help="receding-horizon run (gait discovery)",
                            description="Solve a window, execute its first steps, shift and warm "
                            "start, again and again; checkpoints after every resolve.")
@@ -301,6 +319,39 @@ def _cmd_playback(args: argparse.Namespace) -> int:
             title=f"{example.name}: planned vs executed")
     write_files_atomically(files)
     print(json.dumps({"output": str(out)}))
+    return 0
+
+
+def _check_scale_out(args: argparse.Namespace, options: SolverOptions) -> None:
+    if options.workers > 1 and (args.jobs > 1 or args.executor == "dask"):
+        raise InputError("use either parallel solves (--jobs/--executor) or --workers, not both")
+
+
+def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
+    from .errors import check_choice
+    from .examples.kinova_ball import SCENARIOS
+    from .io import json_bytes, versions, write_files_atomically
+    from .progress import progress_bar
+    from .sweeps import kinova_grid, open_executor
+
+    scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+    for name in scenarios:
+        check_choice("scenario", name, SCENARIOS)
+    limits = {"both": [True, False], "on": [True], "off": [False]}[args.limits]
+    options = _options(args)
+    _check_scale_out(args, options)
+    with open_executor(args.executor, args.jobs, args.scheduler) as executor, progress_bar() as bar:
+        task = bar.add_task("kinova grid", total=len(scenarios) * len(limits))
+        rows = kinova_grid(scenarios, limits, options, executor,
+                           on_done=lambda i, r: bar.advance(task))
+    write_files_atomically({args.output / "grid.json": json_bytes(
+        {"format": "hydroilqr-grid/1", "rows": rows, "options": options.to_dict(),
+         "executor": args.executor, "versions": versions()})})
+    keys = ("scenario", "torque_limits", "ball_error", "cost", "iterations", "solve_time",
+            "max_torque_over_limit")
+    for row in rows:
+        print(_json_line({k: row[k] for k in keys}))
+    print(json.dumps({"output": str(args.output)}))
     return 0
 
 
@@ -495,19 +546,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .io import json_bytes, versions, write_files_atomically
     from .plots import modulus_sweep_png
     from .progress import progress_bar
-    from .sweeps import log_moduli, modulus_sweep, points_csv, tunnelling_onset
+    from .sweeps import log_moduli, modulus_sweep, open_executor, points_csv, tunnelling_onset
 
     options = _options(args)
-    if args.jobs > 1 and options.workers > 1:
-        raise InputError("use either --jobs (parallel solves) or --workers (parallel derivatives)")
+    _check_scale_out(args, options)
     if args.moduli:
         moduli = np.array(sorted(args.moduli))
     else:
         if args.low >= args.high:
             raise InputError("--min must be smaller than --max")
         moduli = log_moduli(args.count, args.low, args.high)
-    executor = ProcessPoolExecutor(args.jobs) if args.jobs > 1 else None
-    with progress_bar() as bar, executor or nullcontext():
+    with open_executor(args.executor, args.jobs, args.scheduler) as executor, progress_bar() as bar:
         task = bar.add_task("modulus sweep", total=len(moduli))
         points = modulus_sweep(
             moduli,
@@ -570,6 +619,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_playback(args)
         if args.command == "mpc":
             return _cmd_mpc(args)
+        if args.command == "sweep-kinova":
+            return _cmd_sweep_kinova(args)
         if args.command == "view":
             return _cmd_view(args)
         if args.command == "figure":

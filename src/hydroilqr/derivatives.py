@@ -17,13 +17,14 @@ Methods, chosen by name (:data:`DERIVATIVE_METHODS`):
 
 from __future__ import annotations
 
+import itertools
 import time
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 
-from .errors import check_choice
+from .errors import InputError, check_choice
 
 if TYPE_CHECKING:
     from .dynamics import DrakeDynamics
@@ -206,6 +207,89 @@ class AutoSelect(Differentiator):
         return f"AutoSelect(chosen={self.chosen!r})"
 
 
+class KeypointDifferentiator(Differentiator):
+    """Jacobians at selected knots only, linearly interpolated in between.
+
+    ``interval``: keypoints every ``interval`` knots (and the last knot). ``adaptive``: start
+    from those keypoints and bisect every segment whose midpoint Jacobian differs from the
+    interpolation by more than ``tolerance`` (relative, in the max norm), down to adjacent
+    knots, so knots where contact changes the dynamics quickly are computed exactly. Every
+    round of new keypoints goes to ``inner`` in one call (so a parallel inner computes it in
+    parallel). Keypoints are exact; the saving is the knots in between.
+
+    Args:
+        inner: Computes the keypoint Jacobians.
+        interval: Spacing of the initial keypoints (>= 1).
+        adaptive: Refine by bisection (see above).
+        tolerance: Relative interpolation error that triggers a bisection (> 0).
+
+    Attributes:
+        last_keypoints: Knots computed in the latest call (for reporting).
+    """
+
+    def __init__(self, inner: Differentiator, interval: int = 5, adaptive: bool = False,
+                 tolerance: float = 0.1) -> None:
+        if not (isinstance(interval, int) and interval >= 1):
+            raise InputError(f"keypoint interval must be a positive integer, got {interval!r}")
+        if not tolerance > 0.0:
+            raise InputError(f"keypoint tolerance must be > 0, got {tolerance!r}")
+        self.inner = inner
+        self.interval = interval
+        self.adaptive = adaptive
+        self.tolerance = tolerance
+        self.name = inner.name
+        self.last_keypoints: np.ndarray = np.empty(0, dtype=int)
+
+    def knot(self, dynamics, x, u, x_next):
+        return self.inner.knot(dynamics, x, u, x_next)
+
+    def jacobians(self, dynamics, xs, us, knots=None):
+        if knots is not None:  # explicit knots are computed exactly
+            return self.inner.jacobians(dynamics, xs, us, knots)
+        n = us.shape[0]
+        keys = sorted(set(range(0, n, self.interval)) | {n - 1})
+        A = np.empty((n, dynamics.ndx, dynamics.ndx))
+        B = np.empty((n, dynamics.ndx, dynamics.nu))
+        known = np.zeros(n, dtype=bool)
+        new = keys
+        while new:
+            An, Bn = self.inner.jacobians(dynamics, xs, us, np.array(new))
+            A[new], B[new] = An, Bn
+            known[new] = True
+            keys = sorted(set(keys) | set(new))
+            new = self._refine(keys, A, B, known) if self.adaptive else []
+        self.last_keypoints = np.array(keys)
+        for a, b in itertools.pairwise(keys):
+            if b - a > 1:
+                w = ((np.arange(a + 1, b) - a) / (b - a))[:, None, None]
+                A[a + 1 : b] = (1 - w) * A[a] + w * A[b]
+                B[a + 1 : b] = (1 - w) * B[a] + w * B[b]
+        return A, B
+
+    def _refine(self, keys, A, B, known) -> list[int]:
+        """Midpoints of segments whose end Jacobians disagree by more than the tolerance.
+
+        The midpoint test compares the two ends of a segment: when they differ by more than
+        ``tolerance`` relative to their size, linear interpolation cannot be trusted there.
+        """
+        out = []
+        for a, b in itertools.pairwise(keys):
+            if b - a < 2:
+                continue
+            scale = max(np.abs(A[a]).max(), np.abs(A[b]).max(), 1e-12)
+            jump = max(np.abs(A[b] - A[a]).max() / scale,
+                       np.abs(B[b] - B[a]).max() / max(np.abs(B[a]).max(), np.abs(B[b]).max(),
+                                                       1e-12))
+            mid = (a + b) // 2
+            if jump > self.tolerance and not known[mid]:
+                out.append(mid)
+        return out
+
+    def __repr__(self) -> str:
+        mode = f"adaptive, tolerance={self.tolerance:g}" if self.adaptive else "interval"
+        return f"KeypointDifferentiator({self.inner!r}, {self.interval}, {mode})"
+
+
 def make_differentiator(method: str) -> Differentiator:
     """The :class:`Differentiator` for a method name in :data:`DERIVATIVE_METHODS`."""
     check_choice("derivative method", method, DERIVATIVE_METHODS)
@@ -215,3 +299,17 @@ def make_differentiator(method: str) -> Differentiator:
         "forward": ForwardDifference,
         "central": CentralDifference,
     }[method]()
+
+
+def innermost(differentiator: Differentiator) -> Differentiator:
+    """The method at the bottom of a chain of wrappers (parallel, keypoints)."""
+    while hasattr(differentiator, "inner"):
+        differentiator = differentiator.inner
+    return differentiator
+
+
+def method_name(differentiator: Differentiator) -> str:
+    """Name of the Jacobian method in use; for ``auto``, what it chose (``"forward (auto)"``)."""
+    base = innermost(differentiator)
+    chosen = getattr(base, "chosen", None)
+    return f"{chosen.name} (auto)" if chosen is not None else base.name

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .derivatives import AutoSelect, innermost, make_differentiator
 from .errors import InputError
 from .io import json_bytes, npz_bytes, write_files_atomically
 from .problem import Problem
@@ -166,17 +167,14 @@ class RecedingHorizon:
 
     def _restore_method(self, method: str) -> None:
         """Makes an ``auto`` differentiator keep the method the interrupted run had chosen."""
-        from .derivatives import AutoSelect, make_differentiator
-
-        inner = getattr(self.solver.differentiator, "inner", self.solver.differentiator)
-        if isinstance(inner, AutoSelect) and method:
-            inner.chosen = make_differentiator(method)
+        base = innermost(self.solver.differentiator)
+        if isinstance(base, AutoSelect) and method:
+            base.chosen = make_differentiator(method)
 
 
 def _method_of(differentiator) -> str:
-    inner = getattr(differentiator, "inner", differentiator)
-    chosen = getattr(inner, "chosen", None)
-    return (chosen or inner).name
+    base = innermost(differentiator)
+    return (getattr(base, "chosen", None) or base).name
 
 
 @dataclass

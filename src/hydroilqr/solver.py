@@ -32,13 +32,22 @@ from scipy.linalg import cho_factor, cho_solve
 
 from .boxqp import solve_box_qp
 from .costs import RunningExpansion, TerminalExpansion
-from .derivatives import DERIVATIVE_METHODS, DerivativeMethod, Differentiator, make_differentiator
+from .derivatives import (
+    DERIVATIVE_METHODS,
+    DerivativeMethod,
+    Differentiator,
+    KeypointDifferentiator,
+    make_differentiator,
+    method_name,
+)
 from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
 from .parallel import ParallelDifferentiator, WorkerPool
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
 
 Regularization = Literal["control", "state", "none"]
+Keypoints = Literal["off", "interval", "adaptive"]
+KEYPOINT_MODES: tuple[str, ...] = get_args(Keypoints)
 REGULARIZATIONS: tuple[str, ...] = get_args(Regularization)
 
 
@@ -68,6 +77,11 @@ class SolverOptions:
             by less than this fraction of it.
         workers: Worker processes for derivatives and line-search trials (>= 1; 1 = serial).
             Results are identical for every value; see ``parallel.py``.
+        keypoints: ``off`` (every knot), ``interval`` (every ``keypoint_interval`` knots,
+            linearly interpolated) or ``adaptive`` (those, bisected where the Jacobians change
+            by more than ``keypoint_tolerance``); see ``KeypointDifferentiator``.
+        keypoint_interval: Keypoint spacing in knots (>= 1).
+        keypoint_tolerance: Relative Jacobian change that triggers a bisection (> 0).
     """
 
     max_iterations: int = 100
@@ -88,6 +102,9 @@ class SolverOptions:
     abs_cost_tolerance: float = 0.0
     expected_reduction_tolerance: float = 1e-7
     workers: int = 1
+    keypoints: Keypoints = "off"
+    keypoint_interval: int = 5
+    keypoint_tolerance: float = 0.1
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
@@ -96,6 +113,11 @@ class SolverOptions:
             )
         check_choice("derivative method", self.derivative_method, DERIVATIVE_METHODS)
         check_choice("regularization", self.regularization, REGULARIZATIONS)
+        check_choice("keypoint mode", self.keypoints, KEYPOINT_MODES)
+        if not (isinstance(self.keypoint_interval, int) and self.keypoint_interval >= 1):
+            raise InputError(f"keypoint_interval must be >= 1, got {self.keypoint_interval!r}")
+        if not (np.isfinite(self.keypoint_tolerance) and self.keypoint_tolerance > 0):
+            raise InputError(f"keypoint_tolerance must be > 0, got {self.keypoint_tolerance!r}")
         _in_range("armijo", self.armijo, 0.0, 1.0, closed_low=True)
         _in_range("step_decrease", self.step_decrease, 0.0, 1.0)
         _in_range("min_step", self.min_step, 0.0, 1.0, closed_high=True)
@@ -282,9 +304,13 @@ class ILQR:
         inner = differentiator or make_differentiator(self.options.derivative_method)
         self._owns_pool = pool is None and self.options.workers > 1
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
-        self.differentiator = (
-            inner if self.pool is None else ParallelDifferentiator(inner, self.pool)
-        )
+        if self.pool is not None:
+            inner = ParallelDifferentiator(inner, self.pool)
+        if self.options.keypoints != "off":
+            inner = KeypointDifferentiator(inner, self.options.keypoint_interval,
+                                           adaptive=self.options.keypoints == "adaptive",
+                                           tolerance=self.options.keypoint_tolerance)
+        self.differentiator = inner
 
     def close(self) -> None:
         """Stops the worker processes this solver started."""
@@ -476,7 +502,7 @@ class ILQR:
             u_upper=problem.u_upper.copy(),
             time_step=dyn.time_step,
             initial_cost=float(initial_cost),
-            derivative_method=_method_name(self.differentiator),
+            derivative_method=method_name(self.differentiator),
             final_regularization=float(mu),
         )
 
@@ -551,12 +577,6 @@ class _Trial:
             return new_xs, new_us, self.problem.cost(new_xs, new_us)
         except DynamicsError:
             return None, None, np.inf
-
-
-def _method_name(differentiator: Differentiator) -> str:
-    inner = getattr(differentiator, "inner", differentiator)
-    chosen = getattr(inner, "chosen", None)
-    return f"{chosen.name} (auto)" if chosen is not None else inner.name
 
 
 def _increase(mu: float, delta: float, opts: SolverOptions) -> tuple[float, float]:

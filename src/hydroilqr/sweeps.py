@@ -8,14 +8,57 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from .errors import InputError, check_choice
+from .examples import kinova_ball
 from .examples.cart_pole_wall import make_problem, summarize
 from .solver import ILQR, SolverOptions
+
+EXECUTORS = ("local", "dask")
+
+
+@contextmanager
+def open_executor(kind: str = "local", jobs: int = 1, scheduler: str | None = None
+                  ) -> Iterator[Executor | None]:
+    """An executor for sweeps: ``local`` (``jobs`` processes; None = serial) or ``dask``.
+
+    Args:
+        kind: ``local`` or ``dask``.
+        jobs: Local worker processes (1 runs serially in this process).
+        scheduler: Address of a running Dask scheduler (e.g. ``tcp://10.0.0.5:8786``); without
+            it a ``LocalCluster`` with ``jobs`` single-threaded worker processes is started.
+    """
+    check_choice("executor", kind, EXECUTORS)
+    if kind == "local":
+        if scheduler:
+            raise InputError("--scheduler needs --executor dask")
+        if jobs <= 1:
+            yield None
+            return
+        with ProcessPoolExecutor(jobs) as pool:
+            yield pool
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise InputError("--executor dask needs 'pip install hydroilqr[dask]'") from exc
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=10)
+        except OSError as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+        with client:
+            yield client.get_executor()
+        return
+    with LocalCluster(n_workers=max(jobs, 1), threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        yield client.get_executor()
 
 
 def run_grid(
@@ -120,3 +163,36 @@ def points_csv(points: Sequence[SweepPoint]) -> bytes:
     for p in points:
         writer.writerow(asdict(p))
     return buffer.getvalue().encode()
+
+
+@dataclass(frozen=True)
+class KinovaCase:
+    """One Kinova-ball solve of a scenario grid (picklable work item)."""
+
+    scenario: str
+    torque_limits: bool
+    options: SolverOptions
+
+
+def solve_kinova_case(case: KinovaCase) -> dict:
+    """Solves one Kinova scenario; returns its task metrics, cost, iterations and time."""
+    problem = kinova_ball.make_problem(scenario=case.scenario, torque_limits=case.torque_limits)
+    with ILQR(case.options) as solver:
+        result = solver.solve(problem, kinova_ball.gravity_compensation(problem))
+    return {
+        **kinova_ball.summarize(problem, result.xs, result.us),
+        "cost": result.cost,
+        "iterations": result.iterations,
+        "status": result.status.value,
+        "solve_time": result.solve_time,
+        "seconds_per_iteration": result.solve_time / max(result.iterations, 1),
+        "derivative_method": result.derivative_method,
+    }
+
+
+def kinova_grid(scenarios: Sequence[str], limits: Sequence[bool], options: SolverOptions,
+                executor: Executor | None = None,
+                on_done: Callable[[int, dict], None] | None = None) -> list[dict]:
+    """Every scenario with and/or without torque limits, fanned out over ``executor``."""
+    cases = [KinovaCase(s, lim, options) for s in scenarios for lim in limits]
+    return run_grid(solve_kinova_case, cases, executor, on_done)
