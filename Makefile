@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench sweep clean
+.PHONY: demo test lint bench sweep kinova gaits clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,13 +24,34 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-## bench: default solver vs the paper's algorithm, JSON lines on stdout
+## bench: every example, default solver vs the paper's algorithm, JSON lines on stdout
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_cart_pole.py
+	$(BIN)/python benchmarks/bench_all.py --output results/benchmark
 
-## sweep: the modulus sweep (paper Fig. 8); writes results/sweep-modulus/
+## sweep: the modulus sweep (paper Fig. 8, extended until tunnelling shows); results/sweep-modulus/
 sweep: $(STAMP)
-	$(BIN)/hydroilqr sweep-modulus --jobs 2 --output results/sweep-modulus
+	$(BIN)/hydroilqr sweep-modulus --jobs 2 --count 17 --min 1e1 --max 1e9 \
+		--output results/sweep-modulus
+
+## kinova: the three ball scenarios with and without torque limits, plus playback
+kinova: $(STAMP)
+	for s in forward left lift; do \
+		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --workers 2 -o results/kinova-$$s && \
+		$(BIN)/hydroilqr playback results/kinova-$$s --standard && \
+		$(BIN)/hydroilqr view results/kinova-$$s --snapshots 0,20,40 && \
+		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --no-torque-limits --workers 2 \
+			-o results/kinova-$$s-unlimited || exit 1; \
+	done
+
+## gaits: Mini Cheetah receding horizon at 0.5 and 1.0 m/s (about 2 s of gait each)
+gaits: $(STAMP)
+	for v in 0.5 1.0; do \
+		$(BIN)/hydroilqr mpc mini-cheetah --v-des $$v --workers 2 -o results/mini-cheetah-v$$v && \
+		$(BIN)/hydroilqr view results/mini-cheetah-v$$v || exit 1; \
+	done
+	$(BIN)/hydroilqr figure base-velocity results/mini-cheetah-v0.5 results/mini-cheetah-v1.0 \
+		-o results/base-velocity.png
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info .pytest_cache .ruff_cache

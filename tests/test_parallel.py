@@ -24,7 +24,8 @@ def test_contiguous_chunks_cover_everything_in_order():
 def test_dynamics_pickle_as_recipe_and_rebuild():
     dyn = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
     clone = pickle.loads(pickle.dumps(dyn))
-    assert clone is dyn  # this process already holds the system for that recipe
+    # A process keeps one system per recipe: unpickling again gives the same cached copy.
+    assert clone.recipe == dyn.recipe and pickle.loads(pickle.dumps(dyn)) is clone
     x = dyn.default_state()
     x[6] = 0.3
     assert np.array_equal(clone.step(x, np.zeros(1)), dyn.step(x, np.zeros(1)))
@@ -56,7 +57,7 @@ def test_parallel_jacobians_equal_serial(pools, method):
 
 def test_parallel_solve_equals_serial(pools):
     problem = make_problem(horizon=60)
-    options = SolverOptions(max_iterations=15)
+    options = SolverOptions(max_iterations=15, derivative_method="forward")
     serial = ILQR(options).solve(problem)
     assert any(r.line_search_trials > 1 for r in serial.history)  # the parallel search is used
     for pool in pools.values():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -17,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .benchmark import EXAMPLE_CASES
 from .derivatives import DERIVATIVE_METHODS
 from .dynamics import CONTACT_APPROXIMATIONS
-from .errors import HydroIlqrError, InputError
+from .errors import HydroIlqrError, InputError, check_choice
 from .examples import EXAMPLES, get_example
 from .examples.base import Example
-from .solver import ILQR, REGULARIZATIONS, SolverOptions
+from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
 
 
 class _Parser(argparse.ArgumentParser):
@@ -68,7 +70,8 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
         "--derivatives",
         choices=DERIVATIVE_METHODS,
         default=None,
-        help="dynamics Jacobians (default: forward for default, autodiff for vanilla)",
+        help="dynamics Jacobians (default: auto, the faster of autodiff and forward "
+        "differences measured on the first trajectory; vanilla: autodiff)",
     )
     g.add_argument(
         "--regularization",
@@ -94,6 +97,12 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
         default=1,
         help="worker processes for derivatives and line search (default 1)",
     )
+    g.add_argument("--keypoints", choices=KEYPOINT_MODES, default="off",
+                   help="Jacobians only at keypoints: off (default), interval or adaptive")
+    g.add_argument("--keypoint-interval", type=_positive_int, default=5,
+                   help="knots between keypoints (5)")
+    g.add_argument("--keypoint-tolerance", type=_positive_float, default=0.1,
+                   help="relative Jacobian change that adds a keypoint (adaptive; 0.1)")
     g.add_argument("--verbose", "-v", action="store_true", help="print a table row per iteration")
 
 
@@ -117,6 +126,9 @@ def _options(args: argparse.Namespace) -> SolverOptions:
         changes["max_iterations"] = args.max_iterations
     if getattr(args, "workers", 1) > 1:
         changes["workers"] = args.workers
+    if args.keypoints != "off":
+        changes.update(keypoints=args.keypoints, keypoint_interval=args.keypoint_interval,
+                       keypoint_tolerance=args.keypoint_tolerance)
     if args.solver == "vanilla":
         return SolverOptions.vanilla(**changes)
     return SolverOptions(**changes)
@@ -228,6 +240,20 @@ def build_parser() -> argparse.ArgumentParser:
     fig_p.add_argument("kind", choices=("iteration-times", "base-velocity"))
     fig_p.add_argument("results", type=Path, nargs="+", help="result directories")
     fig_p.add_argument("--output", "-o", type=Path, required=True, help="PNG file to write")
+
+    bench_p = sub.add_parser("benchmark", help="default solver vs the paper's algorithm, timed",
+                             description="Every example: the paper's algorithm (serial "
+                             "autodiff) and the default solver in the same run, per-phase "
+                             "times, worker scaling; JSON lines and a Fig. 9 box plot.")
+    bench_p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+                         help="worker processes of the default solver (default: all cores)")
+    bench_p.add_argument("--cases", default=",".join(EXAMPLE_CASES),
+                         help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)})")
+    bench_p.add_argument("--resolves", type=_positive_int, default=10,
+                         help="receding-horizon windows of the mini-cheetah case (10)")
+    bench_p.add_argument("--no-scaling", action="store_true", help="skip the worker scaling")
+    bench_p.add_argument("--output", "-o", type=Path, default=Path("results/benchmark"),
+                         help="output directory (default results/benchmark)")
 
     play_p = sub.add_parser("playback", help="execute a saved plan in a finer simulation",
                             description="Execute a saved plan open loop in a separate simulation "
@@ -352,6 +378,27 @@ def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
     for row in rows:
         print(_json_line({k: row[k] for k in keys}))
     print(json.dumps({"output": str(args.output)}))
+    return 0
+
+
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from .benchmark import run_all
+    from .io import write_files_atomically
+    from .plots import iteration_time_boxplot_png
+
+    cases = tuple(c.strip() for c in args.cases.split(",") if c.strip())
+    for case in cases:
+        check_choice("benchmark case", case, EXAMPLE_CASES)
+    records = run_all(args.workers, cases, args.resolves, scaling=not args.no_scaling,
+                      emit=lambda r: print(_json_line(r), flush=True))
+    samples = {f"{r['case']} {r['solver']}": r["iteration_times_s"] for r in records
+               if r.get("iteration_times_s")}
+    lines = "".join(_json_line(r) + "\n" for r in records).encode()
+    write_files_atomically({
+        args.output / "benchmark.jsonl": lines,
+        args.output / "iteration_times.png": iteration_time_boxplot_png(
+            samples, title="seconds per iteration (vanilla = paper's algorithm)"),
+    })
     return 0
 
 
@@ -621,6 +668,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_mpc(args)
         if args.command == "sweep-kinova":
             return _cmd_sweep_kinova(args)
+        if args.command == "benchmark":
+            return _cmd_benchmark(args)
         if args.command == "view":
             return _cmd_view(args)
         if args.command == "figure":

@@ -12,7 +12,9 @@ Methods, chosen by name (:data:`DERIVATIVE_METHODS`):
   rollout. O(h) truncation error, poor in stiff contact.
 - ``central``: two-sided differences, 2 (ndx + nu) double steps per knot; O(h^2) error.
 - ``auto``: times ``autodiff`` and ``forward`` on a few knots of the first trajectory it sees and
-  keeps the faster (differences win with few partials, autodiff from roughly 15 on).
+  keeps the faster (differences win with few partials, autodiff from roughly 15 on). The choice
+  rests on a timing, so set the method explicitly for runs that must repeat bit for bit on
+  other machines.
 """
 
 from __future__ import annotations
@@ -104,6 +106,33 @@ class _FiniteDifference(Differentiator):
         scale_u = np.maximum(1.0, np.abs(u))
         return self.relative_step * scale_x, self.relative_step * scale_u
 
+    central: bool = False
+
+    def knot(self, dynamics, x, u, x_next):
+        space = dynamics.state_space
+        hx, hu = self._steps(dynamics, x, u)
+        jac = np.empty((space.ndx, space.ndx + dynamics.nu))
+        # State directions first, then inputs: consecutive velocity and input perturbations
+        # leave q unchanged, so Drake reuses the contact geometry it computed for q.
+        for col in range(space.ndx + dynamics.nu):
+            h = hx[col] if col < space.ndx else hu[col - space.ndx]
+
+            def shifted(sign: float, col=col, h=h) -> np.ndarray:
+                if col < space.ndx:
+                    dx = np.zeros(space.ndx)
+                    dx[col] = sign * h
+                    return dynamics.step(space.integrate(x, dx), u)
+                du = np.zeros(dynamics.nu)
+                du[col - space.ndx] = sign * h
+                return dynamics.step(x, u + du)
+
+            plus = space.diff(shifted(1.0), x_next)
+            if self.central:
+                jac[:, col] = (plus - space.diff(shifted(-1.0), x_next)) / (2.0 * h)
+            else:
+                jac[:, col] = plus / h
+        return jac[:, : space.ndx], jac[:, space.ndx :]
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(relative_step={self.relative_step:g})"
 
@@ -112,52 +141,20 @@ class ForwardDifference(_FiniteDifference):
     """One-sided differences around the rollout's own next state."""
 
     name = "forward"
+    central = False
 
     def __init__(self, relative_step: float = 1e-7) -> None:
         super().__init__(relative_step)
-
-    def knot(self, dynamics, x, u, x_next):
-        space = dynamics.state_space
-        hx, hu = self._steps(dynamics, x, u)
-        A = np.empty((space.ndx, space.ndx))
-        B = np.empty((space.ndx, dynamics.nu))
-        for i in range(space.ndx):
-            dx = np.zeros(space.ndx)
-            dx[i] = hx[i]
-            A[:, i] = space.diff(dynamics.step(space.integrate(x, dx), u), x_next) / hx[i]
-        for j in range(dynamics.nu):
-            up = u.copy()
-            up[j] += hu[j]
-            B[:, j] = space.diff(dynamics.step(x, up), x_next) / hu[j]
-        return A, B
 
 
 class CentralDifference(_FiniteDifference):
     """Two-sided differences: second-order accurate, twice the steps of forward differences."""
 
     name = "central"
+    central = True
 
     def __init__(self, relative_step: float = 1e-6) -> None:
         super().__init__(relative_step)
-
-    def knot(self, dynamics, x, u, x_next):
-        space = dynamics.state_space
-        hx, hu = self._steps(dynamics, x, u)
-        A = np.empty((space.ndx, space.ndx))
-        B = np.empty((space.ndx, dynamics.nu))
-        for i in range(space.ndx):
-            dx = np.zeros(space.ndx)
-            dx[i] = hx[i]
-            plus = dynamics.step(space.integrate(x, dx), u)
-            minus = dynamics.step(space.integrate(x, -dx), u)
-            A[:, i] = (space.diff(plus, x_next) - space.diff(minus, x_next)) / (2.0 * hx[i])
-        for j in range(dynamics.nu):
-            up, um = u.copy(), u.copy()
-            up[j] += hu[j]
-            um[j] -= hu[j]
-            plus, minus = dynamics.step(x, up), dynamics.step(x, um)
-            B[:, j] = (space.diff(plus, x_next) - space.diff(minus, x_next)) / (2.0 * hu[j])
-        return A, B
 
 
 class AutoSelect(Differentiator):
@@ -174,25 +171,33 @@ class AutoSelect(Differentiator):
 
     name = "auto"
 
-    def __init__(self, probe_knots: int = 4) -> None:
+    def __init__(self, probe_knots: int = 4, margin: float = 1.25) -> None:
         self.probe_knots = probe_knots
+        self.margin = margin
         self.chosen: Differentiator | None = None
         self.timings: dict[str, float] = {}
 
     def choose(self, dynamics, xs, us) -> Differentiator:
-        """Times the candidates (once) and returns the faster."""
+        """Times the candidates (once) and returns the faster.
+
+        Forward differences are kept unless autodiff is faster by ``margin``, so that a noisy
+        timing near the break-even size does not flip the choice from run to run.
+        """
         if self.chosen is None:
             n = us.shape[0]
             knots = np.unique(np.linspace(0, n - 1, min(self.probe_knots, n)).round().astype(int))
-            best = None
-            for candidate in (ForwardDifference(), AutodiffJacobian()):
+            candidates = (ForwardDifference(), AutodiffJacobian())
+            for candidate in candidates:
                 candidate.jacobians(dynamics, xs, us, knots[:1])  # first-use set-up untimed
-                start = time.perf_counter()
-                candidate.jacobians(dynamics, xs, us, knots)
-                self.timings[candidate.name] = (time.perf_counter() - start) / len(knots)
-                if best is None or self.timings[candidate.name] < self.timings[best.name]:
-                    best = candidate
-            self.chosen = best
+                best = np.inf
+                for _ in range(2):
+                    start = time.perf_counter()
+                    candidate.jacobians(dynamics, xs, us, knots)
+                    best = min(best, (time.perf_counter() - start) / len(knots))
+                self.timings[candidate.name] = best
+            forward, autodiff = candidates
+            faster = self.timings["autodiff"] * self.margin < self.timings["forward"]
+            self.chosen = autodiff if faster else forward
         return self.chosen
 
     def knot(self, dynamics, x, u, x_next):

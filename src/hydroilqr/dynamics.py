@@ -22,7 +22,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from .errors import DynamicsError, InputError, as_vector, check_choice
+from .errors import DynamicsError, InputError, as_vector, check_choice, one_line
 from .state import StateSpace
 
 ContactApproximation = Literal["lagged", "sap", "similar"]
@@ -81,6 +81,41 @@ def _state_space_of(plant: MultibodyPlant) -> StateSpace:
     )
 
 
+def build_plant(builder: SystemBuilder, config: DynamicsConfig, diagram_builder: DiagramBuilder,
+                before_models=None) -> tuple[MultibodyPlant, SceneGraph]:
+    """Adds a discrete plant for ``config`` to ``diagram_builder``, populated and finalized.
+
+    Args:
+        builder: Adds the models.
+        config: Time step and contact settings.
+        diagram_builder: Receives the plant and its SceneGraph.
+        before_models: Optional ``f(plant, scene_graph)`` run before the builder (e.g. to add a
+            renderer, which must exist before geometry is registered).
+
+    Raises:
+        InputError: The builder failed (e.g. a missing or unparsable model file).
+    """
+    plant_config = MultibodyPlantConfig(
+        time_step=config.time_step,
+        contact_model=config.contact_model,
+        discrete_contact_approximation=config.contact_approximation,
+        # With sampled output ports the discrete update cannot be evaluated on demand.
+        use_sampled_output_ports=False,
+    )
+    plant, scene_graph = AddMultibodyPlant(plant_config, diagram_builder)
+    if before_models is not None:
+        before_models(plant, scene_graph)
+    try:
+        builder(plant, scene_graph)
+    except InputError:
+        raise
+    except RuntimeError as exc:
+        raise InputError(f"building the system failed: {one_line(exc)}") from exc
+    if not plant.is_finalized():
+        plant.Finalize()
+    return plant, scene_graph
+
+
 class DrakeDynamics:
     """x_{k+1} = f(x_k, u_k) for a discrete MultibodyPlant, with derivatives.
 
@@ -102,22 +137,7 @@ class DrakeDynamics:
         self.builder = builder
         self.config = config
         diagram_builder = DiagramBuilder()
-        plant_config = MultibodyPlantConfig(
-            time_step=config.time_step,
-            contact_model=config.contact_model,
-            discrete_contact_approximation=config.contact_approximation,
-            # With sampled output ports the discrete update cannot be evaluated on demand.
-            use_sampled_output_ports=False,
-        )
-        plant, scene_graph = AddMultibodyPlant(plant_config, diagram_builder)
-        try:
-            builder(plant, scene_graph)
-        except InputError:
-            raise
-        except RuntimeError as exc:
-            raise InputError(f"building the system failed: {_one_line(exc)}") from exc
-        if not plant.is_finalized():
-            plant.Finalize()
+        plant, scene_graph = build_plant(builder, config, diagram_builder)
         if plant.num_actuated_dofs() == 0:
             raise InputError("the system has no actuated joints")
         self.diagram = diagram_builder.Build()
@@ -133,6 +153,7 @@ class DrakeDynamics:
             self._plant_context, np.zeros(self.nu)
         )
         self._ad = None  # autodiff copies, built on first use
+        self._last: tuple = (None, None, None)  # q, v, u last written to the context
         self._recipe: bytes | None = None
         lower, upper = np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
         for i, index in enumerate(plant.GetJointActuatorIndices()):
@@ -150,7 +171,7 @@ class DrakeDynamics:
                 self._recipe = pickle.dumps((type(self), self.builder, self.config))
             except Exception as exc:
                 raise InputError(
-                    f"builder {self.builder!r} is not picklable ({_one_line(exc)}); "
+                    f"builder {self.builder!r} is not picklable ({one_line(exc)}); "
                     "use a module-level function or dataclass"
                 ) from exc
             from .parallel import register_system
@@ -195,9 +216,21 @@ class DrakeDynamics:
 
     # -- stepping ------------------------------------------------------------------------------
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
-        """Writes x and u into the internal plant context."""
-        self.plant.SetPositionsAndVelocities(self._plant_context, x)
-        self._input.GetMutableData().set_value(u)
+        """Writes x and u into the internal plant context, touching only what changed.
+
+        Drake invalidates cached results by dependency: contact geometry depends on q alone, so
+        a step that changes only v or u (most finite-difference perturbations) reuses it.
+        """
+        nq = self.state_space.nq
+        q, v = x[:nq], x[nq:]
+        last_q, last_v, last_u = self._last
+        if last_q is None or not np.array_equal(q, last_q):
+            self.plant.SetPositions(self._plant_context, q)
+        if last_v is None or not np.array_equal(v, last_v):
+            self.plant.SetVelocities(self._plant_context, v)
+        if last_u is None or not np.array_equal(u, last_u):
+            self._input.GetMutableData().set_value(u)
+        self._last = (q.copy(), v.copy(), np.array(u, dtype=float, copy=True))
 
     def step_raw(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Drake's next state, quaternions as Drake returns them (not renormalized)."""
@@ -205,7 +238,7 @@ class DrakeDynamics:
         try:
             return self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value().copy()
         except RuntimeError as exc:
-            raise DynamicsError(_one_line(exc)) from exc
+            raise DynamicsError(one_line(exc)) from exc
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
@@ -257,7 +290,7 @@ class DrakeDynamics:
         try:
             out = plant_ad.EvalUniquePeriodicDiscreteUpdate(plant_context_ad).value()
         except RuntimeError as exc:
-            raise DynamicsError(_one_line(exc)) from exc
+            raise DynamicsError(one_line(exc)) from exc
         value = ExtractValue(out)[:, 0]
         gradient = ExtractGradient(out)
         if gradient.shape[1] != ndx + nu:  # a constant output carries no derivatives
@@ -271,21 +304,28 @@ class DrakeDynamics:
         try:
             return self.plant.get_contact_results_output_port().Eval(self._plant_context)
         except RuntimeError as exc:
-            raise DynamicsError(_one_line(exc)) from exc
+            raise DynamicsError(one_line(exc)) from exc
 
     def contact_pairs(self, x: np.ndarray, u: np.ndarray) -> list[tuple[str, str, int]]:
         """(body, body, number of contact-surface faces) for each hydroelastic contact of a step."""
+        return [(a, b, faces) for a, b, faces, _ in self.contact_forces(x, u)]
+
+    def contact_forces(self, x: np.ndarray, u: np.ndarray
+                       ) -> list[tuple[str, str, int, np.ndarray]]:
+        """(body, body, faces, force (3,) in world) for each hydroelastic contact of a step."""
         results = self.contact_results(x, u)
         inspector = self.scene_graph.model_inspector()
-        pairs = []
+        out = []
         for i in range(results.num_hydroelastic_contacts()):
-            surface = results.hydroelastic_contact_info(i).contact_surface()
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
             names = [
                 self.plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).name()
                 for gid in (surface.id_M(), surface.id_N())
             ]
-            pairs.append((names[0], names[1], surface.num_faces()))
-        return pairs
+            force = np.array(info.F_Ac_W().translational())
+            out.append((names[0], names[1], surface.num_faces(), force))
+        return out
 
     def describe(self) -> dict:
         """JSON-serializable summary for result metadata."""
@@ -300,8 +340,3 @@ class DrakeDynamics:
             "velocity_names": list(self.plant.GetVelocityNames(add_model_instance_prefix=False)),
             "actuator_names": list(self.plant.GetActuatorNames(add_model_instance_prefix=False)),
         }
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text if len(text) <= 300 else text[:297] + "..."

@@ -21,6 +21,12 @@ class DynamicsError(HydroIlqrError, RuntimeError):
     """Drake failed to advance the system (e.g. the contact solver did not converge)."""
 
 
+def one_line(exc: BaseException, limit: int = 300) -> str:
+    """An exception's message folded onto one line (Drake's messages span several)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def as_vector(name: str, value, size: int | None = None) -> np.ndarray:
     """Returns ``value`` as a finite float vector, optionally of length ``size``."""
     try:

@@ -49,17 +49,15 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import (
-    AddMultibodyPlant,
     ContactModel,
     MultibodyPlant,
-    MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 
-from .dynamics import DrakeDynamics
-from .errors import InputError
+from .dynamics import DrakeDynamics, build_plant
+from .errors import InputError, one_line
 
 #: Meshcat path (under /drake) holding one contact-surface mesh per knot, ``contact/k{index}``.
 CONTACT_PATH = "contact"
@@ -114,33 +112,19 @@ def _build_scene(
     render: bool = False,
 ) -> _Scene:
     """Rebuilds ``dynamics``'s plant in a new diagram, with a Meshcat visualizer or a renderer."""
-    config = dynamics.config
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(
-            time_step=config.time_step,
-            contact_model=config.contact_model,
-            discrete_contact_approximation=config.contact_approximation,
-            use_sampled_output_ports=False,
-        ),
-        builder,
-    )
-    if render:
+
+    def add_renderer(plant, scene_graph) -> None:
         if not kHasRenderEngineVtk:
             raise InputError("snapshots need Drake's VTK renderer, which this build lacks")
         try:
             # Before the builder runs, so every perception geometry reaches the renderer.
             scene_graph.AddRenderer(_RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
         except RuntimeError as exc:
-            raise InputError(f"VTK rendering is unavailable here: {_one_line(exc)}") from exc
-    try:
-        dynamics.builder(plant, scene_graph)
-    except InputError:
-        raise
-    except RuntimeError as exc:
-        raise InputError(f"building the system failed: {_one_line(exc)}") from exc
-    if not plant.is_finalized():
-        plant.Finalize()
+            raise InputError(f"VTK rendering is unavailable here: {one_line(exc)}") from exc
+
+    plant, scene_graph = build_plant(dynamics.builder, dynamics.config, builder,
+                                     before_models=add_renderer if render else None)
     visualizer = None
     if meshcat is not None:
         params = MeshcatVisualizerParams(prefix=BODIES_PATH)
@@ -455,7 +439,7 @@ def snapshot_pngs(
         try:
             image = scene.query().RenderColorImage(color_camera, world, X_WC)
         except RuntimeError as exc:
-            raise InputError(f"VTK rendering is unavailable here: {_one_line(exc)}") from exc
+            raise InputError(f"VTK rendering is unavailable here: {one_line(exc)}") from exc
         buffer = io.BytesIO()
         matplotlib.image.imsave(buffer, np.ascontiguousarray(image.data[:, :, :3]), format="png")
         pngs.append(buffer.getvalue())
@@ -529,8 +513,3 @@ def _quiet_drake() -> Iterator[None]:
         yield
     finally:
         logger.setLevel(level)
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text if len(text) <= 300 else text[:297] + "..."

@@ -121,16 +121,40 @@ class MiniCheetahTask:
         return np.tile(self.u_hold, (self.params.window, 1))
 
 
-def foot_contacts(dynamics: DrakeDynamics, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
-    """(len(us), 4) booleans: whether each foot (fl, fr, hl, hr) touches the ground at a step."""
+def foot_forces(dynamics: DrakeDynamics, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+    """(len(us), 4) vertical ground force (N) on each foot (fl, fr, hl, hr) at each step."""
     body_leg = {body: i for i, body in enumerate(FOOT_BODIES.values())}
-    out = np.zeros((len(us), len(LEGS)), dtype=bool)
+    out = np.zeros((len(us), len(LEGS)))
     for k in range(len(us)):
-        for a, b, _ in dynamics.contact_pairs(xs[k], us[k]):
+        for a, b, _, force in dynamics.contact_forces(xs[k], us[k]):
             for name in (a, b):
                 if name in body_leg:
-                    out[k, body_leg[name]] = True
+                    out[k, body_leg[name]] += abs(force[2])
     return out
+
+
+def foot_contacts(dynamics: DrakeDynamics, xs: np.ndarray, us: np.ndarray,
+                  threshold: float = 2.0) -> np.ndarray:
+    """(len(us), 4) booleans: each foot carries more than ``threshold`` N at that step.
+
+    A force threshold, not mere geometric overlap: a compliant ground reports a contact surface
+    for a foot that only grazes it.
+    """
+    return foot_forces(dynamics, xs, us) > threshold
+
+
+def foot_slip(dynamics: DrakeDynamics, xs: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
+    """Mean horizontal speed (m/s) of each foot while it carries load (0 = no slipping)."""
+    plant = dynamics.plant
+    context = plant.CreateDefaultContext()
+    speed = np.zeros(contacts.shape)
+    for k in range(len(contacts)):
+        plant.SetPositionsAndVelocities(context, xs[k])
+        for j, frame in enumerate(FOOT_FRAMES):
+            v = plant.GetFrameByName(frame).CalcSpatialVelocityInWorld(context).translational()
+            speed[k, j] = np.linalg.norm(v[:2])
+    return {leg: float(speed[contacts[:, j], j].mean()) if contacts[:, j].any() else 0.0
+            for j, leg in enumerate(LEGS)}
 
 
 def gait_metrics(contacts: np.ndarray) -> dict:
@@ -207,6 +231,7 @@ class MiniCheetahExample(Example):
         def summarize(xs: np.ndarray, us: np.ndarray) -> dict:
             contacts = foot_contacts(task.dynamics, xs, us)
             return {**base_metrics(task, xs), **gait_metrics(contacts),
+                    "foot_slip_speed": foot_slip(task.dynamics, xs, contacts),
                     "contacts": contacts.astype(int).tolist()}
 
         return RecedingHorizonSetup(task.window_problem, task.x0, task.initial_guess(),
