@@ -111,27 +111,35 @@ class _FiniteDifference(Differentiator):
     def knot(self, dynamics, x, u, x_next):
         space = dynamics.state_space
         hx, hu = self._steps(dynamics, x, u)
-        jac = np.empty((space.ndx, space.ndx + dynamics.nu))
-        # State directions first, then inputs: consecutive velocity and input perturbations
-        # leave q unchanged, so Drake reuses the contact geometry it computed for q.
-        for col in range(space.ndx + dynamics.nu):
-            h = hx[col] if col < space.ndx else hu[col - space.ndx]
+        ndx = space.ndx
+        h = np.concatenate([hx, hu])
+        euclidean = space.is_euclidean
+        jac = np.empty((ndx, ndx + dynamics.nu))
 
-            def shifted(sign: float, col=col, h=h) -> np.ndarray:
-                if col < space.ndx:
-                    dx = np.zeros(space.ndx)
-                    dx[col] = sign * h
-                    return dynamics.step(space.integrate(x, dx), u)
-                du = np.zeros(dynamics.nu)
-                du[col - space.ndx] = sign * h
-                return dynamics.step(x, u + du)
-
-            plus = space.diff(shifted(1.0), x_next)
-            if self.central:
-                jac[:, col] = (plus - space.diff(shifted(-1.0), x_next)) / (2.0 * h)
+        def shifted(col: int, step: float) -> np.ndarray:
+            """diff(f(x (+) step e_col or u + step e_col), x_next)."""
+            if col < ndx:
+                if euclidean:
+                    xp = x.copy()
+                    xp[col] += step
+                else:
+                    dx = np.zeros(ndx)
+                    dx[col] = step
+                    xp = space.integrate(x, dx)
+                up = u
             else:
-                jac[:, col] = plus / h
-        return jac[:, : space.ndx], jac[:, space.ndx :]
+                xp, up = x, u.copy()
+                up[col - ndx] += step
+            nxt = dynamics.step(xp, up)
+            return nxt - x_next if euclidean else space.diff(nxt, x_next)
+
+        for col in range(ndx + dynamics.nu):
+            plus = shifted(col, h[col])
+            if self.central:
+                jac[:, col] = (plus - shifted(col, -h[col])) / (2.0 * h[col])
+            else:
+                jac[:, col] = plus / h[col]
+        return jac[:, :ndx], jac[:, ndx:]
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(relative_step={self.relative_step:g})"

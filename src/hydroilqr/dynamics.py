@@ -153,7 +153,6 @@ class DrakeDynamics:
             self._plant_context, np.zeros(self.nu)
         )
         self._ad = None  # autodiff copies, built on first use
-        self._last: tuple = (None, None, None)  # q, v, u last written to the context
         self._recipe: bytes | None = None
         lower, upper = np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
         for i, index in enumerate(plant.GetJointActuatorIndices()):
@@ -216,21 +215,11 @@ class DrakeDynamics:
 
     # -- stepping ------------------------------------------------------------------------------
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
-        """Writes x and u into the internal plant context, touching only what changed.
-
-        Drake invalidates cached results by dependency: contact geometry depends on q alone, so
-        a step that changes only v or u (most finite-difference perturbations) reuses it.
-        """
-        nq = self.state_space.nq
-        q, v = x[:nq], x[nq:]
-        last_q, last_v, last_u = self._last
-        if last_q is None or not np.array_equal(q, last_q):
-            self.plant.SetPositions(self._plant_context, q)
-        if last_v is None or not np.array_equal(v, last_v):
-            self.plant.SetVelocities(self._plant_context, v)
-        if last_u is None or not np.array_equal(u, last_u):
-            self._input.GetMutableData().set_value(u)
-        self._last = (q.copy(), v.copy(), np.array(u, dtype=float, copy=True))
+        """Writes x and u into the internal plant context."""
+        # One call for the whole state: writing q and v separately (to keep q-only cache
+        # entries such as contact geometry) measured slower, since the contact solve dominates.
+        self.plant.SetPositionsAndVelocities(self._plant_context, x)
+        self._input.GetMutableData().set_value(u)
 
     def step_raw(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Drake's next state, quaternions as Drake returns them (not renormalized)."""

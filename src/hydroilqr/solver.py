@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Literal, get_args
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_solve
 
 from .boxqp import solve_box_qp
 from .costs import RunningExpansion, TerminalExpansion
@@ -223,9 +223,12 @@ def backward_pass(
         else:
             # Marquardt scaling: mu is relative to each input's own curvature, so the schedule
             # is unchanged when the cost is rescaled.
-            diag = np.diag(Quu)
-            scale = np.maximum(diag, 1e-12 * max(float(np.max(np.abs(diag))), 1e-300))
-            Quu_reg, Qux_reg = Quu + mu * np.diag(scale), Qux
+            if mu > 0.0:
+                diag = np.diag(Quu)
+                scale = np.maximum(diag, 1e-12 * max(float(np.max(np.abs(diag))), 1e-300))
+                Quu_reg, Qux_reg = Quu + mu * np.diag(scale), Qux
+            else:
+                Quu_reg, Qux_reg = Quu, Qux
         if bounded and (np.any(np.isfinite(du_lower[t])) or np.any(np.isfinite(du_upper[t]))):
             warm = k_ff[t + 1] if t + 1 < N else None
             qp = solve_box_qp(Quu_reg, Qu, du_lower[t], du_upper[t], du0=warm)
@@ -236,11 +239,13 @@ def backward_pass(
             if qp.factor is not None:
                 K[qp.free] = -cho_solve(qp.factor, Qux_reg[qp.free], check_finite=False)
         else:
+            # numpy's Cholesky is the positive-definiteness test; for these small matrices a
+            # plain solve afterwards is cheaper than scipy's factor/solve wrappers.
             try:
-                factor = cho_factor(Quu_reg, lower=False, check_finite=False)
+                np.linalg.cholesky(Quu_reg)
             except np.linalg.LinAlgError:
                 return None
-            sol = -cho_solve(factor, np.column_stack([Qu, Qux_reg]), check_finite=False)
+            sol = -np.linalg.solve(Quu_reg, np.column_stack([Qu, Qux_reg]))
             if not np.all(np.isfinite(sol)):
                 return None
             k, K = sol[:, 0], sol[:, 1:]
@@ -269,12 +274,16 @@ def rollout_policy(
     xs = np.empty_like(xs_bar)
     us = np.empty_like(us_bar)
     xs[0] = problem.x0
+    bounded = problem.has_bounds
+    euclidean = space.is_euclidean
     for t in range(us_bar.shape[0]):
-        dx = space.diff(xs[t], xs_bar[t])
-        us[t] = np.clip(us_bar[t] + eps * k[t] + K[t] @ dx, lower, upper)
+        dx = xs[t] - xs_bar[t] if euclidean else space.diff(xs[t], xs_bar[t])
+        u = us_bar[t] + eps * k[t] + K[t] @ dx
+        us[t] = np.clip(u, lower, upper) if bounded else u
         xs[t + 1] = dyn.step(xs[t], us[t])
-        if not np.all(np.isfinite(xs[t + 1])):
-            raise DynamicsError(f"non-finite state at step {t + 1}")
+    # Drake rejects non-finite inputs itself; this catches a state that overflowed quietly.
+    if not np.all(np.isfinite(xs)):
+        raise DynamicsError("the rollout left the finite numbers")
     return xs, us
 
 
