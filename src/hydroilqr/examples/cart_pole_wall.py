@@ -136,21 +136,26 @@ def tip_position(xs: np.ndarray) -> np.ndarray:
 def wall_overlap(xs: np.ndarray) -> np.ndarray:
     """Depth (m) by which the tip sphere passes the wall's face at each state (0 if clear).
 
-    Values above 2 r + wall thickness mean the tip has tunnelled through the wall.
+    Above 0.1 m (r + half the wall) the tip's centre is past the wall's mid-plane, where the
+    contact pushes it on through rather than back: tunnelling (see :func:`summarize`).
     """
     face = WALL_X + 0.5 * WALL_SIZE[0]
     return np.maximum(0.0, face - (tip_position(xs)[..., 0] - TIP_RADIUS))
 
 
 def summarize(xs: np.ndarray) -> dict:
-    """Task metrics: final pole angle error, maximum overlap and whether the tip tunnelled."""
+    """Task metrics: final pole angle error, maximum overlap and whether the tip tunnelled.
+
+    Tunnelling: the tip's centre passes the wall's mid-plane at some knot, so that the pressure
+    field drives it through the wall instead of back out.
+    """
     overlap = wall_overlap(xs)
     tip_x = tip_position(xs)[:, 0]
     return {
         "final_angle_error": float(abs(xs[-1, 1] - np.pi)),
         "final_cart_position": float(xs[-1, 0]),
         "max_overlap": float(np.max(overlap)),
-        "tunnelled": bool(np.any(tip_x + TIP_RADIUS < WALL_X - 0.5 * WALL_SIZE[0])),
+        "tunnelled": bool(np.any(tip_x < WALL_X)),
     }
 
 
