@@ -116,8 +116,10 @@ def mpc_case(options: SolverOptions, pool: WorkerPool | None, resolves: int = 10
         pool.warm_up(task.dynamics)
     out = []
     for label, opts, p in (("vanilla", SolverOptions.vanilla(), None), ("default", options, pool)):
-        cap = 1000 if label == "vanilla" else 8
-        config = RecedingHorizonConfig(resolves=resolves, max_iterations=cap)
+        # The paper's runs iterate each window to its own stopping rule; ours use the driver's
+        # default cap (5) and undamped warm starts.
+        config = (RecedingHorizonConfig(resolves=resolves, max_iterations=1000)
+                  if label == "vanilla" else RecedingHorizonConfig(resolves=resolves))
         driver = RecedingHorizon(ILQR(opts, pool=p), task.window_problem, config)
         start = time.perf_counter()
         result = driver.run(task.x0, task.initial_guess())

@@ -412,7 +412,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     options = _options(args)
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=args.max_iterations or 8)
+                                   max_iterations=args.max_iterations or 5)
     out = args.output or Path("results") / f"{example.name}-mpc"
     identity = {"example": example.name, "params": setup.identity,
                 "options": options.to_dict()}

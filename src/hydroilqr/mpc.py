@@ -8,8 +8,9 @@ For resolve r = 0..R-1 the window starts at knot k0 = r * shift from the state r
     3. execute the first ``shift`` steps of the solution: they join the stitched trajectory and
        x_start becomes the state after them
 
-The regularization mu is carried from one resolve to the next: a warm start is already close to
-optimal, so it should not restart from the heavy damping of a cold solve.
+Every resolve starts its regularization at ``regularization`` (0 by default: a warm start is
+close to optimal, so it takes undamped Newton steps as in the paper; the solver still raises mu
+after a rejected step). ``None`` carries the previous resolve's final mu instead.
 
 With the planning model as the executed model, step 3 is exactly the plan's first ``shift``
 states. After every resolve the driver can write a checkpoint; a run resumed from it computes
@@ -45,19 +46,28 @@ class RecedingHorizonConfig:
         window: Steps N per window (>= 1).
         shift: Steps executed per resolve, 1 <= shift <= window.
         resolves: Number of windows solved (>= 1).
-        max_iterations: Iteration cap of each resolve (>= 1).
+        max_iterations: Iteration cap of each resolve (>= 1). The paper's runs took 5-6; more
+            iterations per window measured a *higher* cost of the executed trajectory
+            (0.33 with 8 vs 0.17 with 5 over ten Mini Cheetah windows).
+        regularization: mu at the start of every resolve (>= 0), or None to carry the previous
+            resolve's final mu.
     """
 
     window: int = 40
     shift: int = 4
     resolves: int = 100
-    max_iterations: int = 10
+    max_iterations: int = 5
+    regularization: float | None = 0.0
 
     def __post_init__(self) -> None:
         for name in ("window", "shift", "resolves", "max_iterations"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise InputError(f"{name} must be a positive integer, got {value!r}")
+        if self.regularization is not None and not (
+            np.isfinite(self.regularization) and self.regularization >= 0
+        ):
+            raise InputError(f"regularization must be >= 0, got {self.regularization!r}")
         if self.shift > self.window:
             raise InputError(f"shift ({self.shift}) must not exceed the window ({self.window})")
 
@@ -156,7 +166,8 @@ class RecedingHorizon:
             problem = self.make_problem(k0, state.x)
             if problem.horizon != cfg.window:
                 raise InputError(f"make_problem gave horizon {problem.horizon}, not {cfg.window}")
-            result = self.solver.solve(problem, state.guess, mu0=state.mu,
+            mu0 = state.mu if cfg.regularization is None else cfg.regularization
+            result = self.solver.solve(problem, state.guess, mu0=mu0,
                                        max_iterations=cfg.max_iterations)
             state.advance(r, result, cfg, self.solver.differentiator)
             if checkpoint_dir is not None:
