@@ -26,6 +26,9 @@ from .examples import EXAMPLES, get_example
 from .examples.base import Example
 from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
 
+# Results are identical for any worker count, so the command uses the cores it has.
+DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (no usage dump) and exit status 2."""
@@ -94,8 +97,9 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--workers",
         type=_positive_int,
-        default=1,
-        help="worker processes for derivatives and line search (default 1)",
+        default=None,
+        help=f"worker processes for derivatives and line search (default {DEFAULT_WORKERS}, "
+        "the cores here, or 1 when solves already run in parallel; 1 runs serially)",
     )
     g.add_argument("--keypoints", choices=KEYPOINT_MODES, default="off",
                    help="Jacobians only at keypoints: off (default), interval or adaptive")
@@ -124,8 +128,10 @@ def _options(args: argparse.Namespace) -> SolverOptions:
         changes["regularization"] = args.regularization
     if args.max_iterations:
         changes["max_iterations"] = args.max_iterations
-    if getattr(args, "workers", 1) > 1:
-        changes["workers"] = args.workers
+    parallel_solves = getattr(args, "jobs", 1) > 1 or getattr(args, "executor", "") == "dask"
+    workers = args.workers or (1 if parallel_solves else DEFAULT_WORKERS)
+    if workers > 1 and args.solver != "vanilla":  # the baseline stays serial
+        changes["workers"] = workers
     if args.keypoints != "off":
         changes.update(keypoints=args.keypoints, keypoint_interval=args.keypoint_interval,
                        keypoint_tolerance=args.keypoint_tolerance)
