@@ -32,7 +32,9 @@ from .problem import Problem
 from .result import SolveResult
 from .solver import ILQR, SolverOptions
 
-EXAMPLE_CASES = ("cart-pole-wall", "kinova-forward", "kinova-left", "kinova-lift", "mini-cheetah")
+EXAMPLE_CASES = ("cart-pole-wall", "kinova-forward", "kinova-left", "kinova-lift",
+                 "kinova-forward-limits", "kinova-left-limits", "kinova-lift-limits",
+                 "mini-cheetah")
 
 
 def _time_to_cost(result: SolveResult, target: float) -> float | None:
@@ -67,10 +69,12 @@ def _solve_record(case: str, label: str, problem: Problem, us0, options: SolverO
 def _problems() -> Iterator[tuple[str, Problem, np.ndarray]]:
     problem = cart_pole_problem()
     yield "cart-pole-wall", problem, np.zeros((problem.horizon, problem.nu))
-    for scenario in ("forward", "left", "lift"):
-        # The paper's problem: no torque limits (the baseline is its algorithm).
-        problem = kinova_ball.make_problem(scenario=scenario, torque_limits=False)
-        yield f"kinova-{scenario}", problem, kinova_ball.gravity_compensation(problem)
+    for limits in (False, True):
+        for scenario in ("forward", "left", "lift"):
+            # Without limits: the paper's problem. With them: this library's example default.
+            problem = kinova_ball.make_problem(scenario=scenario, torque_limits=limits)
+            name = f"kinova-{scenario}" + ("-limits" if limits else "")
+            yield name, problem, kinova_ball.gravity_compensation(problem)
 
 
 def solve_cases(options: SolverOptions, pool: WorkerPool | None, cases=EXAMPLE_CASES,
@@ -153,7 +157,8 @@ def worker_scaling(max_workers: int, emit: Callable[[dict], None] = print) -> li
     """Derivative-phase time with 1..max_workers processes on each example's trajectory."""
     records = []
     task = MiniCheetahTask(MiniCheetahParams(v_des=1.0))
-    systems = [(case, problem, us0) for case, problem, us0 in _problems()]
+    systems = [(case, problem, us0) for case, problem, us0 in _problems()
+               if not case.endswith("-limits")]
     systems.append(("mini-cheetah", task.window_problem(0, task.x0), task.initial_guess()))
     for case, problem, us0 in systems:
         xs = problem.dynamics.rollout(problem.x0, us0)
