@@ -164,25 +164,27 @@ def worker_scaling(max_workers: int, emit: Callable[[dict], None] = print) -> li
         xs = problem.dynamics.rollout(problem.x0, us0)
         method = make_differentiator("auto")
         chosen = method.choose(problem.dynamics, xs, us0)
-        serial = None
+
+        def median_seconds(fn) -> float:
+            fn()  # first-use set-up untimed
+            samples = []
+            for _ in range(5):
+                start = time.perf_counter()
+                fn()
+                samples.append(time.perf_counter() - start)
+            return float(np.median(samples))
+
+        dyn = problem.dynamics
+        serial = median_seconds(lambda c=chosen, d=dyn, x=xs, u=us0: c.jacobians(d, x, u))
         for workers in range(1, max_workers + 1):
             with WorkerPool(workers) as pool:
-                pool.warm_up(problem.dynamics)
+                pool.warm_up(dyn)
                 diff = ParallelDifferentiator(chosen, pool)
-                diff.jacobians(problem.dynamics, xs, us0)  # first-use set-up untimed
-                samples = []
-                for _ in range(3):
-                    start = time.perf_counter()
-                    diff.jacobians(problem.dynamics, xs, us0)
-                    samples.append(time.perf_counter() - start)
-            seconds = float(np.median(samples))
-            if workers == 1:
-                serial_start = time.perf_counter()
-                chosen.jacobians(problem.dynamics, xs, us0)
-                serial = time.perf_counter() - serial_start
+                seconds = median_seconds(
+                    lambda p=diff, d=dyn, x=xs, u=us0: p.jacobians(d, x, u))
             record = {"case": case, "kind": "scaling", "workers": workers,
                       "method": chosen.name, "derivatives_s": seconds,
-                      "in_process_serial_s": serial, "speedup_vs_in_process": serial / seconds,
+                      "in_process_serial_s": serial, "speedup_vs_serial": serial / seconds,
                       "parallel_efficiency": serial / (workers * seconds)}
             emit(record)
             records.append(record)

@@ -18,6 +18,7 @@ import itertools
 import multiprocessing
 import os
 import pickle
+import time
 from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import TYPE_CHECKING
@@ -112,18 +113,42 @@ def contiguous_chunks(count: int, parts: int) -> list[tuple[int, int]]:
 
 def _jacobian_chunk(
     recipe: bytes, inner: Differentiator, xs: np.ndarray, us: np.ndarray, knots: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    return inner.jacobians(system_from_recipe(recipe), xs, us, knots)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chunk's Jacobians and the seconds each knot took (to balance the next split)."""
+    dynamics = system_from_recipe(recipe)
+    A = np.empty((len(knots), dynamics.ndx, dynamics.ndx))
+    B = np.empty((len(knots), dynamics.ndx, dynamics.nu))
+    seconds = np.empty(len(knots))
+    for i, k in enumerate(knots):
+        start = time.perf_counter()
+        A[i], B[i] = inner.knot(dynamics, xs[k], us[k], xs[k + 1])
+        seconds[i] = time.perf_counter() - start
+    return A, B, seconds
+
+
+def balanced_chunks(costs: np.ndarray, parts: int) -> list[tuple[int, int]]:
+    """Contiguous (start, stop) pieces of range(len(costs)) with near-equal total cost."""
+    n = len(costs)
+    parts = max(1, min(parts, n))
+    cumulative = np.concatenate([[0.0], np.cumsum(np.maximum(costs, 1e-12))])
+    targets = cumulative[-1] * np.arange(1, parts) / parts
+    inner = np.searchsorted(cumulative, targets)
+    edges = np.unique(np.concatenate([[0], np.clip(inner, 1, n - 1), [n]]))
+    return [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
 
 
 class ParallelDifferentiator(Differentiator):
     """Runs another differentiator on contiguous chunks of knots across a :class:`WorkerPool`.
 
     Args:
-        inner: The method each worker applies (must be picklable).
+        inner: The method each worker applies knot by knot (must be picklable).
         pool: The worker pool.
-        chunks_per_worker: Chunks per worker (>= 1); more chunks balance uneven knots (contact is
-            ~10x dearer than free flight) at a small cost per task.
+        chunks_per_worker: Chunks per worker (>= 1).
+
+    Contact knots cost ~10x free-flight ones and cluster in time, so equal-count chunks leave a
+    worker idle. Each call therefore times its chunks and the next call over the same knots
+    splits them by that measured cost (still contiguous; the Jacobians do not depend on the
+    split).
     """
 
     def __init__(self, inner: Differentiator, pool: WorkerPool, chunks_per_worker: int = 2):
@@ -131,6 +156,7 @@ class ParallelDifferentiator(Differentiator):
         self.pool = pool
         self.chunks_per_worker = chunks_per_worker
         self.name = inner.name
+        self._cost: np.ndarray | None = None  # measured seconds per knot of the last call
 
     def knot(self, dynamics, x, u, x_next):
         return self.inner.knot(dynamics, x, u, x_next)
@@ -141,8 +167,13 @@ class ParallelDifferentiator(Differentiator):
         # An AutoSelect decides here, once, so every worker runs the same method.
         inner = self.inner.choose(dynamics, xs, us) if isinstance(self.inner, AutoSelect) else (
             self.inner)
+        parts = self.pool.size * self.chunks_per_worker
+        if self._cost is not None and len(self._cost) == len(knots):
+            chunks = balanced_chunks(self._cost, parts)
+        else:
+            chunks = contiguous_chunks(len(knots), parts)
         futures = []
-        for start, stop in contiguous_chunks(len(knots), self.pool.size * self.chunks_per_worker):
+        for start, stop in chunks:
             chunk = knots[start:stop]
             lo, hi = int(chunk[0]), int(chunk[-1])
             futures.append(
@@ -155,13 +186,14 @@ class ParallelDifferentiator(Differentiator):
                     chunk - lo,
                 )
             )
-        parts = [f.result() for f in futures]
-        if not parts:
+        results = [f.result() for f in futures]
+        if not results:
             return (
                 np.empty((0, dynamics.ndx, dynamics.ndx)),
                 np.empty((0, dynamics.ndx, dynamics.nu)),
             )
-        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+        self._cost = np.concatenate([r[2] for r in results])
+        return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
     def __repr__(self) -> str:
         return f"ParallelDifferentiator({self.inner!r}, workers={self.pool.size})"
