@@ -74,7 +74,8 @@ class SolverOptions:
         stall_iterations: See ``rel_cost_tolerance`` (>= 1).
         abs_cost_tolerance: Converged when an accepted step lowers the cost by less than this.
         expected_reduction_tolerance: Converged when the full step is expected to lower the cost
-            by less than this fraction of it.
+            by less than this fraction of it (checked while mu < 1, i.e. when the model is not
+            dominated by damping).
         workers: Worker processes for derivatives and line-search trials (>= 1; 1 = serial).
             Results are identical for every value; see ``parallel.py``.
         keypoints: ``off`` (every knot), ``interval`` (every ``keypoint_interval`` knots,
@@ -411,6 +412,8 @@ class ILQR:
             if (
                 opts.expected_reduction_tolerance > 0.0
                 and full_expected <= opts.expected_reduction_tolerance * max(abs(cost), 1e-12)
+                # A heavily damped model predicts little because it is damped, not converged.
+                and mu < 1.0
             ):
                 history.append(
                     IterationRecord(
