@@ -19,7 +19,6 @@ import multiprocessing
 import os
 import pickle
 import time
-from collections.abc import Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import TYPE_CHECKING
 
@@ -197,10 +196,3 @@ class ParallelDifferentiator(Differentiator):
 
     def __repr__(self) -> str:
         return f"ParallelDifferentiator({self.inner!r}, workers={self.pool.size})"
-
-
-def map_on_pool(pool: WorkerPool | None, fn, items: Sequence) -> list:
-    """``[fn(i) for i in items]``, on the pool when given (order preserved)."""
-    if pool is None:
-        return [fn(i) for i in items]
-    return [f.result() for f in [pool.executor.submit(fn, i) for i in items]]
