@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from contextlib import nullcontext
 from dataclasses import replace
 
 import numpy as np
@@ -196,18 +197,10 @@ def run_all(workers: int, cases=EXAMPLE_CASES, mpc_resolves: int = 10, scaling: 
     """Every case; the default solver uses ``workers`` processes (started once, reused)."""
     options = replace(SolverOptions(), workers=1)  # the shared pool below carries the workers
     records = []
-    with WorkerPool(workers) if workers > 1 else _NoPool() as pool:
+    with WorkerPool(workers) if workers > 1 else nullcontext() as pool:
         records += solve_cases(options, pool, cases, emit)
         if "mini-cheetah" in cases:
             records += mpc_case(options, pool, mpc_resolves, emit)
     if scaling:
         records += worker_scaling(max(workers, 1), emit)
     return records
-
-
-class _NoPool:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc) -> None:
-        return None

@@ -300,18 +300,12 @@ def _mismatch(text: str) -> dict[str, float]:
 
 
 def _cmd_playback(args: argparse.Namespace) -> int:
-    from .io import json_bytes, load_result, npz_bytes, write_files_atomically
+    from .io import json_bytes, npz_bytes, write_files_atomically
     from .playback import PlaybackConfig, play
     from .plots import tracked_paths_png
 
-    loaded = load_result(args.result)
-    meta = loaded.metadata
-    example = get_example(meta.get("example", ""))
-    params = meta.get("problem", {}).get("metadata", {}).get("params")
-    if params is None:
-        raise InputError(f"{args.result} does not record its problem parameters")
-    problem = example.rebuild(params)
-    plan = loaded.result
+    example, problem, loaded = _solve_result(args.result)
+    meta, plan = loaded.metadata, loaded.result
     system = example.playback_system(problem, args.time_step, args.mismatch)
     configs = (
         [("PD+ half speed", PlaybackConfig("pd", 0.5, args.reference_period, args.kp, args.kd)),
@@ -478,10 +472,20 @@ def _json_line(data: dict) -> str:
     return json.dumps(clean_json(data))
 
 
-def _load_trajectory(directory: Path):
-    """(example, problem rebuilt from the stored parameters, xs, dt) of a solve or mpc result."""
+def _solve_result(directory: Path):
+    """(example, problem rebuilt from the stored parameters, LoadedResult) of a solve result."""
     from .io import load_result
 
+    loaded = load_result(directory)
+    example = get_example(loaded.metadata.get("example", ""))
+    params = loaded.metadata.get("problem", {}).get("metadata", {}).get("params")
+    if params is None:
+        raise InputError(f"{directory} does not record its problem parameters")
+    return example, example.rebuild(params), loaded
+
+
+def _load_trajectory(directory: Path):
+    """(example, problem, xs, dt, metadata) of a solve or mpc result."""
     mpc_json = directory / "mpc.json"
     if mpc_json.is_file():
         meta = json.loads(mpc_json.read_text())
@@ -489,13 +493,8 @@ def _load_trajectory(directory: Path):
         with np.load(directory / "mpc.npz") as data:
             xs, dt = data["xs"], float(data["time_step"])
         return example, example.rebuild(meta["params"]), xs, dt, meta
-    loaded = load_result(directory)
-    meta = loaded.metadata
-    example = get_example(meta.get("example", ""))
-    params = meta.get("problem", {}).get("metadata", {}).get("params")
-    if params is None:
-        raise InputError(f"{directory} does not record its problem parameters")
-    return example, example.rebuild(params), loaded.result.xs, loaded.result.time_step, meta
+    example, problem, loaded = _solve_result(directory)
+    return example, problem, loaded.result.xs, loaded.result.time_step, loaded.metadata
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -663,23 +662,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    commands = {
+        "solve": _cmd_solve, "sweep-modulus": _cmd_sweep, "sweep-kinova": _cmd_sweep_kinova,
+        "mpc": _cmd_mpc, "playback": _cmd_playback, "view": _cmd_view,
+        "figure": _cmd_figure, "benchmark": _cmd_benchmark,
+    }
     try:
-        if args.command == "solve":
-            return _cmd_solve(args)
-        if args.command == "sweep-modulus":
-            return _cmd_sweep(args)
-        if args.command == "playback":
-            return _cmd_playback(args)
-        if args.command == "mpc":
-            return _cmd_mpc(args)
-        if args.command == "sweep-kinova":
-            return _cmd_sweep_kinova(args)
-        if args.command == "benchmark":
-            return _cmd_benchmark(args)
-        if args.command == "view":
-            return _cmd_view(args)
-        if args.command == "figure":
-            return _cmd_figure(args)
+        if args.command in commands:
+            return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
     except HydroIlqrError as exc:
         print(f"hydroilqr: error: {exc}", file=sys.stderr)

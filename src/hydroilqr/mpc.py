@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .derivatives import AutoSelect, innermost, make_differentiator
+from .derivatives import AutoSelect, innermost, make_differentiator, method_name
 from .errors import InputError
 from .io import json_bytes, npz_bytes, write_files_atomically
 from .problem import Problem
@@ -184,8 +184,7 @@ class RecedingHorizon:
 
 
 def _method_of(differentiator) -> str:
-    base = innermost(differentiator)
-    return (getattr(base, "chosen", None) or base).name
+    return method_name(differentiator).removesuffix(" (auto)")
 
 
 @dataclass

@@ -12,7 +12,7 @@ the paper's Fig. 8 sweep.
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from pydrake.geometry import (
@@ -106,7 +106,7 @@ def make_problem(params: CartPoleWallParams | None = None, **changes) -> Problem
     """The cart-pole-with-wall problem; keyword arguments override :class:`CartPoleWallParams`."""
     params = params or CartPoleWallParams()
     if changes:
-        params = CartPoleWallParams(**{**asdict(params), **changes})
+        params = replace(params, **changes)
     dynamics = DrakeDynamics(
         CartPoleWallBuilder(modulus=params.modulus),
         DynamicsConfig(params.time_step, contact_approximation=params.contact_approximation),

@@ -16,7 +16,7 @@ on the ball's horizontal position).
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from pydrake.geometry import (
@@ -191,10 +191,7 @@ def cost_weights(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def make_problem(params: KinovaBallParams | None = None, **changes) -> Problem:
     """The Kinova-ball problem; keyword arguments override :class:`KinovaBallParams` fields."""
-    if params is None or changes:
-        base = params or KinovaBallParams()
-        params = KinovaBallParams(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
-                                     **changes})
+    params = replace(params or KinovaBallParams(), **changes)
     scenario = SCENARIOS[params.scenario]
     dynamics = DrakeDynamics(
         params.builder,
