@@ -102,6 +102,24 @@ def test_cli_solve_writes_result_files(tmp_path, capsys):
     assert (out_dir / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_cli_solve_warm_starts_from_a_result(tmp_path, capsys):
+    first, second = tmp_path / "first", tmp_path / "second"
+    common = ("--horizon", "30", "--derivatives", "central")
+    code, _, _ = run_cli(capsys, "solve", "cart-pole-wall", *common, "--max-iterations", "3",
+                         "-o", str(first))
+    assert code == 0
+    code, _, _ = run_cli(capsys, "solve", "cart-pole-wall", *common, "--max-iterations", "1",
+                           "--init", str(first), "-o", str(second))
+    assert code == 0
+    start = json.loads((first / "result.json").read_text())["cost"]
+    assert json.loads((second / "result.json").read_text())["initial_cost"] == pytest.approx(
+        start, rel=1e-12)
+    code, _, err = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "20", "--init",
+                           str(first), "-o", str(tmp_path / "bad"))
+    assert code == 2 and "--init" in err and "(30, 1)" in err and "(20, 1)" in err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_cli_process_exit_status_without_traceback(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall",

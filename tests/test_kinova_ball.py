@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from hydroilqr import ILQR, SolverOptions, make_differentiator
+from hydroilqr.errors import InputError
 from hydroilqr.examples.kinova_ball import (
     SCENARIOS,
     ball_positions,
@@ -84,3 +85,17 @@ def test_playback_with_the_policy_reproduces_the_plan(forward_solve):
     pd_half = play(result, fine, PlaybackConfig(controller="pd", speed=0.5))
     assert pd_half.times[-1] == pytest.approx(0.4)
     assert ball_positions(problem, pd_half.xs)[-1, 0] > planned[0, 0]
+
+
+def test_gravity_control_reference():
+    """``gravity``: R acts on u - u_grav, so holding the start pose costs no torque."""
+    paper = make_problem(scenario="left", horizon=5)
+    grav = make_problem(scenario="left", horizon=5, control_reference="gravity")
+    us = gravity_compensation(grav)
+    xs = grav.dynamics.rollout(grav.x0, us)
+    assert np.allclose(grav.running_cost.u_nom, us[0])
+    torque_cost = paper.running_cost.values(xs[:-1], us) - grav.running_cost.values(xs[:-1], us)
+    assert np.allclose(torque_cost, 0.01 * 0.01 * us[0] @ us[0])
+    assert params_from_dict(grav.metadata["params"]).control_reference == "gravity"
+    with pytest.raises(InputError, match="control reference"):
+        make_problem(scenario="left", horizon=5, control_reference="tilted")

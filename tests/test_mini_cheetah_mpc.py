@@ -86,10 +86,11 @@ def test_warm_start_needs_fewer_iterations_than_cold(task):
     x_start = first.xs[shift]
     problem = task.window_problem(shift, x_start)
     warm_guess = np.concatenate([first.us[shift:], np.repeat(first.us[-1:], shift, axis=0)])
-    warm = solver.solve(problem, warm_guess, mu0=first.final_regularization, max_iterations=30)
+    # Undamped, as the receding-horizon driver warm-starts (RecedingHorizonConfig.regularization).
+    warm = solver.solve(problem, warm_guess, mu0=0.0, max_iterations=30)
     cold = solver.solve(problem, task.initial_guess(), max_iterations=30)
     assert warm.converged and warm.iterations < cold.iterations
-    assert warm.initial_cost < cold.initial_cost
+    assert warm.initial_cost < cold.initial_cost and warm.cost < cold.cost
 
 
 def test_gait_metrics_recognise_a_trot():

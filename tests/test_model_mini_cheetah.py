@@ -288,3 +288,38 @@ def test_holding_torques_input_errors() -> None:
         holding_torques(floating, context, ["no_such_frame"])
     with pytest.raises(InputError, match="cannot balance"):
         holding_torques(floating, context, FOOT_FRAMES[:1])
+
+
+def test_halfspace_ground_has_the_box_pressure_field() -> None:
+    """Foot forces on the default half space equal those on the paper's box (to mesh clipping)."""
+    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+
+    forces = {}
+    for shape in ("halfspace", "box"):
+        dynamics = DrakeDynamics(MiniCheetahBuilder(ground=shape), DynamicsConfig(DT))
+        x = standing_state(dynamics.plant)
+        x[6] -= 0.004  # feet 4 mm into the ground: well inside the linear part of the field
+        u = np.zeros(dynamics.nu)
+        forces[shape] = np.array([f for *_, f in dynamics.contact_forces(x, u)])
+    assert forces["box"].shape == (4, 3)
+    np.testing.assert_allclose(forces["halfspace"], forces["box"], rtol=2e-3, atol=2e-2)
+    assert np.all(forces["box"][:, 2] > 5.0)
+
+
+def test_unknown_ground_shape_is_an_input_error() -> None:
+    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+
+    with pytest.raises(InputError, match="ground shape"):
+        MiniCheetahBuilder(ground="sphere")
+
+
+def test_halfspace_ground_still_catches_the_compliant_body() -> None:
+    """A falling robot's compliant body lands on the box part of the half-space ground."""
+    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+
+    dynamics = DrakeDynamics(MiniCheetahBuilder(ground="halfspace"), DynamicsConfig(DT))
+    x = standing_state(dynamics.plant, base_height=0.04)
+    pairs = {(a, b) for a, b, *_ in dynamics.contact_forces(x, np.zeros(dynamics.nu))}
+    assert ("body", "world") in pairs or ("world", "body") in pairs

@@ -26,7 +26,7 @@ import numpy as np
 from .derivatives import make_differentiator
 from .examples import kinova_ball
 from .examples.cart_pole_wall import make_problem as cart_pole_problem
-from .examples.mini_cheetah import MiniCheetahParams, MiniCheetahTask
+from .examples.mini_cheetah import MiniCheetahBuilder, MiniCheetahParams, MiniCheetahTask
 from .mpc import RecedingHorizon, RecedingHorizonConfig
 from .parallel import ParallelDifferentiator, WorkerPool
 from .problem import Problem
@@ -115,12 +115,22 @@ def _stitched_cost(task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray) -> flo
 
 def mpc_case(options: SolverOptions, pool: WorkerPool | None, resolves: int = 10,
              emit: Callable[[dict], None] = print) -> list[dict]:
-    """Baseline vs default receding horizon on the Mini Cheetah for ``resolves`` windows."""
-    task = MiniCheetahTask(MiniCheetahParams(v_des=1.0))
-    if pool is not None:
-        pool.warm_up(task.dynamics)
+    """Baseline vs default receding horizon on the Mini Cheetah for ``resolves`` windows.
+
+    The baseline runs the paper's algorithm on the paper's model (a compliant box ground);
+    ``default-box`` runs this library's solver on that model, ``default`` on this library's
+    default model (the half-space ground with the box's pressure field), so the comparison
+    separates the solver's factor from the model's.
+    """
+    runs = (("vanilla", SolverOptions.vanilla(), None, "box"),
+            ("default-box", options, pool, "box"),
+            ("default", options, pool, "halfspace"))
     out = []
-    for label, opts, p in (("vanilla", SolverOptions.vanilla(), None), ("default", options, pool)):
+    for label, opts, p, ground in runs:
+        task = MiniCheetahTask(MiniCheetahParams(v_des=1.0,
+                                                 builder=MiniCheetahBuilder(ground=ground)))
+        if p is not None:
+            p.warm_up(task.dynamics)
         # The paper's runs iterate each window to its own stopping rule; ours use the driver's
         # default cap (5) and undamped warm starts.
         config = (RecedingHorizonConfig(resolves=resolves, max_iterations=1000)
@@ -131,8 +141,9 @@ def mpc_case(options: SolverOptions, pool: WorkerPool | None, resolves: int = 10
         wall = time.perf_counter() - start
         nq = task.dynamics.state_space.nq
         record = {
-            "case": "mini-cheetah", "solver": label, "kind": "mpc", "resolves": resolves,
-            "time_s": wall, "stitched_cost": _stitched_cost(task, result.xs, result.us),
+            "case": "mini-cheetah", "solver": label, "kind": "mpc", "ground": ground,
+            "resolves": resolves, "time_s": wall,
+            "stitched_cost": _stitched_cost(task, result.xs, result.us),
             "iterations": int(sum(s.iterations for s in result.stats)),
             "iterations_per_resolve": float(np.mean([s.iterations for s in result.stats])),
             "derivative_method": result.derivative_method,
@@ -143,12 +154,14 @@ def mpc_case(options: SolverOptions, pool: WorkerPool | None, resolves: int = 10
         }
         emit(record)
         out.append(record)
-    base, default = out
+    base, same_model, default = out
     comparison = {
         "case": "mini-cheetah", "kind": "comparison", "cost_vanilla": base["stitched_cost"],
         "cost_default": default["stitched_cost"],
+        "cost_default_box": same_model["stitched_cost"],
         "cost_not_worse": default["stitched_cost"] <= base["stitched_cost"],
         "speedup": base["time_s"] / default["time_s"],
+        "speedup_same_model": base["time_s"] / same_model["time_s"],
     }
     emit(comparison)
     return [*out, comparison]

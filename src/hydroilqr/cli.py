@@ -160,6 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
         example.add_arguments(ex_p)
         _add_solver_arguments(ex_p)
         ex_p.add_argument(
+            "--init",
+            type=Path,
+            default=None,
+            metavar="RESULT_DIR",
+            help="warm start from the inputs of a saved result (same horizon and inputs)",
+        )
+        ex_p.add_argument(
             "--output",
             "-o",
             type=Path,
@@ -555,6 +562,18 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     return 0
 
 
+def _initial_inputs(directory: Path, problem) -> np.ndarray:
+    """The inputs of a saved result, checked against ``problem`` (for ``--init``)."""
+    from .io import load_result
+
+    us = load_result(directory).result.us
+    expected = (problem.horizon, problem.nu)
+    if us.shape != expected:
+        raise InputError(f"--init {directory}: inputs have shape {us.shape}, this problem needs "
+                         f"{expected}")
+    return us
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
     from .io import save_result
     from .plots import convergence_png
@@ -563,6 +582,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     example = get_example(args.example)
     options = _options(args)
     problem, us0 = example.build(args)
+    if args.init is not None:
+        us0 = _initial_inputs(args.init, problem)
     callback = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
     with ILQR(options) as solver:
         result = solver.solve(problem, us0, callback=callback)

@@ -11,6 +11,12 @@ start pose, the ball at the target, zero velocity. Initial guess: gravity compen
 
 Scenarios: ``forward`` (+0.2 m in x), ``left`` (+0.15 m in y), ``lift`` (+0.2 m in z, no penalty
 on the ball's horizontal position).
+
+``control_reference``: the paper's R penalizes the whole torque (``zero``), gravity holding torque
+included, which pays the arm to lean on the ball; ``gravity`` penalizes the deviation from the
+gravity-compensation torque at the start pose instead (as Crocoddyl's examples do). Starting from
+gravity compensation, the ``gravity`` cost has no gradient towards contact when the arm does not
+touch the ball (left/forward): warm start it from a ``zero`` solution (``--init``).
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from ..problem import Problem
 from .base import Example
 
 BALL_BODY = "ball"
+CONTROL_REFERENCES: tuple[str, ...] = ("zero", "gravity")
 GROUND_SIZE = (25.0, 25.0, 1.0)
 PUSH_POSE = (0.0, np.pi / 4 + 0.13, np.pi, 4.4 - 2 * np.pi, 0.0, 1.2, np.pi / 2)
 # The authors' wrap pose is [55, 125, 114, 244, 217, 45, 8] deg. Joint 4 is limited to +-2.66 rad,
@@ -160,10 +167,12 @@ class KinovaBallParams:
     horizon: int = 49  # T = 0.5 s: 50 knots, as in the authors' code
     contact_approximation: str = "lagged"
     torque_limits: bool = True
+    control_reference: str = "zero"
     builder: KinovaBallBuilder = field(default_factory=KinovaBallBuilder)
 
     def __post_init__(self) -> None:
         check_choice("scenario", self.scenario, SCENARIOS)
+        check_choice("control reference", self.control_reference, CONTROL_REFERENCES)
 
 
 def state_of(dynamics: DrakeDynamics, arm_q, ball_position, ball_quaternion=(1, 0, 0, 0)
@@ -201,8 +210,10 @@ def make_problem(params: KinovaBallParams | None = None, **changes) -> Problem:
     x_nom = state_of(dynamics, scenario.arm_start, scenario.target)
     Q, Qf = cost_weights(scenario)
     dt, space = params.time_step, dynamics.state_space
+    u_nom = (holding_torque(dynamics, x0) if params.control_reference == "gravity"
+             else np.zeros(dynamics.nu))
     running = QuadraticRunningCost(space, dynamics.nu, dt * Q, dt * 0.01 * np.eye(dynamics.nu),
-                                   x_nom)
+                                   x_nom, u_nom)
     terminal = QuadraticTerminalCost(space, Qf, x_nom)
     bounds = {} if params.torque_limits else {"u_lower": -np.inf, "u_upper": np.inf}
     return Problem(dynamics, x0, params.horizon, running, terminal, name=f"kinova-{scenario.name}",
@@ -221,13 +232,18 @@ def params_from_dict(data: dict) -> KinovaBallParams:
 MISMATCH_KEYS = ("mass", "friction", "modulus")
 
 
+def holding_torque(dynamics: DrakeDynamics, x: np.ndarray) -> np.ndarray:
+    """(nu,) actuation that cancels gravity on the arm at state ``x``."""
+    plant = dynamics.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, x)
+    tau = -plant.CalcGravityGeneralizedForces(context)
+    return plant.MakeActuationMatrix().T @ tau
+
+
 def gravity_compensation(problem: Problem) -> np.ndarray:
     """Initial guess (N, nu): the actuation that cancels gravity at x0, held for every step."""
-    plant = problem.dynamics.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositionsAndVelocities(context, problem.x0)
-    tau = -plant.CalcGravityGeneralizedForces(context)
-    u = plant.MakeActuationMatrix().T @ tau
+    u = holding_torque(problem.dynamics, problem.x0)
     return np.tile(np.clip(u, problem.u_lower, problem.u_upper), (problem.horizon, 1))
 
 
@@ -271,6 +287,9 @@ class KinovaBallExample(Example):
                             help="ignore the arm's effort limits (as the paper did)")
         parser.add_argument("--horizon", type=int, default=49,
                             help="number of steps of dt = 0.01 s (default 49: 0.5 s)")
+        parser.add_argument("--control-reference", choices=CONTROL_REFERENCES, default="zero",
+                            help="R penalizes the torque (zero, the paper's) or its deviation "
+                                 "from gravity compensation (gravity; warm start with --init)")
         parser.add_argument("--arm-model", default=None,
                             help="URDF/SDF of another arm (rigid hydroelastic, base 'base_link')")
 
@@ -278,7 +297,8 @@ class KinovaBallExample(Example):
         builder = KinovaBallBuilder(arm_model=args.arm_model)
         problem = make_problem(scenario=args.scenario, horizon=args.horizon,
                                contact_approximation=args.contact_approximation,
-                               torque_limits=not args.no_torque_limits, builder=builder)
+                               torque_limits=not args.no_torque_limits,
+                               control_reference=args.control_reference, builder=builder)
         return problem, gravity_compensation(problem)
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:

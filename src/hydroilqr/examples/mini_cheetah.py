@@ -1,7 +1,8 @@
 """Quadruped gait discovery: the Mini Cheetah in receding horizon (Kurtz & Lin, Sec. V-A).
 
 Floating base + 12 actuated joints; rigid hydroelastic foot spheres, a compliant body box
-(1e4 Pa), no leg collision, a compliant ground (5e6 Pa, dissipation 0, friction 0.5/0.6);
+(1e4 Pa), no leg collision, a compliant ground (5e6 Pa, dissipation 0, friction 0.5/0.6; a half
+space with the pressure field of the paper's box unless ``ground='box'``);
 dt = 5 ms. The robot starts standing (base at 0.29 m, legs at [0, -0.8, 1.6]) with holding torques
 from a static balance as the initial guess. Each 0.2 s window (40 steps) tracks x_nom: a level
 body whose x advances at v_des, the standing joint angles, base velocity [v_des, 0, 0]. Costs
@@ -20,9 +21,10 @@ import numpy as np
 
 from ..costs import QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
-from ..errors import InputError
+from ..errors import InputError, check_choice
 from ..models.mini_cheetah import (
     FOOT_FRAMES,
+    GROUND_SHAPES,
     LEGS,
     STANDING_BASE_HEIGHT,
     STANDING_LEG_ANGLES,
@@ -41,18 +43,23 @@ QF_GROUPS = (10.0, 5.0, 0.1, 1.0, 1.0, 0.01)
 
 @dataclass(frozen=True)
 class MiniCheetahBuilder:
-    """Robot + ground (picklable). Attributes are the ground's contact parameters."""
+    """Robot + ground (picklable). Attributes are the ground's contact parameters and shape
+    (``halfspace``, or the paper's ``box``: the same pressure field, see ``models.mini_cheetah``).
+    """
 
     ground_modulus: float = 5e6
     ground_dissipation: float = 0.0
     mu_dynamic: float = 0.5
     mu_static: float = 0.6
+    ground: str = "halfspace"
+
+    def __post_init__(self) -> None:
+        check_choice("ground shape", self.ground, GROUND_SHAPES)
 
     def __call__(self, plant, scene_graph) -> None:
-        del scene_graph
         add_mini_cheetah(plant)
         add_ground(plant, self.ground_modulus, self.ground_dissipation, self.mu_dynamic,
-                   self.mu_static)
+                   self.mu_static, self.ground, scene_graph)
 
 
 @dataclass(frozen=True)
@@ -217,15 +224,20 @@ class MiniCheetahExample(Example):
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--v-des", type=float, default=1.0, help="target speed, m/s (1.0)")
         parser.add_argument("--window", type=int, default=40, help="steps per window (40)")
+        parser.add_argument("--ground", choices=GROUND_SHAPES, default="halfspace",
+                            help="compliant ground: halfspace (default, ~2x faster) or the "
+                                 "paper's 25 x 25 x 1 m box (same pressure field)")
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
-            v_des=args.v_des, contact_approximation=args.contact_approximation))
+            v_des=args.v_des, contact_approximation=args.contact_approximation,
+            builder=MiniCheetahBuilder(ground=args.ground)))
         return task.window_problem(0, task.x0), task.initial_guess()
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         params = MiniCheetahParams(v_des=args.v_des, window=args.window,
-                                   contact_approximation=args.contact_approximation)
+                                   contact_approximation=args.contact_approximation,
+                                   builder=MiniCheetahBuilder(ground=args.ground))
         task = MiniCheetahTask(params)
 
         def summarize(xs: np.ndarray, us: np.ndarray) -> dict:
@@ -247,7 +259,9 @@ class MiniCheetahExample(Example):
 
 def params_from_dict(data: dict) -> MiniCheetahParams:
     """Inverse of ``asdict(MiniCheetahParams)``."""
-    return MiniCheetahParams(**{**data, "builder": MiniCheetahBuilder(**data["builder"])})
+    # Results written before the ground became selectable used the box.
+    builder = {"ground": "box", **data["builder"]}
+    return MiniCheetahParams(**{**data, "builder": MiniCheetahBuilder(**builder)})
 
 
 EXAMPLE = MiniCheetahExample()
