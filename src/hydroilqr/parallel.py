@@ -146,8 +146,9 @@ class ParallelDifferentiator(Differentiator):
 
     Contact knots cost ~10x free-flight ones and cluster in time, so equal-count chunks leave a
     worker idle. Each call therefore times its chunks and the next call over the same knots
-    splits them by that measured cost (still contiguous; the Jacobians do not depend on the
-    split).
+    splits them by that measured cost into one chunk per worker (still contiguous; the
+    Jacobians do not depend on the split). Only the first call, with nothing measured yet, uses
+    ``chunks_per_worker`` smaller chunks so that the workers even out by themselves.
     """
 
     def __init__(self, inner: Differentiator, pool: WorkerPool, chunks_per_worker: int = 2):
@@ -166,11 +167,11 @@ class ParallelDifferentiator(Differentiator):
         # An AutoSelect decides here, once, so every worker runs the same method.
         inner = self.inner.choose(dynamics, xs, us) if isinstance(self.inner, AutoSelect) else (
             self.inner)
-        parts = self.pool.size * self.chunks_per_worker
         if self._cost is not None and len(self._cost) == len(knots):
-            chunks = balanced_chunks(self._cost, parts)
+            # One round trip per worker: on small systems the IPC is a visible share.
+            chunks = balanced_chunks(self._cost, self.pool.size)
         else:
-            chunks = contiguous_chunks(len(knots), parts)
+            chunks = contiguous_chunks(len(knots), self.pool.size * self.chunks_per_worker)
         futures = []
         for start, stop in chunks:
             chunk = knots[start:stop]
