@@ -49,8 +49,10 @@ def test_parallel_jacobians_equal_serial(pools, method):
     serial = make_differentiator(method)
     A, B = serial.jacobians(dyn, xs, us)
     for workers, pool in pools.items():
-        Ap, Bp = ParallelDifferentiator(serial, pool).jacobians(dyn, xs, us)
-        assert np.array_equal(A, Ap) and np.array_equal(B, Bp), workers
+        parallel = ParallelDifferentiator(serial, pool)
+        for call in range(2):  # the second call splits by the cost measured in the first
+            Ap, Bp = parallel.jacobians(dyn, xs, us)
+            assert np.array_equal(A, Ap) and np.array_equal(B, Bp), (workers, call)
     Ak, Bk = ParallelDifferentiator(serial, pools[2]).jacobians(dyn, xs, us, knots=[3, 4, 9])
     assert np.array_equal(Ak, A[[3, 4, 9]]) and np.array_equal(Bk, B[[3, 4, 9]])
 

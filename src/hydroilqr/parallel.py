@@ -192,7 +192,10 @@ class ParallelDifferentiator(Differentiator):
                 np.empty((0, dynamics.ndx, dynamics.ndx)),
                 np.empty((0, dynamics.ndx, dynamics.nu)),
             )
-        self._cost = np.concatenate([r[2] for r in results])
+        measured = np.concatenate([r[2] for r in results])
+        # Averaged over calls: one chunk per worker leaves no slack for a noisy timing.
+        same = self._cost is not None and len(self._cost) == len(measured)
+        self._cost = 0.5 * (self._cost + measured) if same else measured
         return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
     def __repr__(self) -> str:
