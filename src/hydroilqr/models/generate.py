@@ -186,13 +186,38 @@ def urdf_rigid_collision(
     hint: float | None = None,
 ) -> ET.Element:
     """A ``<collision>`` with rigid hydroelastic Drake proximity properties."""
+    return urdf_hydroelastic_collision(link, primitive, mu_dynamic=mu_dynamic, mu_static=mu_static,
+                                       hint=hint)
+
+
+def urdf_hydroelastic_collision(
+    link: ET.Element,
+    primitive: Primitive,
+    *,
+    mu_dynamic: float,
+    mu_static: float,
+    hint: float | None = None,
+    modulus: float | None = None,
+    dissipation: float | None = None,
+) -> ET.Element:
+    """A ``<collision>`` with hydroelastic Drake proximity properties.
+
+    Rigid unless ``modulus`` (Pa) is given; ``hint`` defaults to :func:`resolution_hint`;
+    ``dissipation`` (Hunt-Crossley, s/m) is written only when given.
+    """
     collision = ET.SubElement(link, "collision", name=primitive.name)
     urdf_origin(collision, primitive.xyz, primitive.rpy)
     urdf_geometry(collision, primitive.shape)
     props = ET.SubElement(collision, "drake:proximity_properties")
-    ET.SubElement(props, "drake:rigid_hydroelastic")
+    if modulus is None:
+        ET.SubElement(props, "drake:rigid_hydroelastic")
+    else:
+        ET.SubElement(props, "drake:compliant_hydroelastic")
+        ET.SubElement(props, "drake:hydroelastic_modulus", value=num(modulus))
     hint = resolution_hint(primitive.shape) if hint is None else hint
     ET.SubElement(props, "drake:mesh_resolution_hint", value=num(round(hint, 6)))
+    if dissipation is not None:
+        ET.SubElement(props, "drake:hunt_crossley_dissipation", value=num(dissipation))
     ET.SubElement(props, "drake:mu_dynamic", value=num(mu_dynamic))
     ET.SubElement(props, "drake:mu_static", value=num(mu_static))
     return collision
@@ -515,9 +540,12 @@ def kinova_gen3_2f85(arm: Mapping, gripper: Mapping) -> ET.Element:
 
 
 def outputs() -> dict[Path, str]:
-    """Every generated file and its text."""
+    """Every generated model file (Kinova and Mini Cheetah) and its text."""
+    from . import generate_mini_cheetah  # it builds on this module's writers
+
     arm, gripper = load_params(KINOVA_PARAMS), load_params(GRIPPER_PARAMS)
-    return {KINOVA_OUTPUT: render(kinova_gen3_2f85(arm, gripper))}
+    return {KINOVA_OUTPUT: render(kinova_gen3_2f85(arm, gripper)),
+            generate_mini_cheetah.OUTPUT: generate_mini_cheetah.text()}
 
 
 def main(argv: list[str] | None = None) -> int:

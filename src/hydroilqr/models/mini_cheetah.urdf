@@ -18,27 +18,27 @@
   </material>
   <link name="body">
     <inertial>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <mass value="3.3" />
-      <inertia ixx="0.011253" iyy="0.036203" izz="0.042673" ixy="0.0" ixz="0.0" iyz="0.0" />
+      <inertia ixx="0.011253" ixy="0" ixz="0" iyy="0.036203" iyz="0" izz="0.042673" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
         <box size="0.23 0.18 0.1" />
       </geometry>
       <material name="body" />
     </visual>
     <collision name="body_box">
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <geometry>
         <box size="0.23 0.18 0.1" />
       </geometry>
       <drake:proximity_properties>
         <drake:compliant_hydroelastic />
-        <drake:hydroelastic_modulus value="10000.0" />
+        <drake:hydroelastic_modulus value="10000" />
         <drake:mesh_resolution_hint value="0.05" />
-        <drake:hunt_crossley_dissipation value="0.0" />
+        <drake:hunt_crossley_dissipation value="0" />
         <drake:mu_dynamic value="0.5" />
         <drake:mu_static value="0.6" />
       </drake:proximity_properties>
@@ -46,19 +46,19 @@
   </link>
   <link name="abduct_fl">
     <inertial>
-      <origin xyz="0.0 0.036 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.036 0" rpy="0 0 0" />
       <mass value="0.54" />
-      <inertia ixx="0.000381" iyy="0.00056" izz="0.000444" ixy="5.8e-05" ixz="4.5e-07" iyz="9.5e-07" />
+      <inertia ixx="0.000381" ixy="5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="9.5e-07" izz="0.000444" />
     </inertial>
     <visual>
-      <origin xyz="-0.055 0.0 0.0" rpy="0.0 1.5708 -1.5708" />
+      <origin xyz="-0.055 0 0" rpy="0 1.5708 -1.5708" />
       <geometry>
         <cylinder radius="0.0475" length="0.01" />
       </geometry>
       <material name="abduct" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 0.0" rpy="1.5708 0.0 0.0" />
+      <origin xyz="0 0 0" rpy="1.5708 0 0" />
       <geometry>
         <cylinder radius="0.0425" length="0.06" />
       </geometry>
@@ -67,12 +67,12 @@
   </link>
   <link name="thigh_fl">
     <inertial>
-      <origin xyz="0.0 0.016 -0.02" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.016 -0.02" rpy="0 0 0" />
       <mass value="0.634" />
-      <inertia ixx="0.001983" iyy="0.002103" izz="0.000508" ixy="0.000245" ixz="1.3e-05" iyz="1.5e-06" />
+      <inertia ixx="0.001983" ixy="0.000245" ixz="1.3e-05" iyy="0.002103" iyz="1.5e-06" izz="0.000508" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.105" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.105" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.015" length="0.17" />
       </geometry>
@@ -81,33 +81,33 @@
   </link>
   <link name="shank_fl">
     <inertial>
-      <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.209" rpy="0 0 0" />
       <mass value="0.064" />
-      <inertia ixx="0.000245" iyy="0.000248" izz="6e-06" ixy="0.0" ixz="0.0" iyz="0.0" />
+      <inertia ixx="0.000245" ixy="0" ixz="0" iyy="0.000248" iyz="0" izz="6e-06" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.095" rpy="0.0 3.141592 0.0" />
+      <origin xyz="0 0 -0.095" rpy="0 3.141592 0" />
       <geometry>
         <cylinder radius="0.01" length="0.15" />
       </geometry>
       <material name="shank" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <material name="foot" />
     </visual>
     <collision name="LF_FOOT_sphere">
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <drake:proximity_properties>
         <drake:rigid_hydroelastic />
         <drake:mesh_resolution_hint value="0.0175" />
-        <drake:hunt_crossley_dissipation value="0.0" />
+        <drake:hunt_crossley_dissipation value="0" />
         <drake:mu_dynamic value="0.5" />
         <drake:mu_static value="0.6" />
       </drake:proximity_properties>
@@ -115,19 +115,19 @@
   </link>
   <link name="abduct_fr">
     <inertial>
-      <origin xyz="0.0 0.036 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.036 0" rpy="0 0 0" />
       <mass value="0.54" />
-      <inertia ixx="0.000381" iyy="0.00056" izz="0.000444" ixy="5.8e-05" ixz="4.5e-07" iyz="9.5e-07" />
+      <inertia ixx="0.000381" ixy="5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="9.5e-07" izz="0.000444" />
     </inertial>
     <visual>
-      <origin xyz="-0.055 0.0 0.0" rpy="3.141592 1.5708 1.5708" />
+      <origin xyz="-0.055 0 0" rpy="3.141592 1.5708 1.5708" />
       <geometry>
         <cylinder radius="0.0475" length="0.01" />
       </geometry>
       <material name="abduct" />
     </visual>
     <visual>
-      <origin xyz="-0.055 0.0 0.0" rpy="1.5708 0.0 0.0" />
+      <origin xyz="-0.055 0 0" rpy="1.5708 0 0" />
       <geometry>
         <cylinder radius="0.0425" length="0.06" />
       </geometry>
@@ -136,12 +136,12 @@
   </link>
   <link name="thigh_fr">
     <inertial>
-      <origin xyz="0.0 0.016 -0.02" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.016 -0.02" rpy="0 0 0" />
       <mass value="0.634" />
-      <inertia ixx="0.001983" iyy="0.002103" izz="0.000508" ixy="0.000245" ixz="1.3e-05" iyz="1.5e-06" />
+      <inertia ixx="0.001983" ixy="0.000245" ixz="1.3e-05" iyy="0.002103" iyz="1.5e-06" izz="0.000508" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.105" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.105" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.015" length="0.17" />
       </geometry>
@@ -150,33 +150,33 @@
   </link>
   <link name="shank_fr">
     <inertial>
-      <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.209" rpy="0 0 0" />
       <mass value="0.064" />
-      <inertia ixx="0.000245" iyy="0.000248" izz="6e-06" ixy="0.0" ixz="0.0" iyz="0.0" />
+      <inertia ixx="0.000245" ixy="0" ixz="0" iyy="0.000248" iyz="0" izz="6e-06" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.095" rpy="0.0 3.141592 0.0" />
+      <origin xyz="0 0 -0.095" rpy="0 3.141592 0" />
       <geometry>
         <cylinder radius="0.01" length="0.15" />
       </geometry>
       <material name="shank" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <material name="foot" />
     </visual>
     <collision name="RF_FOOT_sphere">
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <drake:proximity_properties>
         <drake:rigid_hydroelastic />
         <drake:mesh_resolution_hint value="0.0175" />
-        <drake:hunt_crossley_dissipation value="0.0" />
+        <drake:hunt_crossley_dissipation value="0" />
         <drake:mu_dynamic value="0.5" />
         <drake:mu_static value="0.6" />
       </drake:proximity_properties>
@@ -184,19 +184,19 @@
   </link>
   <link name="abduct_hl">
     <inertial>
-      <origin xyz="0.0 0.036 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.036 0" rpy="0 0 0" />
       <mass value="0.54" />
-      <inertia ixx="0.000381" iyy="0.00056" izz="0.000444" ixy="5.8e-05" ixz="4.5e-07" iyz="9.5e-07" />
+      <inertia ixx="0.000381" ixy="5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="9.5e-07" izz="0.000444" />
     </inertial>
     <visual>
-      <origin xyz="0.055 0.0 0.0" rpy="3.141592 1.5708 -1.5708" />
+      <origin xyz="0.055 0 0" rpy="3.141592 1.5708 -1.5708" />
       <geometry>
         <cylinder radius="0.0475" length="0.01" />
       </geometry>
       <material name="abduct" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 0.0" rpy="1.5708 0.0 0.0" />
+      <origin xyz="0 0 0" rpy="1.5708 0 0" />
       <geometry>
         <cylinder radius="0.0425" length="0.06" />
       </geometry>
@@ -205,12 +205,12 @@
   </link>
   <link name="thigh_hl">
     <inertial>
-      <origin xyz="0.0 0.016 -0.02" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.016 -0.02" rpy="0 0 0" />
       <mass value="0.634" />
-      <inertia ixx="0.001983" iyy="0.002103" izz="0.000508" ixy="0.000245" ixz="1.3e-05" iyz="1.5e-06" />
+      <inertia ixx="0.001983" ixy="0.000245" ixz="1.3e-05" iyy="0.002103" iyz="1.5e-06" izz="0.000508" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.105" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.105" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.015" length="0.17" />
       </geometry>
@@ -219,33 +219,33 @@
   </link>
   <link name="shank_hl">
     <inertial>
-      <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.209" rpy="0 0 0" />
       <mass value="0.064" />
-      <inertia ixx="0.000245" iyy="0.000248" izz="6e-06" ixy="0.0" ixz="0.0" iyz="0.0" />
+      <inertia ixx="0.000245" ixy="0" ixz="0" iyy="0.000248" iyz="0" izz="6e-06" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.095" rpy="0.0 3.141592 0.0" />
+      <origin xyz="0 0 -0.095" rpy="0 3.141592 0" />
       <geometry>
         <cylinder radius="0.01" length="0.15" />
       </geometry>
       <material name="shank" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <material name="foot" />
     </visual>
     <collision name="LH_FOOT_sphere">
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <drake:proximity_properties>
         <drake:rigid_hydroelastic />
         <drake:mesh_resolution_hint value="0.0175" />
-        <drake:hunt_crossley_dissipation value="0.0" />
+        <drake:hunt_crossley_dissipation value="0" />
         <drake:mu_dynamic value="0.5" />
         <drake:mu_static value="0.6" />
       </drake:proximity_properties>
@@ -253,19 +253,19 @@
   </link>
   <link name="abduct_hr">
     <inertial>
-      <origin xyz="0.0 0.036 0.0" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.036 0" rpy="0 0 0" />
       <mass value="0.54" />
-      <inertia ixx="0.000381" iyy="0.00056" izz="0.000444" ixy="5.8e-05" ixz="4.5e-07" iyz="9.5e-07" />
+      <inertia ixx="0.000381" ixy="5.8e-05" ixz="4.5e-07" iyy="0.00056" iyz="9.5e-07" izz="0.000444" />
     </inertial>
     <visual>
-      <origin xyz="0.055 0.0 0.0" rpy="0.0 1.5708 1.5708" />
+      <origin xyz="0.055 0 0" rpy="0 1.5708 1.5708" />
       <geometry>
         <cylinder radius="0.0475" length="0.01" />
       </geometry>
       <material name="abduct" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 0.0" rpy="1.5708 0.0 0.0" />
+      <origin xyz="0 0 0" rpy="1.5708 0 0" />
       <geometry>
         <cylinder radius="0.0425" length="0.06" />
       </geometry>
@@ -274,12 +274,12 @@
   </link>
   <link name="thigh_hr">
     <inertial>
-      <origin xyz="0.0 0.016 -0.02" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0.016 -0.02" rpy="0 0 0" />
       <mass value="0.634" />
-      <inertia ixx="0.001983" iyy="0.002103" izz="0.000508" ixy="0.000245" ixz="1.3e-05" iyz="1.5e-06" />
+      <inertia ixx="0.001983" ixy="0.000245" ixz="1.3e-05" iyy="0.002103" iyz="1.5e-06" izz="0.000508" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.105" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.105" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.015" length="0.17" />
       </geometry>
@@ -288,128 +288,129 @@
   </link>
   <link name="shank_hr">
     <inertial>
-      <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.209" rpy="0 0 0" />
       <mass value="0.064" />
-      <inertia ixx="0.000245" iyy="0.000248" izz="6e-06" ixy="0.0" ixz="0.0" iyz="0.0" />
+      <inertia ixx="0.000245" ixy="0" ixz="0" iyy="0.000248" iyz="0" izz="6e-06" />
     </inertial>
     <visual>
-      <origin xyz="0.0 0.0 -0.095" rpy="0.0 3.141592 0.0" />
+      <origin xyz="0 0 -0.095" rpy="0 3.141592 0" />
       <geometry>
         <cylinder radius="0.01" length="0.15" />
       </geometry>
       <material name="shank" />
     </visual>
     <visual>
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <material name="foot" />
     </visual>
     <collision name="RH_FOOT_sphere">
-      <origin xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+      <origin xyz="0 0 -0.195" rpy="0 0 0" />
       <geometry>
         <sphere radius="0.0175" />
       </geometry>
       <drake:proximity_properties>
         <drake:rigid_hydroelastic />
         <drake:mesh_resolution_hint value="0.0175" />
-        <drake:hunt_crossley_dissipation value="0.0" />
+        <drake:hunt_crossley_dissipation value="0" />
         <drake:mu_dynamic value="0.5" />
         <drake:mu_static value="0.6" />
       </drake:proximity_properties>
     </collision>
   </link>
-  <!-- The source URDF types these joints 'continuous' but also gives position limits; they are 'revolute' here so that Drake keeps the limits. -->
+  <!-- The source URDF types these joints 'continuous' but also gives position limits; they are
+       'revolute' here so that Drake keeps the limits. -->
   <joint name="torso_to_abduct_fl_j" type="revolute">
-    <origin xyz="0.19 0.049 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="0.19 0.049 0" rpy="0 0 0" />
     <parent link="body" />
     <child link="abduct_fl" />
-    <axis xyz="1.0 0.0 0.0" />
-    <limit lower="-1.6" upper="1.6" velocity="40.0" effort="18.0" />
+    <axis xyz="1 0 0" />
+    <limit lower="-1.6" upper="1.6" velocity="40" effort="18" />
   </joint>
   <joint name="abduct_fl_to_thigh_fl_j" type="revolute">
-    <origin xyz="0.0 0.062 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 0.062 0" rpy="0 0 0" />
     <parent link="abduct_fl" />
     <child link="thigh_fl" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="40.0" effort="18.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="40" effort="18" />
   </joint>
   <joint name="thigh_fl_to_knee_fl_j" type="revolute">
-    <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 0 -0.209" rpy="0 0 0" />
     <parent link="thigh_fl" />
     <child link="shank_fl" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="26.0" effort="26.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="26" effort="26" />
   </joint>
   <joint name="torso_to_abduct_fr_j" type="revolute">
-    <origin xyz="0.19 -0.049 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="0.19 -0.049 0" rpy="0 0 0" />
     <parent link="body" />
     <child link="abduct_fr" />
-    <axis xyz="1.0 0.0 0.0" />
-    <limit lower="-1.6" upper="1.6" velocity="40.0" effort="18.0" />
+    <axis xyz="1 0 0" />
+    <limit lower="-1.6" upper="1.6" velocity="40" effort="18" />
   </joint>
   <joint name="abduct_fr_to_thigh_fr_j" type="revolute">
-    <origin xyz="0.0 -0.062 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 -0.062 0" rpy="0 0 0" />
     <parent link="abduct_fr" />
     <child link="thigh_fr" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="40.0" effort="18.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="40" effort="18" />
   </joint>
   <joint name="thigh_fr_to_knee_fr_j" type="revolute">
-    <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 0 -0.209" rpy="0 0 0" />
     <parent link="thigh_fr" />
     <child link="shank_fr" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="26.0" effort="26.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="26" effort="26" />
   </joint>
   <joint name="torso_to_abduct_hl_j" type="revolute">
-    <origin xyz="-0.19 0.049 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="-0.19 0.049 0" rpy="0 0 0" />
     <parent link="body" />
     <child link="abduct_hl" />
-    <axis xyz="1.0 0.0 0.0" />
-    <limit lower="-1.6" upper="1.6" velocity="40.0" effort="18.0" />
+    <axis xyz="1 0 0" />
+    <limit lower="-1.6" upper="1.6" velocity="40" effort="18" />
   </joint>
   <joint name="abduct_hl_to_thigh_hl_j" type="revolute">
-    <origin xyz="0.0 0.062 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 0.062 0" rpy="0 0 0" />
     <parent link="abduct_hl" />
     <child link="thigh_hl" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="40.0" effort="18.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="40" effort="18" />
   </joint>
   <joint name="thigh_hl_to_knee_hl_j" type="revolute">
-    <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 0 -0.209" rpy="0 0 0" />
     <parent link="thigh_hl" />
     <child link="shank_hl" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="26.0" effort="26.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="26" effort="26" />
   </joint>
   <joint name="torso_to_abduct_hr_j" type="revolute">
-    <origin xyz="-0.19 -0.049 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="-0.19 -0.049 0" rpy="0 0 0" />
     <parent link="body" />
     <child link="abduct_hr" />
-    <axis xyz="1.0 0.0 0.0" />
-    <limit lower="-1.6" upper="1.6" velocity="40.0" effort="18.0" />
+    <axis xyz="1 0 0" />
+    <limit lower="-1.6" upper="1.6" velocity="40" effort="18" />
   </joint>
   <joint name="abduct_hr_to_thigh_hr_j" type="revolute">
-    <origin xyz="0.0 -0.062 0.0" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 -0.062 0" rpy="0 0 0" />
     <parent link="abduct_hr" />
     <child link="thigh_hr" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="40.0" effort="18.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="40" effort="18" />
   </joint>
   <joint name="thigh_hr_to_knee_hr_j" type="revolute">
-    <origin xyz="0.0 0.0 -0.209" rpy="0.0 0.0 0.0" />
+    <origin xyz="0 0 -0.209" rpy="0 0 0" />
     <parent link="thigh_hr" />
     <child link="shank_hr" />
-    <axis xyz="0.0 -1.0 0.0" />
-    <limit lower="-2.6" upper="2.6" velocity="26.0" effort="26.0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-2.6" upper="2.6" velocity="26" effort="26" />
   </joint>
   <!-- Foot sphere centres (the source's fixed-joint foot links). -->
-  <frame name="LF_FOOT" link="shank_fl" xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
-  <frame name="RF_FOOT" link="shank_fr" xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
-  <frame name="LH_FOOT" link="shank_hl" xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
-  <frame name="RH_FOOT" link="shank_hr" xyz="0.0 0.0 -0.195" rpy="0.0 0.0 0.0" />
+  <frame name="LF_FOOT" link="shank_fl" xyz="0 0 -0.195" rpy="0 0 0" />
+  <frame name="RF_FOOT" link="shank_fr" xyz="0 0 -0.195" rpy="0 0 0" />
+  <frame name="LH_FOOT" link="shank_hl" xyz="0 0 -0.195" rpy="0 0 0" />
+  <frame name="RH_FOOT" link="shank_hr" xyz="0 0 -0.195" rpy="0 0 0" />
   <transmission name="torso_to_abduct_fl_motor_transmission">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="torso_to_abduct_fl_j">
