@@ -79,7 +79,7 @@ def test_resume_refuses_a_different_run(task, tmp_path):
                    identity={"v_des": 0.5})
 
 
-def test_warm_start_needs_fewer_iterations_than_cold(task):
+def test_warm_start_reaches_the_cold_cost_in_fewer_iterations(task):
     solver = ILQR(SolverOptions(derivative_method="forward", rel_cost_tolerance=1e-3))
     first = solver.solve(task.window_problem(0, task.x0), task.initial_guess(), max_iterations=30)
     shift = 2
@@ -89,8 +89,11 @@ def test_warm_start_needs_fewer_iterations_than_cold(task):
     # Undamped, as the receding-horizon driver warm-starts (RecedingHorizonConfig.regularization).
     warm = solver.solve(problem, warm_guess, mu0=0.0, max_iterations=30)
     cold = solver.solve(problem, task.initial_guess(), max_iterations=30)
-    assert warm.converged and warm.iterations < cold.iterations
-    assert warm.initial_cost < cold.initial_cost and warm.cost < cold.cost
+    assert warm.converged and warm.initial_cost < cold.initial_cost and warm.cost <= cold.cost
+    # Iterations to the cold solve's final cost (converged runs stop at different costs, so
+    # their iteration counts alone do not compare).
+    reached = next(r.iteration for r in warm.history if r.cost <= cold.cost)
+    assert reached < cold.iterations
 
 
 def test_gait_metrics_recognise_a_trot():

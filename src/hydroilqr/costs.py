@@ -100,16 +100,23 @@ class _TrackingError:
     def error(self, xs: np.ndarray) -> np.ndarray:
         return self.space.diff(xs, self.x_nom)
 
-    def jacobians(self, xs: np.ndarray) -> np.ndarray | None:
-        """(..., ndx, ndx) d e / d dx, or None when it is the identity everywhere."""
-        if self.space.is_euclidean:
-            return None
-        nominal = np.broadcast_to(self.x_nom, xs.shape)
-        flat_x, flat_n = xs.reshape(-1, xs.shape[-1]), nominal.reshape(-1, xs.shape[-1])
-        jac = np.stack(
-            [self.space.diff_jacobian(a, b) for a, b in zip(flat_x, flat_n, strict=True)]
-        )
-        return jac.reshape((*xs.shape[:-1], self.space.ndx, self.space.ndx))
+    def gradient_hessian(self, xs: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d/d dx and d^2/d dx^2 of e' W e (Gauss-Newton: e's curvature is dropped).
+
+        J = d e / d dx is the identity but for a 3 x 3 block per quaternion, so 2 J' W e and
+        2 J' W J are 2 W e and 2 W with those rows and columns transformed; a dense product
+        would cost ndx^3 per knot for nothing.
+        """
+        e = self.error(xs)
+        We = e @ W
+        grad = 2.0 * We
+        hess = np.broadcast_to(2.0 * W, (*xs.shape[:-1], *W.shape)).copy()
+        for r, J in self.space.diff_jacobian_blocks(xs, np.broadcast_to(self.x_nom, xs.shape)):
+            block = slice(r, r + 3)
+            grad[..., block] = np.einsum("...ab,...a->...b", J, grad[..., block])
+            hess[..., block, :] = np.einsum("...ab,...aj->...bj", J, hess[..., block, :])
+            hess[..., :, block] = hess[..., :, block] @ J
+        return grad, hess
 
 
 class QuadraticRunningCost(RunningCost):
@@ -143,15 +150,8 @@ class QuadraticRunningCost(RunningCost):
         n = xs.shape[0]
         e = self._err.error(xs)
         du = us - self.u_nom
-        Qe = e @ self.Q
-        l = np.einsum("ki,ki->k", Qe, e) + np.einsum("ki,ij,kj->k", du, self.R, du)
-        jac = self._err.jacobians(xs)
-        if jac is None:
-            lx = 2.0 * Qe
-            lxx = np.broadcast_to(2.0 * self.Q, (n, *self.Q.shape)).copy()
-        else:
-            lx = 2.0 * np.einsum("kij,ki->kj", jac, Qe)
-            lxx = 2.0 * np.einsum("kai,ab,kbj->kij", jac, self.Q, jac)
+        l = np.einsum("ki,ki->k", e @ self.Q, e) + np.einsum("ki,ij,kj->k", du, self.R, du)
+        lx, lxx = self._err.gradient_hessian(xs, self.Q)
         lu = 2.0 * du @ self.R
         luu = np.broadcast_to(2.0 * self.R, (n, *self.R.shape)).copy()
         lux = np.zeros((n, self.nu, self.space.ndx))
@@ -187,11 +187,8 @@ class QuadraticTerminalCost(TerminalCost):
 
     def expand(self, x):
         e = self._err.error(x)
-        Qe = self.Qf @ e
-        jac = self._err.jacobians(x)
-        if jac is None:
-            return TerminalExpansion(float(e @ Qe), 2.0 * Qe, 2.0 * self.Qf)
-        return TerminalExpansion(float(e @ Qe), 2.0 * jac.T @ Qe, 2.0 * jac.T @ self.Qf @ jac)
+        lx, lxx = self._err.gradient_hessian(x, self.Qf)
+        return TerminalExpansion(float(e @ self.Qf @ e), lx, lxx)
 
     def describe(self):
         return {

@@ -62,12 +62,20 @@ def quat_log(q: np.ndarray) -> np.ndarray:
 
 
 def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
-    """J_l^{-1}(phi): d log(exp(d) exp(phi)) / d d at d = 0, for a rotation vector ``phi`` (3,)."""
-    angle = float(np.linalg.norm(phi))
-    hat = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
-    if angle < 1e-6:
-        return np.eye(3) - 0.5 * hat + hat @ hat / 12.0
-    coef = 1.0 / angle**2 - (1.0 + np.cos(angle)) / (2.0 * angle * np.sin(angle))
+    """J_l^{-1}(phi): d log(exp(d) exp(phi)) / d d at d = 0, for rotation vectors ``phi`` (..., 3).
+
+    Returns (..., 3, 3).
+    """
+    phi = np.asarray(phi, dtype=float)
+    angle = np.linalg.norm(phi, axis=-1)[..., None, None]
+    x, y, z = phi[..., 0], phi[..., 1], phi[..., 2]
+    zero = np.zeros_like(x)
+    hat = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                    np.stack([-y, x, zero], -1)], -2)
+    small = angle < 1e-6
+    safe = np.where(small, 1.0, angle)
+    coef = np.where(small, 1.0 / 12.0,
+                    1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(safe)))
     return np.eye(3) - 0.5 * hat + coef * (hat @ hat)
 
 
@@ -166,10 +174,19 @@ class StateSpace:
     def diff_jacobian(self, x: np.ndarray, x_ref: np.ndarray) -> np.ndarray:
         """d diff(x (+) d, x_ref) / d d at d = 0, an (ndx, ndx) matrix (identity if Euclidean)."""
         jac = np.eye(self.ndx)
-        for s, r in zip(self.quaternion_starts, self.rotation_starts, strict=True):
-            rel = _quat_mul(x[s : s + 4], _quat_conj(x_ref[s : s + 4]))
-            jac[r : r + 3, r : r + 3] = so3_left_jacobian_inverse(quat_log(rel))
+        for r, block in self.diff_jacobian_blocks(x, x_ref):
+            jac[r : r + 3, r : r + 3] = block
         return jac
+
+    def diff_jacobian_blocks(self, x: np.ndarray, x_ref: np.ndarray
+                             ) -> list[tuple[int, np.ndarray]]:
+        """The non-identity part of :meth:`diff_jacobian` for states ``x`` (..., nx): one
+        (rotation start, (..., 3, 3) block) per quaternion; the rest is the identity."""
+        out = []
+        for s, r in zip(self.quaternion_starts, self.rotation_starts, strict=True):
+            rel = _quat_mul(x[..., s : s + 4], _quat_conj(x_ref[..., s : s + 4]))
+            out.append((r, so3_left_jacobian_inverse(quat_log(rel))))
+        return out
 
     def tangent_basis(self, x: np.ndarray) -> np.ndarray:
         """d integrate(x, d) / d d at d = 0, an (nx, ndx) matrix."""
