@@ -34,7 +34,8 @@ sweep: $(STAMP)
 	$(BIN)/hydroilqr sweep-modulus --jobs 2 --count 17 --min 1e1 --max 1e9 \
 		--output results/sweep-modulus
 
-## kinova: the three ball scenarios with and without torque limits, plus playback
+## kinova: the three ball scenarios with and without torque limits, plus playback; then the
+## same with torque priced from gravity compensation (warm-started from the paper-cost plans)
 kinova: $(STAMP)
 	for s in forward left lift; do \
 		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --workers 2 -o results/kinova-$$s && \
@@ -43,6 +44,14 @@ kinova: $(STAMP)
 		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --no-torque-limits --workers 2 \
 			-o results/kinova-$$s-unlimited || exit 1; \
 	done
+	for s in forward left; do \
+		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --control-reference gravity \
+			--init results/kinova-$$s -o results/kinova-$$s-grav && \
+		$(BIN)/hydroilqr playback results/kinova-$$s-grav --standard || exit 1; \
+	done
+	$(BIN)/hydroilqr solve kinova-ball --scenario lift --control-reference gravity \
+		-o results/kinova-lift-grav
+	$(BIN)/hydroilqr playback results/kinova-lift-grav --standard
 
 ## gaits: Mini Cheetah receding horizon at 0.5 and 1.0 m/s (about 2 s of gait each)
 gaits: $(STAMP)

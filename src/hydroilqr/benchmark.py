@@ -11,7 +11,7 @@ in the same process, and reports one JSON-able record per run plus a comparison:
 
 For the receding-horizon example the compared cost is the paper's running cost summed along the
 stitched, executed trajectory. Worker scaling runs the default solver's derivative phase on the
-same trajectory with 1..``max_workers`` processes.
+same trajectory with 1..``max_workers`` processes, its samples interleaved with serial ones.
 """
 
 from __future__ import annotations
@@ -167,6 +167,22 @@ def mpc_case(options: SolverOptions, pool: WorkerPool | None, resolves: int = 10
     return [*out, comparison]
 
 
+def _interleaved_medians(fns, samples: int = 7) -> list[float]:
+    """Median seconds of each callable, sampled in turn."""
+    # Alternating the candidates sample by sample keeps this VM's drifting speed
+    # (+-30 % over minutes) out of their ratio.
+    for fn in fns:
+        fn()  # first-use set-up untimed
+    times = [[] for _ in fns]
+    for _ in range(samples):
+        for fn, out in zip(fns, times, strict=True):
+            start = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - start)
+    return [float(np.median(t)) for t in times]
+
+
+
 def worker_scaling(max_workers: int, emit: Callable[[dict], None] = print) -> list[dict]:
     """Derivative-phase time with 1..max_workers processes on each example's trajectory."""
     records = []
@@ -179,23 +195,14 @@ def worker_scaling(max_workers: int, emit: Callable[[dict], None] = print) -> li
         method = make_differentiator("auto")
         chosen = method.choose(problem.dynamics, xs, us0)
 
-        def median_seconds(fn) -> float:
-            fn()  # first-use set-up untimed
-            samples = []
-            for _ in range(5):
-                start = time.perf_counter()
-                fn()
-                samples.append(time.perf_counter() - start)
-            return float(np.median(samples))
-
         dyn = problem.dynamics
-        serial = median_seconds(lambda c=chosen, d=dyn, x=xs, u=us0: c.jacobians(d, x, u))
         for workers in range(1, max_workers + 1):
             with WorkerPool(workers) as pool:
                 pool.warm_up(dyn)
                 diff = ParallelDifferentiator(chosen, pool)
-                seconds = median_seconds(
-                    lambda p=diff, d=dyn, x=xs, u=us0: p.jacobians(d, x, u))
+                serial, seconds = _interleaved_medians(
+                    [lambda c=chosen, d=dyn, x=xs, u=us0: c.jacobians(d, x, u),
+                     lambda p=diff, d=dyn, x=xs, u=us0: p.jacobians(d, x, u)])
             record = {"case": case, "kind": "scaling", "workers": workers,
                       "method": chosen.name, "derivatives_s": seconds,
                       "in_process_serial_s": serial, "speedup_vs_serial": serial / seconds,
