@@ -68,6 +68,11 @@ def run_cli(capsys, *argv):
         (["solve", "cart-pole-wall", "--frobnicate"], ["unrecognized", "--frobnicate"]),
         (["solve", "cart-pole-wall", "--horizon", "0"], ["horizon"]),
         (["sweep-modulus", "--min", "1e6", "--max", "1e5", "--count", "2"], ["--min"]),
+        (["solve", "cart-pole-wall", "--option", "frobnicate=1"], ["solver option", "frobnicate"]),
+        (["solve", "cart-pole-wall", "--option", "mu_init=abc"], ["mu_init", "abc"]),
+        (["solve", "cart-pole-wall", "--option", "mu_init"], ["NAME=VALUE"]),
+        (["solve", "cart-pole-wall", "--option", "mu_init=-1"], ["mu_init"]),
+        (["solve", "cart-pole-wall", "--option", "max_iterations=2.5"], ["max_iterations"]),
     ],
 )
 def test_cli_errors_are_one_line_and_write_nothing(tmp_path, capsys, argv, words):
@@ -98,6 +103,13 @@ def test_cli_solve_writes_result_files(tmp_path, capsys):
     assert {"result.npz", "result.json", "convergence.png"} <= set(os.listdir(out_dir))
     meta = json.loads((out_dir / "result.json").read_text())
     assert meta["options"]["derivative_method"] == "central"
+    code, _, _ = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "30", "--option",
+                         "mu_init=1", "--option", "rel_cost_tolerance=1e-3", "--option",
+                         "max_iterations=2", "-o", str(out_dir))
+    assert code == 0
+    options = json.loads((out_dir / "result.json").read_text())["options"]
+    assert (options["mu_init"], options["rel_cost_tolerance"], options["max_iterations"]) == (
+        1.0, 1e-3, 2)
     assert meta["example"] == "cart-pole-wall"
     assert (out_dir / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -13,7 +13,7 @@ import json
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +107,9 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
                    help="knots between keypoints (5)")
     g.add_argument("--keypoint-tolerance", type=_positive_float, default=0.1,
                    help="relative Jacobian change that adds a keypoint (adaptive; 0.1)")
+    g.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                   help="set any SolverOptions field, e.g. --option mu_init=1 --option "
+                   "rel_cost_tolerance=1e-3 (repeatable; applied last)")
     g.add_argument("--verbose", "-v", action="store_true", help="print a table row per iteration")
 
 
@@ -135,9 +138,39 @@ def _options(args: argparse.Namespace) -> SolverOptions:
     if args.keypoints != "off":
         changes.update(keypoints=args.keypoints, keypoint_interval=args.keypoint_interval,
                        keypoint_tolerance=args.keypoint_tolerance)
+    changes.update(_option_overrides(args.option))
     if args.solver == "vanilla":
         return SolverOptions.vanilla(**changes)
     return SolverOptions(**changes)
+
+
+def _option_overrides(items: list[str]) -> dict:
+    """``--option NAME=VALUE`` pairs, each converted to its SolverOptions field's type."""
+    defaults = SolverOptions()
+    names = [f.name for f in fields(SolverOptions)]
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name, text = name.strip(), text.strip()
+        if not sep or not name or not text:
+            raise InputError(f"--option needs NAME=VALUE, got {item!r}")
+        check_choice("solver option", name, names)
+        kind = type(getattr(defaults, name))
+        try:
+            if kind is bool:
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                value = text.lower() in ("true", "1")
+            elif kind is int:
+                value = int(text)
+            elif kind is float:
+                value = float(text)
+            else:
+                value = text
+        except ValueError:
+            raise InputError(f"--option {name}: {text!r} is not a valid {kind.__name__}") from None
+        out[name] = value
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
