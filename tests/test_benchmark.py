@@ -21,3 +21,25 @@ def test_time_to_cost():
     assert _time_to_cost(r, 4.5) == 3.0
     assert _time_to_cost(r, 3.0) is None
     assert _time_to_cost(r, 12.0) == 0.0  # the initial guess was already as good
+
+
+def test_comparison_table_lists_every_comparison():
+    from rich.console import Console
+
+    from hydroilqr.progress import comparison_table
+
+    records = [
+        {"case": "a", "kind": "solve"},
+        {"case": "cart-pole-wall", "kind": "comparison", "cost_vanilla": 16.9,
+         "cost_default": 4.79, "cost_not_worse": True, "speedup": 4.8,
+         "speedup_to_baseline_cost": 14.3},
+        {"case": "kinova-forward", "kind": "comparison", "cost_vanilla": 1.42,
+         "cost_default": 2.44, "cost_not_worse": False, "speedup": 1.3,
+         "speedup_to_baseline_cost": None},
+    ]
+    console = Console(record=True, width=120)
+    comparison_table(records, console)
+    text = console.export_text()
+    assert "cart-pole-wall" in text and "14.30x" in text and "yes" in text
+    row = next(line for line in text.splitlines() if "kinova-forward" in line)
+    assert "no" in row and row.rstrip(" │").endswith("-")

@@ -425,6 +425,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     from .benchmark import run_all
     from .io import write_files_atomically
     from .plots import iteration_time_boxplot_png
+    from .progress import comparison_table
 
     cases = tuple(c.strip() for c in args.cases.split(",") if c.strip())
     for case in cases:
@@ -434,6 +435,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     samples = {f"{r['case']} {r['solver']}": r["iteration_times_s"] for r in records
                if r.get("iteration_times_s")}
     lines = "".join(_json_line(r) + "\n" for r in records).encode()
+    comparison_table(records)
     write_files_atomically({
         args.output / "benchmark.jsonl": lines,
         args.output / "iteration_times.png": iteration_time_boxplot_png(

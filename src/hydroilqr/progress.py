@@ -82,3 +82,24 @@ def progress_bar(console: Console | None = None, disable: bool = False) -> Progr
         console=console or Console(stderr=True),
         disable=disable,
     )
+
+
+def comparison_table(records: list[dict], console: Console | None = None) -> None:
+    """Prints the benchmark's ``comparison`` records as a table (stderr by default)."""
+    from rich.table import Table
+
+    def fmt(value, spec: str) -> str:
+        return "-" if value is None else format(value, spec)
+
+    table = Table(title="default solver vs the paper's algorithm (same run; costs, time ratios)")
+    table.add_column("case", no_wrap=True)
+    for name in ("vanilla", "default", "not worse", "speedup", "to its cost"):
+        table.add_column(name, justify="right", no_wrap=True)
+    for r in records:
+        if r.get("kind") != "comparison":
+            continue
+        table.add_row(r["case"], fmt(r["cost_vanilla"], ".4g"), fmt(r["cost_default"], ".4g"),
+                      "yes" if r["cost_not_worse"] else "no", fmt(r["speedup"], ".2f") + "x",
+                      fmt(r.get("speedup_to_baseline_cost"), ".2f") + (
+                          "x" if r.get("speedup_to_baseline_cost") else ""))
+    (console or Console(stderr=True)).print(table)
