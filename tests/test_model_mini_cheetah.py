@@ -16,11 +16,11 @@ from pydrake.systems.framework import DiagramBuilder
 
 from hydroilqr.errors import InputError
 from hydroilqr.models import generate_mini_cheetah
+from hydroilqr.models.ground import add_ground
 from hydroilqr.models.mini_cheetah import (
     FOOT_FRAMES,
     FOOT_RADIUS,
     MINI_CHEETAH_URDF,
-    add_ground,
     add_mini_cheetah,
     standing_state,
 )

@@ -22,13 +22,12 @@ import numpy as np
 from ..costs import QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, check_choice
+from ..models.ground import GROUND_SHAPES, add_ground
 from ..models.mini_cheetah import (
     FOOT_FRAMES,
-    GROUND_SHAPES,
     LEGS,
     STANDING_BASE_HEIGHT,
     STANDING_LEG_ANGLES,
-    add_ground,
     add_mini_cheetah,
     standing_state,
 )

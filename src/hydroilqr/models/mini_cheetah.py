@@ -6,37 +6,21 @@ q = [qw, qx, qy, qz, x, y, z, 12 joint angles]) and 12 actuated revolute joints 
 hl, hr and, per leg, abduct, hip, knee. Contact geometry: a rigid hydroelastic sphere
 (r = 0.0175 m) at each foot and a compliant box (modulus 1e4 Pa) for the body; legs have none.
 
-The ground is the paper's compliant 25 x 25 x 1 m box or a compliant half space with the same
-pressure field near its top face (slab thickness 0.5 m: a box's field grows linearly to its medial
-plane, half its thickness deep) for the rigid feet, the box staying for the compliant body. Foot
-forces agree to ~1e-3 relative; the half space is about twice as fast in autodiff because the
-box's volume mesh splits contact polygons along its tetrahedra (32-36 faces per foot, not 20).
+The ground (:mod:`hydroilqr.models.ground`) is the paper's compliant box or, by default in the
+example, a half space with the same pressure field for the rigid feet.
 """
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
-    AddCompliantHydroelasticPropertiesForHalfSpace,
-    AddContactMaterial,
-    Box,
-    CollisionFilterDeclaration,
-    GeometryId,
-    GeometrySet,
-    HalfSpace,
-    ProximityProperties,
-    SceneGraph,
-)
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
 
-from ..errors import InputError, check_choice
+from ..errors import InputError
 
 MINI_CHEETAH_URDF: Path = Path(__file__).resolve().parent / "mini_cheetah.urdf"
 
@@ -55,8 +39,6 @@ FOOT_FRAMES: tuple[str, ...] = ("LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT")
 FOOT_RADIUS = 0.0175
 BASE_BODY = "body"
 
-GROUND_SIZE = (25.0, 25.0, 1.0)
-GROUND_SHAPES: tuple[str, ...] = ("halfspace", "box")
 STANDING_LEG_ANGLES = (0.0, -0.8, 1.6)
 STANDING_BASE_HEIGHT = 0.29
 
@@ -71,95 +53,6 @@ def add_mini_cheetah(plant: MultibodyPlant) -> ModelInstanceIndex:
         The new model instance (named ``mini_cheetah``).
     """
     return Parser(plant).AddModels(str(MINI_CHEETAH_URDF))[0]
-
-
-class _HalfSpaceWarningFilter(logging.Filter):
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "half spaces are not currently supported for deformable" not in record.getMessage()
-
-
-def _quiet_half_space_warning() -> None:
-    """Drops Drake's warning that half spaces cannot touch deformable bodies (there are none
-    here); it is logged whenever a context is made, in every worker process."""
-    logger = logging.getLogger("drake")
-    if not any(isinstance(f, _HalfSpaceWarningFilter) for f in logger.filters):
-        logger.addFilter(_HalfSpaceWarningFilter())
-
-
-def add_ground(
-    plant: MultibodyPlant,
-    modulus: float = 5e6,
-    dissipation: float = 0.0,
-    mu_dynamic: float = 0.5,
-    mu_static: float = 0.6,
-    shape: str = "box",
-    scene_graph: SceneGraph | None = None,
-) -> GeometryId:
-    """Welds a compliant ground to the world, top face at z = 0 (see the module docstring).
-
-    Args:
-        plant: Not-yet-finalized plant registered with a SceneGraph; for ``halfspace``, add the
-            robots first (their geometries decide which ground each one touches).
-        modulus: Hydroelastic modulus in Pa (> 0).
-        dissipation: Hunt-Crossley dissipation in s/m (>= 0).
-        mu_dynamic: Dynamic friction coefficient (>= 0).
-        mu_static: Static friction coefficient (>= ``mu_dynamic``).
-        shape: ``box`` (the paper's 25 x 25 x 1 m box) or ``halfspace``: a half space with the
-            box's field for the rigid geometries, the box kept for the compliant ones (Drake
-            has no compliant-compliant contact with a half space).
-        scene_graph: The plant's SceneGraph (needed for ``halfspace``, to filter the pairs).
-
-    Returns:
-        The ground's collision geometry id (the half space's for ``halfspace``).
-    """
-    if not (np.isfinite(modulus) and modulus > 0):
-        raise InputError(f"ground modulus must be a positive number of Pa, got {modulus!r}")
-    if not (np.isfinite(dissipation) and dissipation >= 0):
-        raise InputError(f"ground dissipation must be >= 0 s/m, got {dissipation!r}")
-    if not (np.isfinite(mu_static) and 0 <= mu_dynamic <= mu_static):
-        raise InputError(
-            f"ground friction needs 0 <= mu_dynamic <= mu_static, got {mu_dynamic!r}, {mu_static!r}"
-        )
-    check_choice("ground shape", shape, GROUND_SHAPES)
-    if shape == "halfspace" and scene_graph is None:
-        raise InputError("a half-space ground needs the plant's scene_graph")
-
-    def material() -> ProximityProperties:
-        props = ProximityProperties()
-        AddContactMaterial(dissipation=dissipation, point_stiffness=None,
-                           friction=CoulombFriction(mu_static, mu_dynamic), properties=props)
-        return props
-
-    box = Box(*GROUND_SIZE)
-    X_WG = RigidTransform([0.0, 0.0, -0.5 * GROUND_SIZE[2]])
-    world = plant.world_body()
-    plant.RegisterVisualGeometry(world, X_WG, box, "ground_visual", [0.55, 0.6, 0.5, 1.0])
-    existing = [g for b in range(plant.num_bodies())
-                for g in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(b)))]
-    props = material()
-    # A box's compliant mesh does not depend on the hint much; a large one keeps it minimal.
-    AddCompliantHydroelasticProperties(resolution_hint=1.0, hydroelastic_modulus=modulus,
-                                       properties=props)
-    name = "ground" if shape == "box" else "ground_box"
-    box_id = plant.RegisterCollisionGeometry(world, X_WG, box, name, props)
-    if shape == "box":
-        return box_id
-    props = material()
-    AddCompliantHydroelasticPropertiesForHalfSpace(
-        slab_thickness=0.5 * GROUND_SIZE[2], hydroelastic_modulus=modulus, properties=props
-    )
-    _quiet_half_space_warning()
-    half_id = plant.RegisterCollisionGeometry(world, RigidTransform(), HalfSpace(), "ground", props)
-    inspector = scene_graph.model_inspector()
-    compliant = [g for g in existing if inspector.GetProximityProperties(g).HasProperty(
-        "hydroelastic", "hydroelastic_modulus")]
-    rigid = [g for g in existing if g not in compliant]
-    manager = scene_graph.collision_filter_manager()
-    for ground, others in ((half_id, compliant), (box_id, rigid)):
-        if others:
-            manager.Apply(CollisionFilterDeclaration().ExcludeBetween(
-                GeometrySet([ground]), GeometrySet(others)))
-    return half_id
 
 
 def standing_state(
