@@ -1,4 +1,5 @@
-"""The paper's experiments, one module each, registered by CLI name."""
+"""The paper's experiments, one module each, and ``model`` (a user's own problem file),
+registered by CLI name."""
 
 from __future__ import annotations
 
@@ -7,8 +8,11 @@ from .base import Example
 from .cart_pole_wall import EXAMPLE as CART_POLE_WALL
 from .kinova_ball import EXAMPLE as KINOVA_BALL
 from .mini_cheetah import EXAMPLE as MINI_CHEETAH
+from .model_file import EXAMPLE as MODEL_FILE
 
-EXAMPLES: dict[str, Example] = {e.name: e for e in (CART_POLE_WALL, KINOVA_BALL, MINI_CHEETAH)}
+EXAMPLES: dict[str, Example] = {
+    e.name: e for e in (CART_POLE_WALL, KINOVA_BALL, MINI_CHEETAH, MODEL_FILE)
+}
 
 
 def get_example(name: str) -> Example:
