@@ -70,6 +70,11 @@ def test_spec_solve_reaches_the_target_and_reloads(tmp_path, capsys):
     # The rebuilt problem prices the saved trajectory exactly as the solve did.
     saved = loaded.result
     assert problem.cost(saved.xs, saved.us) == pytest.approx(saved.cost, rel=1e-12)
+    # Played back with its own policy on the planning model and step, the plan repeats exactly.
+    code, stdout, _ = run_cli(capsys, "playback", str(out), "--controller", "ilqr",
+                              "--time-step", "0.01")
+    assert code == 0
+    assert json.loads(stdout.splitlines()[0])["final_state_discrepancy"] < 1e-9
 
 
 def test_the_ground_stops_the_arm(tmp_path):

@@ -362,8 +362,12 @@ def _cmd_playback(args: argparse.Namespace) -> int:
         run = play(plan, system, config)
         points = example.tracked_point(problem, run.xs)
         runs[label] = (run.times, points)
+        space = problem.dynamics.state_space
         entry = {"label": label, "controller": config.controller, "speed": config.speed,
-                 "saturated_fraction": run.saturated_fraction}
+                 "saturated_fraction": run.saturated_fraction,
+                 # Whole-state miss at the end (tangent norm, mixed units): every example has it.
+                 "final_state_discrepancy": float(np.linalg.norm(
+                     space.diff(run.xs[-1], plan.xs[-1])))}
         if points is not None:
             entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
             entry["final_position"] = points[-1].tolist()
