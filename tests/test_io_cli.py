@@ -164,3 +164,9 @@ def test_cli_mpc_view_and_figures(tmp_path, capsys):
     assert code == 0 and fig.read_bytes()[:4] == b"\x89PNG"
     code, _, err = run_cli(capsys, "view", str(tmp_path / "missing"))
     assert code == 2 and "no hydroilqr result" in err
+    # The executed receding-horizon trajectory replays exactly with the gains it ran with.
+    code, stdout, _ = run_cli(capsys, "playback", str(out), "--controller", "ilqr",
+                              "--time-step", "0.005")
+    assert code == 0
+    assert json.loads(stdout.splitlines()[0])["final_state_discrepancy"] < 1e-9
+    assert (out / "playback" / "playback.json").is_file()

@@ -304,7 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     play_p = sub.add_parser("playback", help="execute a saved plan in a finer simulation",
                             description="Execute a saved plan open loop in a separate simulation "
                             "(1 ms steps by default) with PD+ or the plan's iLQR policy.")
-    play_p.add_argument("result", type=Path, help="result directory written by 'solve'")
+    play_p.add_argument("result", type=Path,
+                        help="result directory written by 'solve' or 'mpc' (an mpc run replays "
+                        "its executed trajectory with the gains it applied)")
     play_p.add_argument("--controller", choices=("pd", "ilqr"), default="pd",
                         help="pd: PD+ on the joints (the paper); ilqr: the local feedback policy")
     play_p.add_argument("--speed", type=_positive_float, default=1.0,
@@ -344,8 +346,7 @@ def _cmd_playback(args: argparse.Namespace) -> int:
     from .playback import PlaybackConfig, play
     from .plots import tracked_paths_png
 
-    example, problem, loaded = _solve_result(args.result)
-    meta, plan = loaded.metadata, loaded.result
+    example, problem, plan, meta = _playback_plan(args.result)
     system = example.playback_system(problem, args.time_step, args.mismatch)
     configs = (
         [("PD+ half speed", PlaybackConfig("pd", 0.5, args.reference_period, args.kp, args.kd)),
@@ -528,6 +529,29 @@ def _solve_result(directory: Path):
     if params is None:
         raise InputError(f"{directory} does not record its problem parameters")
     return example, example.rebuild(params), loaded
+
+
+def _playback_plan(directory: Path):
+    """(example, problem, plan, metadata) of a solve result or of a receding-horizon run.
+
+    A receding-horizon run's plan is its executed trajectory with each step's first-knot
+    feedback gains: the policy the controller actually applied, ready to replay at a finer step.
+    """
+    from .result import SolveResult, SolveStatus
+
+    mpc_json = directory / "mpc.json"
+    if not mpc_json.is_file():
+        example, problem, loaded = _solve_result(directory)
+        return example, problem, loaded.result, loaded.metadata
+    meta = json.loads(mpc_json.read_text())
+    example = get_example(meta["example"])
+    problem = example.rebuild(meta["params"])
+    with np.load(directory / "mpc.npz") as data:
+        xs, us, gains, dt = data["xs"], data["us"], data["gains"], float(data["time_step"])
+    plan = SolveResult(xs, us, gains, np.zeros_like(us), float("nan"), SolveStatus.CONVERGED,
+                       (), 0.0, problem.dynamics.state_space, problem.u_lower.copy(),
+                       problem.u_upper.copy(), dt, float("nan"))
+    return example, problem, plan, meta
 
 
 def _load_trajectory(directory: Path):
