@@ -44,14 +44,14 @@ def test_derivatives_with_feet_in_contact(task, rng):
     assert np.abs(B - Bc).max() <= 3e-3 * np.abs(Bc).max()
 
 
-def run(task, resolves, checkpoint=None, resume=False, stop_after=None):
+def run(task, resolves, checkpoint=None, resume=False, stop_after=None, plant=None):
     config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=resolves, max_iterations=2)
 
     def on_resolve(stats):
         if stop_after is not None and stats.resolve == stop_after:
             raise KeyboardInterrupt  # the run is killed right after this resolve's checkpoint
 
-    driver = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config)
+    driver = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config, plant)
     return driver.run(task.x0, task.initial_guess(), checkpoint_dir=checkpoint, resume=resume,
                       on_resolve=on_resolve, identity={"v_des": 1.0})
 
@@ -66,6 +66,20 @@ def test_resume_after_interrupt_is_bit_exact(task, tmp_path):
     assert np.array_equal(resumed.us, full.us)
     assert np.array_equal(resumed.gains, full.gains)
     assert [s.cost for s in resumed.stats] == [s.cost for s in full.stats]
+
+
+def test_execution_on_another_plant(task):
+    """The planning model as plant repeats the plan bit for bit; a 1 ms plant closes the loop."""
+    from hydroilqr import InputError
+
+    plain = run(task, 2)
+    same = run(task, 2, plant=task.dynamics)
+    assert np.array_equal(same.xs, plain.xs) and np.array_equal(same.us, plain.us)
+    fine = run(task, 2, plant=task.dynamics.with_config(time_step=0.001))
+    assert fine.xs.shape == plain.xs.shape and not np.array_equal(fine.xs, plain.xs)
+    assert np.max(np.abs(fine.xs[-1, 4:7] - plain.xs[-1, 4:7])) < 0.01  # base within 1 cm
+    with pytest.raises(InputError, match="divide"):
+        run(task, 1, plant=task.dynamics.with_config(time_step=0.003))
 
 
 def test_resume_refuses_a_different_run(task, tmp_path):

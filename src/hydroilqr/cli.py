@@ -264,6 +264,11 @@ def build_parser() -> argparse.ArgumentParser:
         ex_p.add_argument("--resume", action="store_true",
                           help="continue an interrupted run from its checkpoint in --output")
         ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
+        ex_p.add_argument("--execute-time-step", type=_positive_float, default=None,
+                          metavar="DT", help="execute each window's first steps on the scene "
+                          "simulated at DT s (e.g. 0.001; must divide the planning step), "
+                          "controller at the planning rate: MPC in the loop against a finer "
+                          "simulation (default: the planning model)")
         _add_solver_arguments(ex_p)
         ex_p.add_argument("--output", "-o", type=Path, default=None,
                           help=f"output directory (default results/{example.name}-mpc)")
@@ -462,7 +467,10 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
                                    max_iterations=args.max_iterations or 5)
     out = args.output or Path("results") / f"{example.name}-mpc"
     identity = {"example": example.name, "params": setup.identity,
-                "options": options.to_dict()}
+                "options": options.to_dict(), "execute_time_step": args.execute_time_step}
+    plant = None
+    if args.execute_time_step is not None:
+        plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     # The pool is started before the progress bar's thread: forked workers inherit no threads.
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
@@ -472,7 +480,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
             done = json.loads((out / CHECKPOINT_JSON).read_text())["next_resolve"] if (
                 out / CHECKPOINT_JSON).is_file() else 0
             bar.update(task, completed=done)
-        driver = RecedingHorizon(solver, setup.make_problem, config)
+        driver = RecedingHorizon(solver, setup.make_problem, config, plant)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
                             identity=identity, on_resolve=lambda st: bar.advance(task))
     summary = setup.summarize(result.xs, result.us) if setup.summarize else {}
@@ -484,6 +492,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     meta = {
         "format": "hydroilqr-mpc/1", "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
+        "execute_time_step": args.execute_time_step,
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
         "iterations_per_resolve_mean": float(np.mean(iterations)),
         "seconds_per_iteration_mean": float(np.mean(result.iteration_times)),

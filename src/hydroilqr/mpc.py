@@ -13,7 +13,11 @@ close to optimal, so it takes undamped Newton steps as in the paper; the solver 
 after a rejected step). ``None`` carries the previous resolve's final mu instead.
 
 With the planning model as the executed model, step 3 is exactly the plan's first ``shift``
-states. After every resolve the driver can write a checkpoint; a run resumed from it computes
+states. Given a separate ``plant`` (e.g. the same scene at 1 ms), step 3 instead runs the plan's
+policy u_k = clip(u_bar_k - K_k diff(x(t_k), x_bar_k)) as a controller at the planning rate,
+each u_k held over the plant's finer steps of that knot, and the next window starts from the
+state the plant reached: model predictive control in the loop against a different simulator.
+After every resolve the driver can write a checkpoint; a run resumed from it computes
 exactly the same trajectory as an uninterrupted one (the checkpoint stores the warm start and the
 state bit for bit, and the derivative method ``auto`` chose).
 """
@@ -28,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .derivatives import AutoSelect, innermost, make_differentiator, method_name
+from .dynamics import DrakeDynamics
 from .errors import InputError
 from .io import json_bytes, npz_bytes, write_files_atomically
 from .problem import Problem
@@ -125,13 +130,16 @@ class RecedingHorizon:
         make_problem: ``make_problem(k0, x_start)`` -> the window's :class:`Problem` with horizon
             ``config.window`` starting at absolute knot ``k0`` from ``x_start``.
         config: Window settings.
+        plant: The executed system, if not the planning model: same state layout, a time step
+            that divides the planning step (see module docstring).
     """
 
     def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
-                 config: RecedingHorizonConfig) -> None:
+                 config: RecedingHorizonConfig, plant: DrakeDynamics | None = None) -> None:
         self.solver = solver
         self.make_problem = make_problem
         self.config = config
+        self.plant = plant
 
     def run(
         self,
@@ -169,7 +177,8 @@ class RecedingHorizon:
             mu0 = state.mu if cfg.regularization is None else cfg.regularization
             result = self.solver.solve(problem, state.guess, mu0=mu0,
                                        max_iterations=cfg.max_iterations)
-            state.advance(r, result, cfg, self.solver.differentiator)
+            executed = None if self.plant is None else execute(self.plant, result, cfg.shift)
+            state.advance(r, result, cfg, self.solver.differentiator, executed)
             if checkpoint_dir is not None:
                 state.save(Path(checkpoint_dir), meta)
             if on_resolve is not None:
@@ -181,6 +190,30 @@ class RecedingHorizon:
         base = innermost(self.solver.differentiator)
         if isinstance(base, AutoSelect) and method:
             base.chosen = make_differentiator(method)
+
+
+def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Runs the first ``steps`` knots of ``plan``'s policy on ``plant`` from ``plan.xs[0]``.
+
+    Returns the plant's states at the knot times (steps, nx) and the commands (steps, nu).
+    """
+    if plant.nx != plan.xs.shape[1] or plant.nu != plan.us.shape[1]:
+        raise InputError("the executed plant's state/input sizes differ from the plan's")
+    sub = round(plan.time_step / plant.time_step)
+    if sub < 1 or abs(sub * plant.time_step - plan.time_step) > 1e-9 * plan.time_step:
+        raise InputError(f"the plant's step {plant.time_step} s must divide the planning step "
+                         f"{plan.time_step} s")
+    space = plant.state_space
+    x = plan.xs[0]
+    xs, us = np.empty((steps, plant.nx)), np.empty((steps, plant.nu))
+    for k in range(steps):
+        u = plan.us[k] - plan.gains[k] @ space.diff(x, plan.xs[k])
+        u = np.clip(u, plant.u_lower, plant.u_upper)
+        for _ in range(sub):
+            x = plant.step(x, u)
+        xs[k], us[k] = x, u
+    return xs, us
 
 
 def _method_of(differentiator) -> str:
@@ -208,12 +241,13 @@ class _State:
         return cls(0, x0, us0, [x0], [], [], [], [], "", 0.0)
 
     def advance(self, r: int, result: SolveResult, cfg: RecedingHorizonConfig,
-                differentiator) -> None:
+                differentiator, executed: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         s = cfg.shift
-        self.xs.extend(result.xs[1 : s + 1])
-        self.us.extend(result.us[:s])
+        xs, us = (result.xs[1 : s + 1], result.us[:s]) if executed is None else executed
+        self.xs.extend(xs)
+        self.us.extend(us)
         self.gains.extend(result.gains[:s])
-        self.x = result.xs[s].copy()
+        self.x = xs[-1].copy()
         self.guess = np.concatenate([result.us[s:], np.repeat(result.us[-1:], s, axis=0)])
         h = result.history_arrays()
         phases = {p: float(np.sum(h[f"time_{p}"])) for p in ("derivatives", "backward", "forward")}
