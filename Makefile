@@ -53,7 +53,8 @@ kinova: $(STAMP)
 		-o results/kinova-lift-grav
 	$(BIN)/hydroilqr playback results/kinova-lift-grav --standard
 
-## gaits: Mini Cheetah receding horizon at 0.5 and 1.0 m/s (about 2 s of gait each)
+## gaits: Mini Cheetah receding horizon at 0.5 and 1.0 m/s (about 2 s of gait each), and 1.0 m/s
+## with the controller in the loop against the scene simulated at 1 ms
 gaits: $(STAMP)
 	for v in 0.5 1.0; do \
 		$(BIN)/hydroilqr mpc mini-cheetah --v-des $$v --workers 2 -o results/mini-cheetah-v$$v && \
@@ -61,6 +62,8 @@ gaits: $(STAMP)
 	done
 	$(BIN)/hydroilqr figure base-velocity results/mini-cheetah-v0.5 results/mini-cheetah-v1.0 \
 		-o results/base-velocity.png
+	$(BIN)/hydroilqr mpc mini-cheetah --v-des 1.0 --workers 2 --execute-time-step 0.001 \
+		-o results/mini-cheetah-v1.0-loop1ms
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info .pytest_cache .ruff_cache
