@@ -380,6 +380,7 @@ class ILQR:
         gains = np.zeros((N, nu, dyn.ndx))
         feedforward = np.zeros((N, nu))
         A = B = None
+        last_step = 1.0  # eps of the latest accepted step (or 0 after a failed line search)
         cap = opts.max_iterations if max_iterations is None else int(max_iterations)
         for iteration in range(1, cap + 1):
             t0 = t1 = time.perf_counter()
@@ -434,10 +435,11 @@ class ILQR:
                 _notify(callback, history[-1])
                 break
             accepted, eps, expected, trials = _line_search(
-                opts, problem, xs, us, cost, bp, self.pool
+                opts, problem, xs, us, cost, bp, self.pool, speculate=last_step < 1.0
             )
             t3 = time.perf_counter()
             if accepted is None:
+                last_step = 0.0
                 history.append(
                     IterationRecord(
                         iteration,
@@ -463,6 +465,7 @@ class ILQR:
                     break
                 continue
             xs, us, new_cost = accepted
+            last_step = eps
             reduction = cost - new_cost
             history.append(
                 IterationRecord(
@@ -527,13 +530,15 @@ def _line_search(
     cost: float,
     bp: BackwardPassResult,
     pool: WorkerPool | None = None,
+    speculate: bool = False,
 ):
     """Backtracking over eps = 1, d, d^2, ... (d = ``step_decrease``) down to ``min_step``.
 
     The first acceptable eps wins: its cost is finite, lower than ``cost`` and lower by at least
     ``armijo`` times the model's expected reduction. With a pool, step sizes after the first are
     rolled out ``pool.size`` at a time and the same rule picks among them, so the outcome equals
-    the serial one.
+    the serial one. ``speculate`` batches the full step with the next ones too (worth it when the
+    previous step was cut back, as it then often is again); the outcome is the same either way.
 
     Returns:
         ((xs, us, cost) or None, eps, expected reduction at eps, number of trials).
@@ -543,10 +548,11 @@ def _line_search(
     while eps >= opts.min_step:
         steps.append(eps)
         eps *= opts.step_decrease
-    # The full step is tried alone, here, since it is usually accepted; after a rejection the
-    # next ``pool.size`` steps are rolled out at once (the largest here, the rest by workers).
+    # Unless speculating, the full step is tried alone, here: it is usually accepted. Otherwise
+    # ``pool.size`` steps are rolled out at once (the largest here, the rest by workers).
     batch = 1 if pool is None else pool.size
-    groups = [steps[:1]] + [steps[i : i + batch] for i in range(1, len(steps), batch)]
+    first = batch if speculate else 1
+    groups = [steps[:first]] + [steps[i : i + batch] for i in range(first, len(steps), batch)]
     trial = _Trial(problem, xs, us, bp)
     trials, expected, last_eps = 0, -(bp.dV1 + bp.dV2), 1.0
     for group in groups:
