@@ -124,6 +124,18 @@ def test_bad_specs_are_one_line_errors(tmp_path, capsys, kwargs, words):
     assert not out.exists()
 
 
+@pytest.mark.parametrize(("old", "new", "word"), [
+    ("horizon = 30", "horizon = 'long'", "horizon"),
+    ("horizon = 30", "horizon = 2.5", "horizon"),
+    ("time_step = 0.01", "time_step = -0.01", "time_step"),
+])
+def test_bad_numbers_are_one_line_errors(tmp_path, capsys, old, new, word):
+    spec = write_spec(tmp_path)
+    spec.write_text(spec.read_text().replace(old, new))
+    code, _, err = run_cli(capsys, "solve", "model", "--spec", str(spec), "-o", str(tmp_path / "o"))
+    assert code == 2 and word in err and len(err.strip().splitlines()) == 1
+
+
 def test_missing_files_are_input_errors(tmp_path):
     with pytest.raises(InputError, match="problem spec not found"):
         read_spec(tmp_path / "nope.toml")

@@ -93,7 +93,7 @@ def comparison_table(records: list[dict], console: Console | None = None) -> Non
 
     table = Table(title="default solver vs the paper's algorithm (same run; costs, time ratios)")
     table.add_column("case", no_wrap=True)
-    for name in ("vanilla", "default", "not worse", "speedup", "to its cost"):
+    for name in ("vanilla", "default", "not worse", "speedup", "to cost"):
         table.add_column(name, justify="right", no_wrap=True)
     for r in records:
         if r.get("kind") != "comparison":

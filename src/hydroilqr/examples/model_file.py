@@ -155,11 +155,11 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                       horizon: int | None = None) -> tuple[Problem, np.ndarray]:
     """The problem and initial guess (N, nu) a spec describes."""
     model, prob = spec["model"], spec.get("problem", {})
-    time_step = float(model.get("time_step", 0.01))
+    time_step = _positive("[model] time_step", model.get("time_step", 0.01), float)
     dynamics = DrakeDynamics(builder_from_spec(model),
                              DynamicsConfig(time_step, contact_approximation=contact_approximation))
     space, nu = dynamics.state_space, dynamics.nu
-    n = int(horizon if horizon is not None else prob.get("horizon", 50))
+    n = _positive("horizon", horizon if horizon is not None else prob.get("horizon", 50), int)
     for key in ("x0", "Q", "Qf"):
         if key not in prob:
             raise InputError(f"[problem] needs {key} (see 'hydroilqr solve model --describe')")
@@ -187,6 +187,16 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                            "contact_approximation": contact_approximation}},
                       **bounds)
     return problem, np.clip(us0, problem.u_lower, problem.u_upper)
+
+
+def _positive(name: str, value, kind: type):
+    """``value`` as a positive int or float (bools and strings are errors, not numbers)."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if kind is int:
+        ok = ok and float(value).is_integer()
+    if not ok or not np.isfinite(value) or value <= 0:
+        raise InputError(f"{name} must be a positive {kind.__name__}, got {value!r}")
+    return kind(value)
 
 
 def _weight(value):
@@ -225,9 +235,9 @@ class ModelFileExample(Example):
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         spec = read_spec(args.spec)
         if args.describe:
+            time_step = _positive("[model] time_step", spec["model"].get("time_step", 0.01), float)
             dynamics = DrakeDynamics(builder_from_spec(spec["model"]), DynamicsConfig(
-                float(spec["model"].get("time_step", 0.01)),
-                contact_approximation=args.contact_approximation))
+                time_step, contact_approximation=args.contact_approximation))
             print(json.dumps(describe(dynamics), indent=1))
             raise SystemExit(0)
         return problem_from_spec(spec, args.contact_approximation, args.horizon)
