@@ -132,6 +132,19 @@ def test_cli_solve_warm_starts_from_a_result(tmp_path, capsys):
     assert not (tmp_path / "bad").exists()
 
 
+def test_cli_mpc_in_the_loop_against_a_finer_simulation(tmp_path, capsys):
+    out = tmp_path / "loop"
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
+              "--max-iterations", "1", "--derivatives", "forward", "--no-progress")
+    code, stdout, _ = run_cli(capsys, *common, "--execute-time-step", "0.001", "-o", str(out))
+    assert code == 0 and json.loads(stdout.strip().splitlines()[-1])["upright"] is True
+    assert json.loads((out / "mpc.json").read_text())["execute_time_step"] == 0.001
+    code, _, err = run_cli(capsys, *common, "--execute-time-step", "0.003", "-o",
+                           str(tmp_path / "bad"))
+    assert code == 2 and "divide" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()
+
+
 def test_cli_process_exit_status_without_traceback(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall",

@@ -174,6 +174,8 @@ class RecedingHorizon:
             problem = self.make_problem(k0, state.x)
             if problem.horizon != cfg.window:
                 raise InputError(f"make_problem gave horizon {problem.horizon}, not {cfg.window}")
+            if self.plant is not None:
+                _substeps(self.plant, problem.dynamics.time_step)  # fail before solving
             mu0 = state.mu if cfg.regularization is None else cfg.regularization
             result = self.solver.solve(problem, state.guess, mu0=mu0,
                                        max_iterations=cfg.max_iterations)
@@ -200,10 +202,7 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
     """
     if plant.nx != plan.xs.shape[1] or plant.nu != plan.us.shape[1]:
         raise InputError("the executed plant's state/input sizes differ from the plan's")
-    sub = round(plan.time_step / plant.time_step)
-    if sub < 1 or abs(sub * plant.time_step - plan.time_step) > 1e-9 * plan.time_step:
-        raise InputError(f"the plant's step {plant.time_step} s must divide the planning step "
-                         f"{plan.time_step} s")
+    sub = _substeps(plant, plan.time_step)
     space = plant.state_space
     x = plan.xs[0]
     xs, us = np.empty((steps, plant.nx)), np.empty((steps, plant.nu))
@@ -214,6 +213,15 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
             x = plant.step(x, u)
         xs[k], us[k] = x, u
     return xs, us
+
+
+def _substeps(plant: DrakeDynamics, time_step: float) -> int:
+    """Plant steps per planning step; an error unless the plant's step divides ``time_step``."""
+    sub = round(time_step / plant.time_step)
+    if sub < 1 or abs(sub * plant.time_step - time_step) > 1e-9 * time_step:
+        raise InputError(f"the plant's step {plant.time_step} s must divide the planning step "
+                         f"{time_step} s")
+    return sub
 
 
 def _method_of(differentiator) -> str:
