@@ -182,7 +182,6 @@ def _interleaved_medians(fns, samples: int = 7) -> list[float]:
     return [float(np.median(t)) for t in times]
 
 
-
 def worker_scaling(max_workers: int, emit: Callable[[dict], None] = print) -> list[dict]:
     """Derivative-phase time with 1..max_workers processes on each example's trajectory."""
     records = []

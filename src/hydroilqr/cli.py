@@ -363,12 +363,12 @@ def _cmd_playback(args: argparse.Namespace) -> int:
                               args.kd))]
     )
     plan_points = example.tracked_point(problem, plan.xs)
+    space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
     for i, (label, config) in enumerate(configs):
         run = play(plan, system, config)
         points = example.tracked_point(problem, run.xs)
         runs[label] = (run.times, points)
-        space = problem.dynamics.state_space
         entry = {"label": label, "controller": config.controller, "speed": config.speed,
                  "saturated_fraction": run.saturated_fraction,
                  # Whole-state miss at the end (tangent norm, mixed units): every example has it.
@@ -565,15 +565,8 @@ def _playback_plan(directory: Path):
 
 def _load_trajectory(directory: Path):
     """(example, problem, xs, dt, metadata) of a solve or mpc result."""
-    mpc_json = directory / "mpc.json"
-    if mpc_json.is_file():
-        meta = json.loads(mpc_json.read_text())
-        example = get_example(meta["example"])
-        with np.load(directory / "mpc.npz") as data:
-            xs, dt = data["xs"], float(data["time_step"])
-        return example, example.rebuild(meta["params"]), xs, dt, meta
-    example, problem, loaded = _solve_result(directory)
-    return example, problem, loaded.result.xs, loaded.result.time_step, loaded.metadata
+    example, problem, plan, meta = _playback_plan(directory)
+    return example, problem, plan.xs, plan.time_step, meta
 
 
 def _cmd_view(args: argparse.Namespace) -> int:

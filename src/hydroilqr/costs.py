@@ -100,8 +100,9 @@ class _TrackingError:
     def error(self, xs: np.ndarray) -> np.ndarray:
         return self.space.diff(xs, self.x_nom)
 
-    def gradient_hessian(self, xs: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """d/d dx and d^2/d dx^2 of e' W e (Gauss-Newton: e's curvature is dropped).
+    def expand(self, xs: np.ndarray, W: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """e, e' W, and d/d dx and d^2/d dx^2 of e' W e (Gauss-Newton: e's curvature dropped).
 
         J = d e / d dx is the identity but for a 3 x 3 block per quaternion, so 2 J' W e and
         2 J' W J are 2 W e and 2 W with those rows and columns transformed; a dense product
@@ -116,7 +117,7 @@ class _TrackingError:
             grad[..., block] = np.einsum("...ab,...a->...b", J, grad[..., block])
             hess[..., block, :] = np.einsum("...ab,...aj->...bj", J, hess[..., block, :])
             hess[..., :, block] = hess[..., :, block] @ J
-        return grad, hess
+        return e, We, grad, hess
 
 
 class QuadraticRunningCost(RunningCost):
@@ -148,10 +149,9 @@ class QuadraticRunningCost(RunningCost):
 
     def expand(self, xs, us):
         n = xs.shape[0]
-        e = self._err.error(xs)
+        e, Qe, lx, lxx = self._err.expand(xs, self.Q)
         du = us - self.u_nom
-        l = np.einsum("ki,ki->k", e @ self.Q, e) + np.einsum("ki,ij,kj->k", du, self.R, du)
-        lx, lxx = self._err.gradient_hessian(xs, self.Q)
+        l = np.einsum("ki,ki->k", Qe, e) + np.einsum("ki,ij,kj->k", du, self.R, du)
         lu = 2.0 * du @ self.R
         luu = np.broadcast_to(2.0 * self.R, (n, *self.R.shape)).copy()
         lux = np.zeros((n, self.nu, self.space.ndx))
@@ -186,9 +186,8 @@ class QuadraticTerminalCost(TerminalCost):
         return float(e @ self.Qf @ e)
 
     def expand(self, x):
-        e = self._err.error(x)
-        lx, lxx = self._err.gradient_hessian(x, self.Qf)
-        return TerminalExpansion(float(e @ self.Qf @ e), lx, lxx)
+        e, Qe, lx, lxx = self._err.expand(x, self.Qf)
+        return TerminalExpansion(float(Qe @ e), lx, lxx)
 
     def describe(self):
         return {

@@ -27,6 +27,15 @@ from .errors import InputError, as_array
 BALANCE_TOLERANCE = 1e-8
 
 
+def gravity_compensation_input(plant: MultibodyPlant, x: np.ndarray) -> np.ndarray:
+    """(nu,) actuation B' (-tau_g(q)) at state ``x``: the holding torque of a fixed-base arm
+    (a floating base needs contact forces too, see :func:`holding_torques`)."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, x)
+    tau = -plant.CalcGravityGeneralizedForces(context)
+    return plant.MakeActuationMatrix().T @ tau
+
+
 def _resolve_frames(plant: MultibodyPlant, frames: Sequence[Frame | str]) -> list[Frame]:
     resolved = []
     for frame in frames:

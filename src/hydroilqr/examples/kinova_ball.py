@@ -41,6 +41,7 @@ from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, check_choice
 from ..models.kinova import BASE_LINK, KINOVA_URDF, add_arm_model
 from ..problem import Problem
+from ..statics import gravity_compensation_input
 from .base import Example
 
 BALL_BODY = "ball"
@@ -210,7 +211,7 @@ def make_problem(params: KinovaBallParams | None = None, **changes) -> Problem:
     x_nom = state_of(dynamics, scenario.arm_start, scenario.target)
     Q, Qf = cost_weights(scenario)
     dt, space = params.time_step, dynamics.state_space
-    u_nom = (holding_torque(dynamics, x0) if params.control_reference == "gravity"
+    u_nom = (gravity_compensation_input(dynamics.plant, x0) if params.control_reference == "gravity"
              else np.zeros(dynamics.nu))
     running = QuadraticRunningCost(space, dynamics.nu, dt * Q, dt * 0.01 * np.eye(dynamics.nu),
                                    x_nom, u_nom)
@@ -232,18 +233,9 @@ def params_from_dict(data: dict) -> KinovaBallParams:
 MISMATCH_KEYS = ("mass", "friction", "modulus")
 
 
-def holding_torque(dynamics: DrakeDynamics, x: np.ndarray) -> np.ndarray:
-    """(nu,) actuation that cancels gravity on the arm at state ``x``."""
-    plant = dynamics.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositionsAndVelocities(context, x)
-    tau = -plant.CalcGravityGeneralizedForces(context)
-    return plant.MakeActuationMatrix().T @ tau
-
-
 def gravity_compensation(problem: Problem) -> np.ndarray:
     """Initial guess (N, nu): the actuation that cancels gravity at x0, held for every step."""
-    u = holding_torque(problem.dynamics, problem.x0)
+    u = gravity_compensation_input(problem.dynamics.plant, problem.x0)
     return np.tile(np.clip(u, problem.u_lower, problem.u_upper), (problem.horizon, 1))
 
 

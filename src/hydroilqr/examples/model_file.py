@@ -44,6 +44,7 @@ from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, as_array, as_vector, check_choice
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..problem import Problem
+from ..statics import gravity_compensation_input
 from .base import Example
 
 MODEL_KEYS = ("files", "welds", "time_step", "ground")
@@ -144,20 +145,20 @@ def builder_from_spec(model: dict) -> ModelFileBuilder:
     return ModelFileBuilder(tuple(model["files"]), tuple(welds), ground)
 
 
-def _gravity_input(dynamics: DrakeDynamics, x: np.ndarray) -> np.ndarray:
-    plant = dynamics.plant
-    context = plant.CreateDefaultContext()
-    plant.SetPositionsAndVelocities(context, x)
-    return plant.MakeActuationMatrix().T @ -plant.CalcGravityGeneralizedForces(context)
+def dynamics_from_spec(spec: dict, contact_approximation: str = "lagged") -> DrakeDynamics:
+    """The system a spec's ``[model]`` table describes."""
+    model = spec["model"]
+    time_step = _positive("[model] time_step", model.get("time_step", 0.01), float)
+    return DrakeDynamics(builder_from_spec(model),
+                         DynamicsConfig(time_step, contact_approximation=contact_approximation))
 
 
 def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                       horizon: int | None = None) -> tuple[Problem, np.ndarray]:
     """The problem and initial guess (N, nu) a spec describes."""
-    model, prob = spec["model"], spec.get("problem", {})
-    time_step = _positive("[model] time_step", model.get("time_step", 0.01), float)
-    dynamics = DrakeDynamics(builder_from_spec(model),
-                             DynamicsConfig(time_step, contact_approximation=contact_approximation))
+    prob = spec.get("problem", {})
+    dynamics = dynamics_from_spec(spec, contact_approximation)
+    time_step = dynamics.time_step
     space, nu = dynamics.state_space, dynamics.nu
     n = _positive("horizon", horizon if horizon is not None else prob.get("horizon", 50), int)
     for key in ("x0", "Q", "Qf"):
@@ -169,16 +170,17 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
     def inputs(key: str, value) -> np.ndarray:
         if isinstance(value, str):
             check_choice(key, value, ("zero", "gravity"))
-            return _gravity_input(dynamics, x0) if value == "gravity" else np.zeros(nu)
+            if value == "gravity":
+                return gravity_compensation_input(dynamics.plant, x0)
+            return np.zeros(nu)
         return as_vector(key, value, nu)
 
     u_nom = inputs("u_nom", prob.get("u_nom", "zero"))
     guess = prob.get("initial_guess", "zero")
     us0 = (np.tile(inputs("initial_guess", guess), (n, 1)) if isinstance(guess, str)
            else as_array("initial_guess", guess, (n, nu)))
-    running = QuadraticRunningCost(space, nu, time_step * np.asarray(_weight(prob["Q"])),
-                                   time_step * np.asarray(_weight(prob.get("R", 0.0))), x_nom,
-                                   u_nom)
+    running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
+                                   time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
     terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
     limits = bool(prob.get("torque_limits", True))
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
@@ -235,9 +237,7 @@ class ModelFileExample(Example):
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         spec = read_spec(args.spec)
         if args.describe:
-            time_step = _positive("[model] time_step", spec["model"].get("time_step", 0.01), float)
-            dynamics = DrakeDynamics(builder_from_spec(spec["model"]), DynamicsConfig(
-                time_step, contact_approximation=args.contact_approximation))
+            dynamics = dynamics_from_spec(spec, args.contact_approximation)
             print(json.dumps(describe(dynamics), indent=1))
             raise SystemExit(0)
         return problem_from_spec(spec, args.contact_approximation, args.horizon)
