@@ -35,7 +35,9 @@ sweep: $(STAMP)
 		--output results/sweep-modulus
 
 ## kinova: the three ball scenarios with and without torque limits, plus playback; then the
-## same with torque priced from gravity compensation (warm-started from the paper-cost plans)
+## same with torque priced from gravity compensation (warm-started from the paper-cost plans),
+## and with that and the terminal ball-position weight raised to 1000 (the ball at the target;
+## unlimited lift warm-starts from the limited plan: from gravity compensation it stalls unlifted)
 kinova: $(STAMP)
 	for s in forward left lift; do \
 		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --workers 2 -o results/kinova-$$s && \
@@ -52,6 +54,16 @@ kinova: $(STAMP)
 	$(BIN)/hydroilqr solve kinova-ball --scenario lift --control-reference gravity \
 		-o results/kinova-lift-grav
 	$(BIN)/hydroilqr playback results/kinova-lift-grav --standard
+	for s in forward left lift; do \
+		for limits in "" "-unlimited"; do \
+			init=$$(case $$s$$limits in lift) ;; lift-unlimited) echo "--init results/kinova-lift-target";; \
+				*) echo "--init results/kinova-$$s$$limits";; esac); \
+			flag=$$([ -z "$$limits" ] || echo --no-torque-limits); \
+			$(BIN)/hydroilqr solve kinova-ball --scenario $$s $$flag --control-reference gravity \
+				--target-weight 1000 $$init --workers 2 -o results/kinova-$$s$$limits-target && \
+			$(BIN)/hydroilqr playback results/kinova-$$s$$limits-target --standard || exit 1; \
+		done; \
+	done
 
 ## gaits: Mini Cheetah receding horizon at 0.5 and 1.0 m/s (about 2 s of gait each), and 1.0 m/s
 ## with the controller in the loop against the scene simulated at 1 ms

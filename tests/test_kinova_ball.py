@@ -8,6 +8,7 @@ from hydroilqr.errors import InputError
 from hydroilqr.examples.kinova_ball import (
     SCENARIOS,
     ball_positions,
+    cost_weights,
     gravity_compensation,
     make_problem,
     params_from_dict,
@@ -99,3 +100,17 @@ def test_gravity_control_reference():
     assert params_from_dict(grav.metadata["params"]).control_reference == "gravity"
     with pytest.raises(InputError, match="control reference"):
         make_problem(scenario="left", horizon=5, control_reference="tilted")
+
+
+def test_target_weight():
+    """``target_weight`` scales Qf's ball-position entries only (the penalized axes)."""
+    paper_Q, paper_Qf = cost_weights(SCENARIOS["lift"])
+    Q, Qf = cost_weights(SCENARIOS["lift"], 1000.0)
+    assert np.array_equal(Q, paper_Q)
+    changed = np.flatnonzero(Qf != paper_Qf)
+    assert changed.tolist() == [12] and Qf[12] == 1000.0
+    problem = make_problem(scenario="left", horizon=5, target_weight=1000.0)
+    assert params_from_dict(problem.metadata["params"]).target_weight == 1000.0
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="target weight"):
+            make_problem(scenario="left", horizon=5, target_weight=bad)

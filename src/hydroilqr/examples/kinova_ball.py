@@ -17,6 +17,11 @@ included, which pays the arm to lean on the ball; ``gravity`` penalizes the devi
 gravity-compensation torque at the start pose instead (as Crocoddyl's examples do). Starting from
 gravity compensation, the ``gravity`` cost has no gradient towards contact when the arm does not
 touch the ball (left/forward): warm start it from a ``zero`` solution (``--init``).
+
+``target_weight``: the terminal ball-position weight (the paper's Qf: 100). With the paper's value
+the optimum trades the final miss against the ball-position error along the way (the running term
+dominates: left stops 2.5 cm short at a lower cost than plans that reach the target); a larger
+value (e.g. 1000) asks for the ball at the target at T.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ PUSH_POSE = (0.0, np.pi / 4 + 0.13, np.pi, 4.4 - 2 * np.pi, 0.0, 1.2, np.pi / 2)
 # so 244 deg is taken as the same angle -116 deg; Drake's joint-limit constraint would otherwise
 # throw the arm on the first step.
 WRAP_POSE = tuple(np.deg2rad([55.0, 125.0, 114.0, 244.0 - 360.0, 217.0, 45.0, 8.0]))
+PAPER_TARGET_WEIGHT = 100.0
 
 
 @dataclass(frozen=True)
@@ -169,11 +175,14 @@ class KinovaBallParams:
     contact_approximation: str = "lagged"
     torque_limits: bool = True
     control_reference: str = "zero"
+    target_weight: float = PAPER_TARGET_WEIGHT
     builder: KinovaBallBuilder = field(default_factory=KinovaBallBuilder)
 
     def __post_init__(self) -> None:
         check_choice("scenario", self.scenario, SCENARIOS)
         check_choice("control reference", self.control_reference, CONTROL_REFERENCES)
+        if not (np.isfinite(self.target_weight) and self.target_weight > 0):
+            raise InputError(f"target weight must be a positive number, got {self.target_weight!r}")
 
 
 def state_of(dynamics: DrakeDynamics, arm_q, ball_position, ball_quaternion=(1, 0, 0, 0)
@@ -190,12 +199,17 @@ def state_of(dynamics: DrakeDynamics, arm_q, ball_position, ball_quaternion=(1, 
     return np.concatenate([q, np.zeros(plant.num_velocities())])
 
 
-def cost_weights(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Diagonals of Q and Qf in tangent coordinates (26 entries), before the dt factor."""
-    ball_position = [100.0, 100.0, 100.0] if scenario.penalize_horizontal else [0.0, 0.0, 100.0]
-    q_part = [0.0] * 7 + [0.0] * 3 + ball_position
-    Q = np.array(q_part + [0.1] * 7 + [0.1] * 3 + [0.1] * 3)
-    Qf = np.array(q_part + [0.1] * 7 + [1.0] * 3 + [1.0] * 3)
+def cost_weights(scenario: Scenario, target_weight: float = PAPER_TARGET_WEIGHT
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonals of Q and Qf in tangent coordinates (26 entries), before the dt factor.
+
+    ``target_weight`` is Qf's ball-position weight (Q's stays the paper's 100).
+    """
+    axes = np.array([1.0, 1.0, 1.0] if scenario.penalize_horizontal else [0.0, 0.0, 1.0])
+    arm_and_rotation = [0.0] * 10
+    velocities = [0.1] * 13
+    Q = np.array(arm_and_rotation + list(100.0 * axes) + velocities)
+    Qf = np.array(arm_and_rotation + list(target_weight * axes) + [0.1] * 7 + [1.0] * 6)
     return Q, Qf
 
 
@@ -209,7 +223,7 @@ def make_problem(params: KinovaBallParams | None = None, **changes) -> Problem:
     )
     x0 = state_of(dynamics, scenario.arm_start, scenario.ball_start)
     x_nom = state_of(dynamics, scenario.arm_start, scenario.target)
-    Q, Qf = cost_weights(scenario)
+    Q, Qf = cost_weights(scenario, params.target_weight)
     dt, space = params.time_step, dynamics.state_space
     u_nom = (gravity_compensation_input(dynamics.plant, x0) if params.control_reference == "gravity"
              else np.zeros(dynamics.nu))
@@ -282,6 +296,9 @@ class KinovaBallExample(Example):
         parser.add_argument("--control-reference", choices=CONTROL_REFERENCES, default="zero",
                             help="R penalizes the torque (zero, the paper's) or its deviation "
                                  "from gravity compensation (gravity; warm start with --init)")
+        parser.add_argument("--target-weight", type=float, default=PAPER_TARGET_WEIGHT,
+                            help="terminal ball-position weight (default 100, the paper's; "
+                                 "1000 asks for the ball at the target at T)")
         parser.add_argument("--arm-model", default=None,
                             help="URDF/SDF of another arm (rigid hydroelastic, base 'base_link')")
 
@@ -290,7 +307,8 @@ class KinovaBallExample(Example):
         problem = make_problem(scenario=args.scenario, horizon=args.horizon,
                                contact_approximation=args.contact_approximation,
                                torque_limits=not args.no_torque_limits,
-                               control_reference=args.control_reference, builder=builder)
+                               control_reference=args.control_reference,
+                               target_weight=args.target_weight, builder=builder)
         return problem, gravity_compensation(problem)
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
