@@ -37,6 +37,7 @@ sweep: $(STAMP)
 ## kinova: the three ball scenarios with and without torque limits, plus playback; then the
 ## same with torque priced from gravity compensation (warm-started from the paper-cost plans),
 ## and with that and the terminal ball-position weight raised to 1000 (the ball at the target;
+## their playback adds shrinking-horizon MPC in the loop;
 ## unlimited lift warm-starts from the limited plan: from gravity compensation it stalls unlifted)
 kinova: $(STAMP)
 	for s in forward left lift; do \
@@ -61,7 +62,8 @@ kinova: $(STAMP)
 			flag=$$([ -z "$$limits" ] || echo --no-torque-limits); \
 			$(BIN)/hydroilqr solve kinova-ball --scenario $$s $$flag --control-reference gravity \
 				--target-weight 1000 $$init --workers 2 -o results/kinova-$$s$$limits-target && \
-			$(BIN)/hydroilqr playback results/kinova-$$s$$limits-target --standard || exit 1; \
+			$(BIN)/hydroilqr playback results/kinova-$$s$$limits-target --standard --mpc \
+				--workers 2 || exit 1; \
 		done; \
 	done
 

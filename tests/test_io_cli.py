@@ -183,3 +183,8 @@ def test_cli_mpc_view_and_figures(tmp_path, capsys):
     assert code == 0
     assert json.loads(stdout.splitlines()[0])["final_state_discrepancy"] < 1e-9
     assert (out / "playback" / "playback.json").is_file()
+    # MPC playback replans a solve result; an mpc run has no single problem to replan.
+    code, _, err = run_cli(capsys, "playback", str(out), "--controller", "mpc", "--workers", "1",
+                           "-o", str(tmp_path / "mpc-play"))
+    assert code == 2 and "knot-independent cost" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "mpc-play").exists()

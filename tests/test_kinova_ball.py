@@ -114,3 +114,20 @@ def test_target_weight():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InputError, match="target weight"):
             make_problem(scenario="left", horizon=5, target_weight=bad)
+
+
+def test_mpc_playback_never_does_worse_than_its_plan_on_the_planning_model(forward_solve):
+    """Shrinking-horizon replanning on the exact model: each replan starts from the rest of the
+    previous plan and only lowers its cost, so the executed cost cannot exceed the plan's."""
+    problem, result = forward_solve
+    config = PlaybackConfig(controller="mpc", replan_every=5, max_iterations=2)
+    with ILQR(SolverOptions(derivative_method="autodiff")) as solver:
+        run = play(result, problem.dynamics, config, problem=problem, solver=solver)
+    assert run.xs.shape == result.xs.shape and run.us.shape == result.us.shape
+    assert np.allclose(run.xs[0], result.xs[0])
+    assert problem.cost(run.xs, run.us) <= result.cost + 1e-9
+    assert run.solver_seconds > 0
+    with pytest.raises(InputError, match="speed 1"):
+        PlaybackConfig(controller="mpc", speed=0.5)
+    with pytest.raises(InputError, match="needs the plan's problem"):
+        play(result, problem.dynamics, config)

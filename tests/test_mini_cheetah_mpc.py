@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hydroilqr import ILQR, SolverOptions, make_differentiator
+from hydroilqr import ILQR, InputError, SolverOptions, make_differentiator
 from hydroilqr.examples.mini_cheetah import (
     MiniCheetahParams,
     MiniCheetahTask,
@@ -70,7 +70,6 @@ def test_resume_after_interrupt_is_bit_exact(task, tmp_path):
 
 def test_execution_on_another_plant(task):
     """The planning model as plant repeats the plan bit for bit; a 1 ms plant closes the loop."""
-    from hydroilqr import InputError
 
     plain = run(task, 2)
     same = run(task, 2, plant=task.dynamics)
@@ -121,3 +120,12 @@ def test_gait_metrics_recognise_a_trot():
     pace = np.column_stack([phase, ~phase, phase, ~phase])  # same-side legs together
     assert not gait_metrics(pace)["trot_like"]
     assert gait_metrics(np.ones((50, 4), dtype=bool))["duty_factor"]["fl"] == 1.0
+
+
+def test_shrinking_windows_share_the_final_knot():
+    config = RecedingHorizonConfig(window=12, shift=5, resolves=3, shrinking=True)
+    assert [config.horizon(r) for r in range(3)] == [12, 7, 2]
+    assert [config.executed(r) for r in range(3)] == [5, 5, 2]
+    assert RecedingHorizonConfig(window=12, shift=5, resolves=3).horizon(2) == 12
+    with pytest.raises(InputError, match="do not fit"):
+        RecedingHorizonConfig(window=10, shift=5, resolves=3, shrinking=True)

@@ -312,12 +312,21 @@ def build_parser() -> argparse.ArgumentParser:
     play_p.add_argument("result", type=Path,
                         help="result directory written by 'solve' or 'mpc' (an mpc run replays "
                         "its executed trajectory with the gains it applied)")
-    play_p.add_argument("--controller", choices=("pd", "ilqr"), default="pd",
-                        help="pd: PD+ on the joints (the paper); ilqr: the local feedback policy")
+    play_p.add_argument("--controller", choices=("pd", "ilqr", "mpc"), default="pd",
+                        help="pd: PD+ on the joints (the paper); ilqr: the local feedback policy; "
+                        "mpc: that policy replanned in the loop (shrinking horizon, speed 1)")
     play_p.add_argument("--speed", type=_positive_float, default=1.0,
                         help="execution speed relative to the plan, in (0, 1] (paper: 0.5)")
     play_p.add_argument("--standard", action="store_true",
                         help="run PD+ at half and full speed and the iLQR policy at full speed")
+    play_p.add_argument("--mpc", action="store_true",
+                        help="also run MPC in the loop (with --standard: a fourth run)")
+    play_p.add_argument("--replan-every", type=_positive_int, default=5,
+                        help="mpc: plan knots executed between replans (5)")
+    play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
+                        help="mpc: iteration cap of each replan (5)")
+    play_p.add_argument("--workers", type=_positive_int, default=None,
+                        help=f"mpc: solver worker processes (default {DEFAULT_WORKERS})")
     play_p.add_argument("--time-step", type=_positive_float, default=0.001,
                         help="simulation step in s (default 0.001)")
     play_p.add_argument("--reference-period", type=_positive_float, default=None,
@@ -353,24 +362,35 @@ def _cmd_playback(args: argparse.Namespace) -> int:
 
     example, problem, plan, meta = _playback_plan(args.result)
     system = example.playback_system(problem, args.time_step, args.mismatch)
-    configs = (
-        [("PD+ half speed", PlaybackConfig("pd", 0.5, args.reference_period, args.kp, args.kd)),
-         ("PD+ full speed", PlaybackConfig("pd", 1.0, args.reference_period, args.kp, args.kd)),
-         ("iLQR policy", PlaybackConfig("ilqr", 1.0, args.reference_period, args.kp, args.kd))]
-        if args.standard
-        else [(f"{args.controller} x{args.speed:g}",
-               PlaybackConfig(args.controller, args.speed, args.reference_period, args.kp,
-                              args.kd))]
-    )
+
+    def config(controller: str, speed: float) -> PlaybackConfig:
+        return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
+                              replan_every=args.replan_every,
+                              max_iterations=args.mpc_iterations)
+
+    configs = ([("PD+ half speed", config("pd", 0.5)), ("PD+ full speed", config("pd", 1.0)),
+                ("iLQR policy", config("ilqr", 1.0))] if args.standard
+               else [(f"{args.controller} x{args.speed:g}", config(args.controller, args.speed))])
+    if args.mpc and all(c.controller != "mpc" for _, c in configs):
+        configs.append(("MPC in the loop", config("mpc", 1.0)))
     plan_points = example.tracked_point(problem, plan.xs)
     space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
-    for i, (label, config) in enumerate(configs):
-        run = play(plan, system, config)
+    solver = None
+    if any(c.controller == "mpc" for _, c in configs):
+        solver = ILQR(SolverOptions(workers=args.workers or DEFAULT_WORKERS))
+    try:
+        played = [(label, c, play(plan, system, c, problem=problem, solver=solver))
+                  for label, c in configs]
+    finally:
+        if solver is not None:
+            solver.close()
+    for i, (label, config, run) in enumerate(played):
         points = example.tracked_point(problem, run.xs)
         runs[label] = (run.times, points)
         entry = {"label": label, "controller": config.controller, "speed": config.speed,
                  "saturated_fraction": run.saturated_fraction,
+                 **({"solver_seconds": run.solver_seconds} if config.controller == "mpc" else {}),
                  # Whole-state miss at the end (tangent norm, mixed units): every example has it.
                  "final_state_discrepancy": float(np.linalg.norm(
                      space.diff(run.xs[-1], plan.xs[-1])))}

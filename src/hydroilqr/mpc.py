@@ -17,6 +17,10 @@ states. Given a separate ``plant`` (e.g. the same scene at 1 ms), step 3 instead
 policy u_k = clip(u_bar_k - K_k diff(x(t_k), x_bar_k)) as a controller at the planning rate,
 each u_k held over the plant's finer steps of that knot, and the next window starts from the
 state the plant reached: model predictive control in the loop against a different simulator.
+With ``shrinking`` the windows share one final knot instead (resolve r plans the remaining
+window - r * shift steps, warm-started from the rest of the previous plan): shrinking-horizon
+MPC for a task with a fixed end time, such as replanning a Kinova plan while it is executed.
+
 After every resolve the driver can write a checkpoint; a run resumed from it computes
 exactly the same trajectory as an uninterrupted one (the checkpoint stores the warm start and the
 state bit for bit, and the derivative method ``auto`` chose).
@@ -56,6 +60,8 @@ class RecedingHorizonConfig:
             (0.33 with 8 vs 0.17 with 5 over ten Mini Cheetah windows).
         regularization: mu at the start of every resolve (>= 0), or None to carry the previous
             resolve's final mu.
+        shrinking: Every window ends at knot ``window`` (see the module docstring); needs
+            ``(resolves - 1) * shift < window``.
     """
 
     window: int = 40
@@ -63,6 +69,7 @@ class RecedingHorizonConfig:
     resolves: int = 100
     max_iterations: int = 5
     regularization: float | None = 0.0
+    shrinking: bool = False
 
     def __post_init__(self) -> None:
         for name in ("window", "shift", "resolves", "max_iterations"):
@@ -75,6 +82,18 @@ class RecedingHorizonConfig:
             raise InputError(f"regularization must be >= 0, got {self.regularization!r}")
         if self.shift > self.window:
             raise InputError(f"shift ({self.shift}) must not exceed the window ({self.window})")
+        if self.shrinking and (self.resolves - 1) * self.shift >= self.window:
+            raise InputError(f"{self.resolves} shrinking windows shifted by {self.shift} do not "
+                             f"fit in {self.window} steps")
+
+    def horizon(self, resolve: int) -> int:
+        """Steps planned by ``resolve``."""
+        return self.window - resolve * self.shift if self.shrinking else self.window
+
+    def executed(self, resolve: int) -> int:
+        """Steps executed after ``resolve`` (the last shrinking window executes all it has)."""
+        last = self.shrinking and resolve == self.resolves - 1
+        return self.horizon(resolve) if last else min(self.shift, self.horizon(resolve))
 
 
 @dataclass(frozen=True)
@@ -100,8 +119,9 @@ class RecedingHorizonResult:
     """The stitched trajectory.
 
     Attributes:
-        xs: (R * shift + 1, nx) executed states. us: (R * shift, nu) executed inputs.
-        gains: (R * shift, nu, ndx) feedback gains of the executed steps (paper sign).
+        xs: (R * shift + 1, nx) executed states (window + 1 if shrinking). us: (len(xs) - 1, nu)
+            executed inputs.
+        gains: (len(us), nu, ndx) feedback gains of the executed steps (paper sign).
         stats: One :class:`ResolveStats` per resolve.
         iteration_times: Seconds of every iteration of every resolve (for box plots).
         derivative_method: The Jacobian method used.
@@ -128,7 +148,7 @@ class RecedingHorizon:
     Args:
         solver: The solver (its worker pool, if any, is reused by every resolve).
         make_problem: ``make_problem(k0, x_start)`` -> the window's :class:`Problem` with horizon
-            ``config.window`` starting at absolute knot ``k0`` from ``x_start``.
+            ``config.horizon(r)`` starting at absolute knot ``k0`` from ``x_start``.
         config: Window settings.
         plant: The executed system, if not the planning model: same state layout, a time step
             that divides the planning step (see module docstring).
@@ -172,14 +192,16 @@ class RecedingHorizon:
         for r in range(state.next_resolve, cfg.resolves):
             k0 = r * cfg.shift
             problem = self.make_problem(k0, state.x)
-            if problem.horizon != cfg.window:
-                raise InputError(f"make_problem gave horizon {problem.horizon}, not {cfg.window}")
+            if problem.horizon != cfg.horizon(r):
+                raise InputError(f"make_problem gave horizon {problem.horizon}, not "
+                                 f"{cfg.horizon(r)}")
             if self.plant is not None:
                 _substeps(self.plant, problem.dynamics.time_step)  # fail before solving
             mu0 = state.mu if cfg.regularization is None else cfg.regularization
             result = self.solver.solve(problem, state.guess, mu0=mu0,
                                        max_iterations=cfg.max_iterations)
-            executed = None if self.plant is None else execute(self.plant, result, cfg.shift)
+            steps = cfg.executed(r)
+            executed = None if self.plant is None else execute(self.plant, result, steps)
             state.advance(r, result, cfg, self.solver.differentiator, executed)
             if checkpoint_dir is not None:
                 state.save(Path(checkpoint_dir), meta)
@@ -250,13 +272,14 @@ class _State:
 
     def advance(self, r: int, result: SolveResult, cfg: RecedingHorizonConfig,
                 differentiator, executed: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-        s = cfg.shift
+        s = cfg.executed(r)
         xs, us = (result.xs[1 : s + 1], result.us[:s]) if executed is None else executed
         self.xs.extend(xs)
         self.us.extend(us)
         self.gains.extend(result.gains[:s])
         self.x = xs[-1].copy()
-        self.guess = np.concatenate([result.us[s:], np.repeat(result.us[-1:], s, axis=0)])
+        self.guess = (result.us[s:] if cfg.shrinking else
+                      np.concatenate([result.us[s:], np.repeat(result.us[-1:], s, axis=0)]))
         h = result.history_arrays()
         phases = {p: float(np.sum(h[f"time_{p}"])) for p in ("derivatives", "backward", "forward")}
         self.stats.append(ResolveStats(r, result.iterations, result.cost, result.initial_cost,

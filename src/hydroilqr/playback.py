@@ -5,6 +5,8 @@ The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepp
 
     pd:    u = u_bar - Kp (q_J - q_bar_J) - Kd (v_J - s v_bar_J)     (PD+, joints only)
     ilqr:  u = u_bar - K diff(x, x_bar)                               (the plan's local policy)
+    mpc:   the ilqr law, replanned every ``replan_every`` knots from the state reached
+           (shrinking-horizon MPC towards the plan's final time, warm-started from the plan)
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
@@ -15,8 +17,9 @@ the actuators' effort limits, as a real arm's drives would saturate.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+import math
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -24,8 +27,12 @@ from .dynamics import DrakeDynamics
 from .errors import InputError, check_choice
 from .result import SolveResult
 
-Controller = Literal["pd", "ilqr"]
-CONTROLLERS = ("pd", "ilqr")
+if TYPE_CHECKING:
+    from .problem import Problem
+    from .solver import ILQR
+
+Controller = Literal["pd", "ilqr", "mpc"]
+CONTROLLERS = ("pd", "ilqr", "mpc")
 
 
 @dataclass(frozen=True)
@@ -33,13 +40,17 @@ class PlaybackConfig:
     """How a plan is executed.
 
     Attributes:
-        controller: ``pd`` (PD+ on the actuated joints) or ``ilqr`` (the plan's feedback policy).
+        controller: ``pd`` (PD+ on the actuated joints), ``ilqr`` (the plan's feedback policy)
+            or ``mpc`` (that policy, replanned in the loop; speed 1 only).
         speed: Execution speed relative to the plan, in (0, 1] (0.5 = half speed).
         reference_period: Seconds of execution time between reference updates (> 0); None
             updates once per plan knot, i.e. every dt / speed (20 ms at half speed, as in the
             paper).
         kp, kd: PD+ gains (N m/rad, N m s/rad).
-        clip_to_effort_limits: Saturate commands at the actuators' effort limits.
+        clip_to_effort_limits: Saturate commands at the actuators' effort limits (``mpc``
+            always does).
+        replan_every: ``mpc``: plan knots executed between replans (>= 1).
+        max_iterations: ``mpc``: iteration cap of each replan (>= 1).
     """
 
     controller: Controller = "pd"
@@ -48,9 +59,16 @@ class PlaybackConfig:
     kp: float = 500.0
     kd: float = 5.0
     clip_to_effort_limits: bool = True
+    replan_every: int = 5
+    max_iterations: int = 5
 
     def __post_init__(self) -> None:
         check_choice("controller", self.controller, CONTROLLERS)
+        for name in ("replan_every", "max_iterations"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise InputError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.controller == "mpc" and self.speed != 1.0:
+            raise InputError("mpc playback runs at speed 1 only")
         if not (np.isfinite(self.speed) and 0.0 < self.speed <= 1.0):
             raise InputError(f"speed must be in (0, 1], got {self.speed!r}")
         if self.reference_period is not None and not (
@@ -71,6 +89,9 @@ class PlaybackResult:
         plan_times: (N+1,) plan knot times mapped to execution time (t_k / speed).
         saturated_fraction: Fraction of commands clipped at an effort limit.
         config: The playback settings.
+        solver_seconds: ``mpc``: time spent replanning.
+
+    ``mpc`` records the states at the plan's knots only (its controller runs at that rate).
     """
 
     times: np.ndarray
@@ -79,6 +100,7 @@ class PlaybackResult:
     plan_times: np.ndarray
     saturated_fraction: float
     config: PlaybackConfig
+    solver_seconds: float = 0.0
 
 
 def actuated_indices(dynamics: DrakeDynamics) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +117,8 @@ def actuated_indices(dynamics: DrakeDynamics) -> tuple[np.ndarray, np.ndarray]:
 
 
 def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
-         x0: np.ndarray | None = None) -> PlaybackResult:
+         x0: np.ndarray | None = None, *, problem: Problem | None = None,
+         solver: ILQR | None = None) -> PlaybackResult:
     """Executes ``plan`` on ``system`` (a finer-step copy of the planning system).
 
     Args:
@@ -103,6 +126,8 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         system: The execution system; its state layout must match the plan's.
         config: Controller and timing.
         x0: Start state (default the plan's x_0).
+        problem, solver: ``mpc`` only: the plan's problem (with a knot-independent cost) and
+            the solver that replans it.
 
     Raises:
         InputError: Mismatched systems or settings. DynamicsError: the simulation failed.
@@ -112,6 +137,10 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
     dt_plan, dt = plan.time_step, system.time_step
     if dt > dt_plan + 1e-12:
         raise InputError(f"playback step {dt} s must not be coarser than the plan's {dt_plan} s")
+    if config.controller == "mpc":
+        if problem is None or solver is None:
+            raise InputError("mpc playback needs the plan's problem and a solver")
+        return _play_mpc(plan, system, config, problem, solver, x0)
     n_plan = plan.us.shape[0]
     duration = n_plan * dt_plan / config.speed
     steps = round(duration / dt)
@@ -149,4 +178,33 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         plan_times=np.arange(n_plan + 1) * dt_plan / config.speed,
         saturated_fraction=saturated / max(steps, 1),
         config=config,
+    )
+
+
+def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
+              problem: Problem, solver: ILQR, x0: np.ndarray | None) -> PlaybackResult:
+    """Shrinking-horizon MPC in the loop (see the module docstring)."""
+    from .mpc import RecedingHorizon, RecedingHorizonConfig
+
+    n = plan.us.shape[0]
+    if problem.horizon != n or problem.running_cost.horizon is not None:
+        raise InputError("mpc playback needs the plan's problem with a knot-independent cost")
+    mpc_config = RecedingHorizonConfig(window=n, shift=min(config.replan_every, n),
+                                       resolves=math.ceil(n / config.replan_every),
+                                       max_iterations=config.max_iterations, shrinking=True)
+
+    def window_problem(k0: int, x_start: np.ndarray) -> Problem:
+        return replace(problem, x0=x_start, horizon=n - k0)
+
+    start = plan.xs[0] if x0 is None else x0
+    result = RecedingHorizon(solver, window_problem, mpc_config, system).run(start, plan.us)
+    saturated = np.any((result.us >= system.u_upper) | (result.us <= system.u_lower), axis=1)
+    return PlaybackResult(
+        times=np.arange(n + 1) * plan.time_step,
+        xs=result.xs,
+        us=result.us,
+        plan_times=np.arange(n + 1) * plan.time_step,
+        saturated_fraction=float(np.mean(saturated)),
+        config=config,
+        solver_seconds=result.wall_time,
     )
