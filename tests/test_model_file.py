@@ -74,7 +74,11 @@ def test_spec_solve_reaches_the_target_and_reloads(tmp_path, capsys):
     code, stdout, _ = run_cli(capsys, "playback", str(out), "--controller", "ilqr",
                               "--time-step", "0.01")
     assert code == 0
-    assert json.loads(stdout.splitlines()[0])["final_state_discrepancy"] < 1e-9
+    played = json.loads(stdout.splitlines()[0])
+    assert played["final_state_discrepancy"] < 1e-9
+    # The task metrics of the replayed motion are the plan's own.
+    assert played["task"]["final_state_error"] == pytest.approx(
+        line["final_state_error"], abs=1e-9)
 
 
 def test_the_ground_stops_the_arm(tmp_path):

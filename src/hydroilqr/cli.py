@@ -397,9 +397,11 @@ def _cmd_playback(args: argparse.Namespace) -> int:
         if points is not None:
             entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
             entry["final_position"] = points[-1].tolist()
+        # The task's own metrics of the executed motion (e.g. the ball's miss of its target).
+        entry["task"] = example.summarize(problem, run.xs, run.us)
         report.append(entry)
         arrays.update({f"run{i}_times": run.times, f"run{i}_xs": run.xs, f"run{i}_us": run.us})
-        print(json.dumps(entry))
+        print(_json_line(entry))
     out = args.output or args.result / "playback"
     files = {out / "playback.npz": npz_bytes(arrays),
              out / "playback.json": json_bytes({"format": "hydroilqr-playback/1", "runs": report,
