@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr.cli import main
+from hydroilqr.cli import _iteration_samples, main
 from hydroilqr.examples.cart_pole_wall import make_problem
 from hydroilqr.io import load_result, save_result, write_files_atomically
 
@@ -175,6 +176,11 @@ def test_cli_mpc_view_and_figures(tmp_path, capsys):
     fig = tmp_path / "fig9.png"
     code, _, _ = run_cli(capsys, "figure", "iteration-times", str(out), "-o", str(fig))
     assert code == 0 and fig.read_bytes()[:4] == b"\x89PNG"
+    # Two runs of one task get a box each, told apart by their directories.
+    twin = tmp_path / "twin"
+    shutil.copytree(out, twin)
+    labels = list(_iteration_samples([out, twin]))
+    assert labels == ["mini-cheetah v1.0", "mini-cheetah v1.0 (twin)"]
     code, _, err = run_cli(capsys, "view", str(tmp_path / "missing"))
     assert code == 2 and "no hydroilqr result" in err
     # The executed receding-horizon trajectory replays exactly with the gains it ran with.

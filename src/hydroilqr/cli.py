@@ -363,16 +363,18 @@ def _cmd_playback(args: argparse.Namespace) -> int:
     example, problem, plan, meta = _playback_plan(args.result)
     system = example.playback_system(problem, args.time_step, args.mismatch)
 
-    def config(controller: str, speed: float) -> PlaybackConfig:
+    def make_config(controller: str, speed: float) -> PlaybackConfig:
         return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
                               replan_every=args.replan_every,
                               max_iterations=args.mpc_iterations)
 
-    configs = ([("PD+ half speed", config("pd", 0.5)), ("PD+ full speed", config("pd", 1.0)),
-                ("iLQR policy", config("ilqr", 1.0))] if args.standard
-               else [(f"{args.controller} x{args.speed:g}", config(args.controller, args.speed))])
+    configs = ([("PD+ half speed", make_config("pd", 0.5)),
+                ("PD+ full speed", make_config("pd", 1.0)),
+                ("iLQR policy", make_config("ilqr", 1.0))] if args.standard
+               else [(f"{args.controller} x{args.speed:g}",
+                      make_config(args.controller, args.speed))])
     if args.mpc and all(c.controller != "mpc" for _, c in configs):
-        configs.append(("MPC in the loop", config("mpc", 1.0)))
+        configs.append(("MPC in the loop", make_config("mpc", 1.0)))
     plan_points = example.tracked_point(problem, plan.xs)
     space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
@@ -614,27 +616,37 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _iteration_samples(directories: Sequence[Path]) -> dict[str, np.ndarray]:
+    """Seconds of every iteration per result (solve or mpc), labelled by task."""
+    from .io import load_result
+
+    samples = {}
+    for directory in directories:
+        if (directory / "mpc.json").is_file():
+            meta = json.loads((directory / "mpc.json").read_text())
+            with np.load(directory / "mpc.npz") as data:
+                times = data["iteration_times"]
+            label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
+        else:
+            loaded = load_result(directory)
+            h = loaded.result.history_arrays()
+            times = h["time_derivatives"] + h["time_backward"] + h["time_forward"]
+            summary = loaded.metadata.get("summary", {})
+            label = loaded.metadata.get("example", directory.name)
+            if "scenario" in summary:
+                label = f"{label} {summary['scenario']}"
+        if label in samples:  # two variants of one task: tell them apart by directory
+            label = f"{label} ({directory.name})"
+        samples[label] = times
+    return samples
+
+
 def _cmd_figure(args: argparse.Namespace) -> int:
-    from .io import load_result, write_files_atomically
+    from .io import write_files_atomically
     from .plots import base_velocity_png, iteration_time_boxplot_png
 
     if args.kind == "iteration-times":
-        samples = {}
-        for directory in args.results:
-            if (directory / "mpc.json").is_file():
-                meta = json.loads((directory / "mpc.json").read_text())
-                with np.load(directory / "mpc.npz") as data:
-                    times = data["iteration_times"]
-                label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
-            else:
-                loaded = load_result(directory)
-                h = loaded.result.history_arrays()
-                times = h["time_derivatives"] + h["time_backward"] + h["time_forward"]
-                summary = loaded.metadata.get("summary", {})
-                label = loaded.metadata.get("example", directory.name)
-                if "scenario" in summary:
-                    label = f"{label} {summary['scenario']}"
-            samples[label] = times
+        samples = _iteration_samples(args.results)
         png = iteration_time_boxplot_png(samples, title="seconds per iteration")
     else:
         runs = {}
