@@ -66,6 +66,9 @@ kinova: $(STAMP)
 				--workers 2 || exit 1; \
 		done; \
 	done
+	$(BIN)/hydroilqr figure iteration-times results/kinova-forward results/kinova-left \
+		results/kinova-lift results/kinova-forward-target results/kinova-left-target \
+		results/kinova-lift-target -o results/kinova-iteration-times.png
 
 ## gaits: Mini Cheetah receding horizon at 0.5 and 1.0 m/s (about 2 s of gait each), and 1.0 m/s
 ## with the controller in the loop against the scene simulated at 1 ms
