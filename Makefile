@@ -38,7 +38,8 @@ sweep: $(STAMP)
 ## same with torque priced from gravity compensation (warm-started from the paper-cost plans),
 ## and with that and the terminal ball-position weight raised to 1000 (the ball at the target;
 ## their playback adds shrinking-horizon MPC in the loop;
-## unlimited lift warm-starts from the limited plan: from gravity compensation it stalls unlifted)
+## unlimited lift warm-starts from the limited plan: from gravity compensation it stalls unlifted);
+## last, those plans refined at dt = 5 ms (closer to the 1 ms playback)
 kinova: $(STAMP)
 	for s in forward left lift; do \
 		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --workers 2 -o results/kinova-$$s && \
@@ -65,6 +66,13 @@ kinova: $(STAMP)
 			$(BIN)/hydroilqr playback results/kinova-$$s$$limits-target --standard --mpc \
 				--workers 2 || exit 1; \
 		done; \
+	done
+	for s in forward left lift; do \
+		$(BIN)/hydroilqr solve kinova-ball --scenario $$s --control-reference gravity \
+			--target-weight 1000 --time-step 0.005 --init results/kinova-$$s-target --workers 2 \
+			-o results/kinova-$$s-target-5ms && \
+		$(BIN)/hydroilqr playback results/kinova-$$s-target-5ms --standard --mpc --workers 2 \
+			|| exit 1; \
 	done
 	$(BIN)/hydroilqr figure iteration-times results/kinova-forward results/kinova-left \
 		results/kinova-lift results/kinova-forward-target results/kinova-left-target \

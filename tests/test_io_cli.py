@@ -9,9 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from hydroilqr import ILQR, SolverOptions
-from hydroilqr.cli import _iteration_samples, main
-from hydroilqr.examples.cart_pole_wall import make_problem
+from hydroilqr import ILQR, InputError, SolverOptions
+from hydroilqr.cli import _initial_inputs, _iteration_samples, main
+from hydroilqr.examples.cart_pole_wall import CartPoleWallParams, make_problem
 from hydroilqr.io import load_result, save_result, write_files_atomically
 
 
@@ -131,6 +131,12 @@ def test_cli_solve_warm_starts_from_a_result(tmp_path, capsys):
                            str(first), "-o", str(tmp_path / "bad"))
     assert code == 2 and "--init" in err and "(30, 1)" in err and "(20, 1)" in err
     assert not (tmp_path / "bad").exists()
+    # A result with another time step is held over the finer grid, if it lasts long enough.
+    saved = load_result(first).result.us
+    finer = make_problem(CartPoleWallParams(time_step=0.005, horizon=60))
+    assert np.array_equal(_initial_inputs(first, finer), np.repeat(saved, 2, axis=0))
+    with pytest.raises(InputError, match="do not cover"):
+        _initial_inputs(first, make_problem(CartPoleWallParams(time_step=0.005, horizon=61)))
 
 
 def test_cli_mpc_in_the_loop_against_a_finer_simulation(tmp_path, capsys):

@@ -131,3 +131,20 @@ def test_mpc_playback_never_does_worse_than_its_plan_on_the_planning_model(forwa
         PlaybackConfig(controller="mpc", speed=0.5)
     with pytest.raises(InputError, match="needs the plan's problem"):
         play(result, problem.dynamics, config)
+
+
+def test_cli_time_step_keeps_the_duration():
+    from hydroilqr.cli import build_parser
+    from hydroilqr.examples.kinova_ball import EXAMPLE
+
+    def built(*argv):
+        args = build_parser().parse_args(["solve", "kinova-ball", *argv])
+        return EXAMPLE.build(args)[0]
+
+    paper = built()
+    assert (paper.horizon, paper.dynamics.time_step) == (49, 0.01)
+    fine = built("--time-step", "0.005")
+    assert (fine.horizon, fine.dynamics.time_step) == (98, 0.005)
+    assert built("--time-step", "0.005", "--horizon", "10").horizon == 10
+    with pytest.raises(InputError, match="time-step"):
+        built("--time-step", "-0.01")

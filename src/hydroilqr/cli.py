@@ -662,11 +662,22 @@ def _cmd_figure(args: argparse.Namespace) -> int:
 
 
 def _initial_inputs(directory: Path, problem) -> np.ndarray:
-    """The inputs of a saved result, checked against ``problem`` (for ``--init``)."""
+    """The inputs of a saved result, checked against ``problem`` (for ``--init``).
+
+    A result with another time step is resampled onto this problem's (each input held over its
+    own step), e.g. to refine a 10 ms plan at 5 ms.
+    """
     from .io import load_result
 
-    us = load_result(directory).result.us
+    saved = load_result(directory).result
+    us, dt = saved.us, problem.dynamics.time_step
     expected = (problem.horizon, problem.nu)
+    if us.shape[1] == problem.nu and not np.isclose(saved.time_step, dt, rtol=1e-9, atol=0.0):
+        index = np.floor(np.arange(problem.horizon) * dt / saved.time_step + 1e-9).astype(int)
+        if index[-1] >= len(us):
+            raise InputError(f"--init {directory}: its {len(us) * saved.time_step:g} s of inputs "
+                             f"do not cover this problem's {problem.horizon * dt:g} s")
+        return us[index]
     if us.shape != expected:
         raise InputError(f"--init {directory}: inputs have shape {us.shape}, this problem needs "
                          f"{expected}")

@@ -58,6 +58,7 @@ PUSH_POSE = (0.0, np.pi / 4 + 0.13, np.pi, 4.4 - 2 * np.pi, 0.0, 1.2, np.pi / 2)
 # throw the arm on the first step.
 WRAP_POSE = tuple(np.deg2rad([55.0, 125.0, 114.0, 244.0 - 360.0, 217.0, 45.0, 8.0]))
 PAPER_TARGET_WEIGHT = 100.0
+PAPER_DURATION = 0.49  # s: 49 steps of 0.01 s, 50 knots
 
 
 @dataclass(frozen=True)
@@ -291,8 +292,10 @@ class KinovaBallExample(Example):
                             help="forward (+0.2 m x), left (+0.15 m y) or lift (+0.2 m z)")
         parser.add_argument("--no-torque-limits", action="store_true",
                             help="ignore the arm's effort limits (as the paper did)")
-        parser.add_argument("--horizon", type=int, default=49,
-                            help="number of steps of dt = 0.01 s (default 49: 0.5 s)")
+        parser.add_argument("--time-step", type=float, default=0.01,
+                            help="planning step dt in s (default 0.01, the paper's)")
+        parser.add_argument("--horizon", type=int, default=None,
+                            help="number of steps (default: 0.49 s / dt, the paper's 50 knots)")
         parser.add_argument("--control-reference", choices=CONTROL_REFERENCES, default="zero",
                             help="R penalizes the torque (zero, the paper's) or its deviation "
                                  "from gravity compensation (gravity; warm start with --init)")
@@ -304,7 +307,11 @@ class KinovaBallExample(Example):
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         builder = KinovaBallBuilder(arm_model=args.arm_model)
-        problem = make_problem(scenario=args.scenario, horizon=args.horizon,
+        if not (np.isfinite(args.time_step) and args.time_step > 0):
+            raise InputError(f"--time-step must be a positive number, got {args.time_step!r}")
+        horizon = (args.horizon if args.horizon is not None
+                   else max(1, round(PAPER_DURATION / args.time_step)))
+        problem = make_problem(scenario=args.scenario, horizon=horizon, time_step=args.time_step,
                                contact_approximation=args.contact_approximation,
                                torque_limits=not args.no_torque_limits,
                                control_reference=args.control_reference,
