@@ -25,6 +25,7 @@ import numpy as np
 
 from .dynamics import DrakeDynamics
 from .errors import InputError, check_choice
+from .mpc import RecedingHorizon, RecedingHorizonConfig
 from .result import SolveResult
 
 if TYPE_CHECKING:
@@ -184,8 +185,6 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
 def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
               problem: Problem, solver: ILQR, x0: np.ndarray | None) -> PlaybackResult:
     """Shrinking-horizon MPC in the loop (see the module docstring)."""
-    from .mpc import RecedingHorizon, RecedingHorizonConfig
-
     n = plan.us.shape[0]
     if problem.horizon != n or problem.running_cost.horizon is not None:
         raise InputError("mpc playback needs the plan's problem with a knot-independent cost")
