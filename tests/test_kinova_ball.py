@@ -1,5 +1,7 @@
 """Kinova arm + ball: derivatives in contact, a short solve moves the ball, playback."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -148,3 +150,35 @@ def test_cli_time_step_keeps_the_duration():
     assert built("--time-step", "0.005", "--horizon", "10").horizon == 10
     with pytest.raises(InputError, match="time-step"):
         built("--time-step", "-0.01")
+
+
+def test_warm_start_stages():
+    """Costs without a gradient from the initial guess are reached through a stage that has one."""
+    from hydroilqr.examples.kinova_ball import EXAMPLE
+
+    def stages(**changes):
+        return [params_from_dict(p.metadata["params"])
+                for p in EXAMPLE.warm_start_stages(make_problem(horizon=5, **changes))]
+
+    assert stages() == [] and stages(scenario="lift", control_reference="gravity") == []
+    (paper,) = stages(scenario="left", control_reference="gravity", target_weight=1000.0,
+                      torque_limits=False)
+    assert (paper.control_reference, paper.target_weight, paper.torque_limits, paper.horizon) == (
+        "zero", 100.0, False, 5)
+    (limited,) = stages(scenario="lift", torque_limits=False, target_weight=1000.0)
+    assert limited.torque_limits and limited.target_weight == 1000.0
+
+
+def test_cli_solve_runs_the_warm_start_stage(tmp_path, capsys):
+    from hydroilqr.cli import main
+
+    out = tmp_path / "left"
+    argv = ["solve", "kinova-ball", "--scenario", "left", "--control-reference", "gravity",
+            "--horizon", "4", "--max-iterations", "1", "--workers", "1", "-o", str(out)]
+    assert main(argv) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["warm_start_iterations"] == 1
+    stage = json.loads((out / "result.json").read_text())["summary"]["warm_start_stages"][0]
+    assert stage["params"]["control_reference"] == "zero"
+    assert main([*argv, "--init", str(out)]) == 0  # a warm start given: no stage
+    assert "warm_start_iterations" not in capsys.readouterr().out

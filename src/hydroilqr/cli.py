@@ -692,12 +692,22 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     example = get_example(args.example)
     options = _options(args)
     problem, us0 = example.build(args)
+    stages = [] if args.init is not None else example.warm_start_stages(problem)
     if args.init is not None:
         us0 = _initial_inputs(args.init, problem)
     callback = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
+    stage_records = []
     with ILQR(options) as solver:
+        for stage in stages:
+            warm = solver.solve(stage, us0, callback=callback)
+            us0 = warm.us
+            stage_records.append({"cost": warm.cost, "iterations": warm.iterations,
+                                  "solve_time": warm.solve_time, "status": warm.status.value,
+                                  "params": stage.metadata.get("params")})
         result = solver.solve(problem, us0, callback=callback)
     summary = example.summarize(problem, result.xs, result.us)
+    if stage_records:
+        summary["warm_start_stages"] = stage_records
     out = args.output or Path("results") / example.name
     png = convergence_png({args.solver: result}, title=example.name)
     save_result(
@@ -718,6 +728,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                 "iterations": result.iterations,
                 "solve_time_s": round(result.solve_time, 3),
                 "output": str(out),
+                **({"warm_start_iterations": sum(r["iterations"] for r in stage_records),
+                    "warm_start_time_s": round(sum(r["solve_time"] for r in stage_records), 3)}
+                   if stage_records else {}),
                 **{k: v for k, v in summary.items() if not isinstance(v, list)},
             }
         )

@@ -49,6 +49,15 @@ class Example(ABC):
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         """The problem and initial input guess (N, nu) for parsed CLI ``args``."""
 
+    def warm_start_stages(self, problem: Problem) -> list[Problem]:
+        """Problems solved first, in order, each warm-starting the next and the last ``problem``.
+
+        For costs that give the initial guess no gradient (e.g. towards a contact not yet made);
+        ``solve`` runs them unless ``--init`` provides a warm start.
+        """
+        del problem
+        return []
+
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         """The set-up of ``hydroilqr mpc`` for this example, from parsed CLI ``args``."""
         raise InputError(f"example {self.name!r} has no receding-horizon task")

@@ -16,7 +16,8 @@ on the ball's horizontal position).
 included, which pays the arm to lean on the ball; ``gravity`` penalizes the deviation from the
 gravity-compensation torque at the start pose instead (as Crocoddyl's examples do). Starting from
 gravity compensation, the ``gravity`` cost has no gradient towards contact when the arm does not
-touch the ball (left/forward): warm start it from a ``zero`` solution (``--init``).
+touch the ball (left/forward), so ``solve`` first solves the ``zero`` cost as a warm-start stage
+unless ``--init`` gives a warm start.
 
 ``target_weight``: the terminal ball-position weight (the paper's Qf: 100). With the paper's value
 the optimum trades the final miss against the ball-position error along the way (the running term
@@ -298,7 +299,8 @@ class KinovaBallExample(Example):
                             help="number of steps (default: 0.49 s / dt, the paper's 50 knots)")
         parser.add_argument("--control-reference", choices=CONTROL_REFERENCES, default="zero",
                             help="R penalizes the torque (zero, the paper's) or its deviation "
-                                 "from gravity compensation (gravity; warm start with --init)")
+                                 "from gravity compensation (gravity; forward/left first solve "
+                                 "the paper's cost unless --init is given)")
         parser.add_argument("--target-weight", type=float, default=PAPER_TARGET_WEIGHT,
                             help="terminal ball-position weight (default 100, the paper's; "
                                  "1000 asks for the ball at the target at T)")
@@ -317,6 +319,20 @@ class KinovaBallExample(Example):
                                control_reference=args.control_reference,
                                target_weight=args.target_weight, builder=builder)
         return problem, gravity_compensation(problem)
+
+    def warm_start_stages(self, problem: Problem) -> list[Problem]:
+        """Forward/left priced from gravity compensation start from the paper's cost (the arm
+        does not touch the ball yet, so theirs has no gradient); unlimited lift with a raised
+        target weight starts from the limited plan (from gravity compensation it stalls)."""
+        params = params_from_dict(problem.metadata["params"])
+        stages = []
+        if params.control_reference == "gravity" and params.scenario != "lift":
+            stages.append(make_problem(params, control_reference="zero",
+                                       target_weight=PAPER_TARGET_WEIGHT))
+        elif params.scenario == "lift" and not params.torque_limits and (
+                params.target_weight > PAPER_TARGET_WEIGHT):
+            stages.append(make_problem(params, torque_limits=True))
+        return stages
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         return summarize(problem, xs, us)
