@@ -167,6 +167,11 @@ def test_warm_start_stages():
         "zero", 100.0, False, 5)
     (limited,) = stages(scenario="lift", torque_limits=False, target_weight=1000.0)
     assert limited.torque_limits and limited.target_weight == 1000.0
+    # A finer step starts at the paper's, through that problem's own stages.
+    paper, coarse = stages(scenario="left", control_reference="gravity", time_step=0.005)
+    assert [(p.control_reference, p.time_step) for p in (paper, coarse)] == [
+        ("zero", 0.01), ("gravity", 0.01)]
+    assert coarse.horizon == 3  # covers the 5 steps of 5 ms
 
 
 def test_cli_solve_runs_the_warm_start_stage(tmp_path, capsys):
@@ -182,3 +187,9 @@ def test_cli_solve_runs_the_warm_start_stage(tmp_path, capsys):
     assert stage["params"]["control_reference"] == "zero"
     assert main([*argv, "--init", str(out)]) == 0  # a warm start given: no stage
     assert "warm_start_iterations" not in capsys.readouterr().out
+    # A stage at another time step hands its inputs over held onto the finer steps.
+    fine = tmp_path / "fine"
+    assert main(["solve", "kinova-ball", "--time-step", "0.005", "--horizon", "4",
+                 "--max-iterations", "1", "--workers", "1", "-o", str(fine)]) == 0
+    stage = json.loads((fine / "result.json").read_text())["summary"]["warm_start_stages"][0]
+    assert (stage["params"]["time_step"], stage["params"]["horizon"]) == (0.01, 2)

@@ -670,14 +670,11 @@ def _initial_inputs(directory: Path, problem) -> np.ndarray:
     from .io import load_result
 
     saved = load_result(directory).result
-    us, dt = saved.us, problem.dynamics.time_step
+    try:
+        us = problem.inputs_from(saved.us, saved.time_step)
+    except InputError as exc:
+        raise InputError(f"--init {directory}: {exc}") from exc
     expected = (problem.horizon, problem.nu)
-    if us.shape[1] == problem.nu and not np.isclose(saved.time_step, dt, rtol=1e-9, atol=0.0):
-        index = np.floor(np.arange(problem.horizon) * dt / saved.time_step + 1e-9).astype(int)
-        if index[-1] >= len(us):
-            raise InputError(f"--init {directory}: its {len(us) * saved.time_step:g} s of inputs "
-                             f"do not cover this problem's {problem.horizon * dt:g} s")
-        return us[index]
     if us.shape != expected:
         raise InputError(f"--init {directory}: inputs have shape {us.shape}, this problem needs "
                          f"{expected}")
@@ -699,8 +696,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     stage_records = []
     with ILQR(options) as solver:
         for stage in stages:
-            warm = solver.solve(stage, us0, callback=callback)
-            us0 = warm.us
+            warm = solver.solve(stage, stage.inputs_from(us0, problem.dynamics.time_step),
+                                callback=callback)
+            us0 = problem.inputs_from(warm.us, stage.dynamics.time_step)
             stage_records.append({"cost": warm.cost, "iterations": warm.iterations,
                                   "solve_time": warm.solve_time, "status": warm.status.value,
                                   "params": stage.metadata.get("params")})

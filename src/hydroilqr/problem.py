@@ -90,6 +90,22 @@ class Problem:
             raise InputError("initial inputs contain NaN or inf")
         return np.clip(arr, self.u_lower, self.u_upper)
 
+    def inputs_from(self, us: np.ndarray, time_step: float) -> np.ndarray:
+        """Inputs (N', nu) given at another ``time_step``, held onto this problem's steps.
+
+        Raises InputError if they do not last this problem's horizon. The same step passes
+        them through unchanged (shape checked by :meth:`check_inputs` when solving).
+        """
+        us = np.asarray(us, dtype=float)
+        dt = self.dynamics.time_step
+        if np.isclose(time_step, dt, rtol=1e-9, atol=0.0):
+            return us
+        index = np.floor(np.arange(self.horizon) * dt / time_step + 1e-9).astype(int)
+        if us.ndim != 2 or index[-1] >= len(us):
+            raise InputError(f"{len(us) * time_step:g} s of inputs do not cover this problem's "
+                             f"{self.horizon * dt:g} s")
+        return us[index]
+
     def describe(self) -> dict:
         """JSON-serializable summary for result metadata."""
         return {

@@ -28,6 +28,7 @@ value (e.g. 1000) asks for the ball at the target at T.
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -59,6 +60,7 @@ PUSH_POSE = (0.0, np.pi / 4 + 0.13, np.pi, 4.4 - 2 * np.pi, 0.0, 1.2, np.pi / 2)
 # throw the arm on the first step.
 WRAP_POSE = tuple(np.deg2rad([55.0, 125.0, 114.0, 244.0 - 360.0, 217.0, 45.0, 8.0]))
 PAPER_TARGET_WEIGHT = 100.0
+PAPER_TIME_STEP = 0.01
 PAPER_DURATION = 0.49  # s: 49 steps of 0.01 s, 50 knots
 
 
@@ -172,7 +174,7 @@ class KinovaBallParams:
     """Everything that defines one Kinova-ball problem (defaults: the paper's)."""
 
     scenario: str = "forward"
-    time_step: float = 0.01
+    time_step: float = PAPER_TIME_STEP
     horizon: int = 49  # T = 0.5 s: 50 knots, as in the authors' code
     contact_approximation: str = "lagged"
     torque_limits: bool = True
@@ -293,7 +295,7 @@ class KinovaBallExample(Example):
                             help="forward (+0.2 m x), left (+0.15 m y) or lift (+0.2 m z)")
         parser.add_argument("--no-torque-limits", action="store_true",
                             help="ignore the arm's effort limits (as the paper did)")
-        parser.add_argument("--time-step", type=float, default=0.01,
+        parser.add_argument("--time-step", type=float, default=PAPER_TIME_STEP,
                             help="planning step dt in s (default 0.01, the paper's)")
         parser.add_argument("--horizon", type=int, default=None,
                             help="number of steps (default: 0.49 s / dt, the paper's 50 knots)")
@@ -321,18 +323,25 @@ class KinovaBallExample(Example):
         return problem, gravity_compensation(problem)
 
     def warm_start_stages(self, problem: Problem) -> list[Problem]:
-        """Forward/left priced from gravity compensation start from the paper's cost (the arm
-        does not touch the ball yet, so theirs has no gradient); unlimited lift with a raised
-        target weight starts from the limited plan (from gravity compensation it stalls)."""
+        """A finer time step starts from the same problem at the paper's 10 ms (from gravity
+        compensation lift stalls at 5 ms); forward/left priced from gravity compensation start
+        from the paper's cost (the arm does not touch the ball yet, so theirs has no gradient);
+        unlimited lift with a raised target weight starts from the limited plan (it stalls too).
+        """
         params = params_from_dict(problem.metadata["params"])
-        stages = []
+        if params.time_step < PAPER_TIME_STEP * (1 - 1e-9):
+            duration = params.horizon * params.time_step
+            coarse = make_problem(params, time_step=PAPER_TIME_STEP,
+                                  horizon=max(1, math.ceil(duration / PAPER_TIME_STEP - 1e-9)))
+            return [*self.warm_start_stages(coarse), coarse]
         if params.control_reference == "gravity" and params.scenario != "lift":
-            stages.append(make_problem(params, control_reference="zero",
-                                       target_weight=PAPER_TARGET_WEIGHT))
-        elif params.scenario == "lift" and not params.torque_limits and (
+            return [make_problem(params, control_reference="zero",
+                                 target_weight=PAPER_TARGET_WEIGHT)]
+        if params.scenario == "lift" and not params.torque_limits and (
                 params.target_weight > PAPER_TARGET_WEIGHT):
-            stages.append(make_problem(params, torque_limits=True))
-        return stages
+            limited = make_problem(params, torque_limits=True)
+            return [*self.warm_start_stages(limited), limited]
+        return []
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         return summarize(problem, xs, us)
