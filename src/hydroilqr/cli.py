@@ -9,6 +9,7 @@ Errors are reported as one line on stderr with exit status 2; no partial result 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -378,15 +379,11 @@ def _cmd_playback(args: argparse.Namespace) -> int:
     plan_points = example.tracked_point(problem, plan.xs)
     space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
-    solver = None
-    if any(c.controller == "mpc" for _, c in configs):
-        solver = ILQR(SolverOptions(workers=args.workers or DEFAULT_WORKERS))
-    try:
+    replans = any(c.controller == "mpc" for _, c in configs)
+    with (ILQR(SolverOptions(workers=args.workers or DEFAULT_WORKERS)) if replans
+          else contextlib.nullcontext()) as solver:
         played = [(label, c, play(plan, system, c, problem=problem, solver=solver))
                   for label, c in configs]
-    finally:
-        if solver is not None:
-            solver.close()
     for i, (label, config, run) in enumerate(played):
         points = example.tracked_point(problem, run.xs)
         runs[label] = (run.times, points)

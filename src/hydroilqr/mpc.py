@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -225,12 +225,12 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
     if plant.nx != plan.xs.shape[1] or plant.nu != plan.us.shape[1]:
         raise InputError("the executed plant's state/input sizes differ from the plan's")
     sub = _substeps(plant, plan.time_step)
-    space = plant.state_space
+    # The plant's actuators saturate, whatever bounds the plan was solved with.
+    policy = replace(plan.policy(), u_lower=plant.u_lower, u_upper=plant.u_upper)
     x = plan.xs[0]
     xs, us = np.empty((steps, plant.nx)), np.empty((steps, plant.nu))
     for k in range(steps):
-        u = plan.us[k] - plan.gains[k] @ space.diff(x, plan.xs[k])
-        u = np.clip(u, plant.u_lower, plant.u_upper)
+        u = policy(k, x)
         for _ in range(sub):
             x = plant.step(x, u)
         xs[k], us[k] = x, u

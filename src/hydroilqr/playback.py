@@ -163,7 +163,7 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
             next_update += period
         x = xs[i]
         if config.controller == "ilqr":
-            u = policy.us[k] - policy.gains[k] @ system.state_space.diff(x, policy.xs[k])
+            u = policy.command(k, x)
         else:
             q_err = x[q_idx] - plan.xs[k, q_idx]
             v_err = x[nq + v_idx] - config.speed * plan.xs[k, nq + v_idx]

@@ -91,8 +91,12 @@ class Policy:
 
     def __call__(self, k: int, x: np.ndarray) -> np.ndarray:
         """Input at knot ``k`` (0 <= k < N) for state ``x``."""
+        return np.clip(self.command(k, x), self.u_lower, self.u_upper)
+
+    def command(self, k: int, x: np.ndarray) -> np.ndarray:
+        """u_bar - K diff(x, x_bar) at knot ``k`` before the bounds (to count saturation)."""
         dx = self.state_space.diff(np.asarray(x, dtype=float), self.xs[k])
-        return np.clip(self.us[k] - self.gains[k] @ dx, self.u_lower, self.u_upper)
+        return self.us[k] - self.gains[k] @ dx
 
     def at_time(self, t: float, x: np.ndarray) -> np.ndarray:
         """Zero-order-hold policy at time ``t`` seconds (clamped to the horizon)."""
