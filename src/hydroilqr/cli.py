@@ -694,7 +694,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     with ILQR(options) as solver:
         for stage in stages:
             warm = solver.solve(stage, stage.inputs_from(us0, problem.dynamics.time_step),
-                                callback=callback)
+                                callback=callback, final_policy=False)
             us0 = problem.inputs_from(warm.us, stage.dynamics.time_step)
             stage_records.append({"cost": warm.cost, "iterations": warm.iterations,
                                   "solve_time": warm.solve_time, "status": warm.status.value,

@@ -144,6 +144,10 @@ class ParallelDifferentiator(Differentiator):
         pool: The worker pool.
         chunks_per_worker: Chunks per worker (>= 1).
 
+    Attributes:
+        workers: Workers a call may use (None: all of ``pool``); a solve sharing the pool with
+            others sets its share here.
+
     Contact knots cost ~10x free-flight ones and cluster in time, so equal-count chunks leave a
     worker idle. Each call therefore times its chunks and the next call over the same knots
     splits them by that measured cost into one chunk per worker (still contiguous; the
@@ -156,6 +160,7 @@ class ParallelDifferentiator(Differentiator):
         self.pool = pool
         self.chunks_per_worker = chunks_per_worker
         self.name = inner.name
+        self.workers: int | None = None
         self._cost: np.ndarray | None = None  # measured seconds per knot of the last call
 
     def knot(self, dynamics, x, u, x_next):
@@ -167,11 +172,12 @@ class ParallelDifferentiator(Differentiator):
         # An AutoSelect decides here, once, so every worker runs the same method.
         inner = self.inner.choose(dynamics, xs, us) if isinstance(self.inner, AutoSelect) else (
             self.inner)
+        workers = self.pool.size if self.workers is None else self.workers
         if self._cost is not None and len(self._cost) == len(knots):
             # One round trip per worker: on small systems the IPC is a visible share.
-            chunks = balanced_chunks(self._cost, self.pool.size)
+            chunks = balanced_chunks(self._cost, workers)
         else:
-            chunks = contiguous_chunks(len(knots), self.pool.size * self.chunks_per_worker)
+            chunks = contiguous_chunks(len(knots), workers * self.chunks_per_worker)
         futures = []
         for start, stop in chunks:
             chunk = knots[start:stop]

@@ -26,6 +26,7 @@ class SolveStatus(StrEnum):
     LINE_SEARCH_FAILED = "line_search_failed"  # no step decreased the cost (vanilla stops here)
     REGULARIZATION_LIMIT = "regularization_limit"  # mu grew past its maximum
     BACKWARD_PASS_FAILED = "backward_pass_failed"  # Quu not positive definite, no regularization
+    STOPPED_BY_CALLBACK = "stopped_by_callback"  # the iteration callback returned True
 
     @property
     def converged(self) -> bool:
@@ -118,6 +119,9 @@ class SolveResult:
         initial_cost: Cost of the initial guess.
         derivative_method: The Jacobian method used (what ``auto`` chose, if it was asked for).
         final_regularization: mu when the solver stopped (to warm-start the next solve).
+        policy_time: Seconds of the linearization and backward pass after the last iteration
+            that made ``gains``/``feedforward`` those of ``xs``/``us`` (0 if none was needed or
+            asked for; not part of ``history``).
     """
 
     xs: np.ndarray
@@ -135,6 +139,7 @@ class SolveResult:
     initial_cost: float
     derivative_method: str = ""
     final_regularization: float = 0.0
+    policy_time: float = 0.0
 
     @property
     def iterations(self) -> int:

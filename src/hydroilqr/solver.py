@@ -15,6 +15,11 @@ quadratic model expects, eps (1 - eps/2) sum kappa' Q_uu kappa for the unconstra
 failure during a trial rollout rejects that trial. The regularization mu follows Tassa, Erez and
 Todorov (IROS 2012): it grows after a failed line search and shrinks after a success.
 
+A solve is a :class:`SolverState` advanced by :meth:`ILQR.step` (derivatives, backward pass,
+line search, mu schedule: Crocoddyl's computeDirection and tryStep) and judged after each step by
+a separate :class:`StopRule`; :meth:`ILQR.finish` makes the result, with the feedback policy of
+the returned trajectory. :meth:`ILQR.solve` chains them.
+
 ``SolverOptions.vanilla()`` is the algorithm of Kurtz & Lin's paper: no regularization, plain
 backtracking (any decrease is accepted, eps halves down to 1e-8), autodiff derivatives, stop when
 the cost improves by less than 1e-2.
@@ -24,7 +29,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
+from enum import StrEnum
 from typing import Literal, get_args
 
 import numpy as np
@@ -83,6 +89,11 @@ class SolverOptions:
             by more than ``keypoint_tolerance``); see ``KeypointDifferentiator``.
         keypoint_interval: Keypoint spacing in knots (>= 1).
         keypoint_tolerance: Relative Jacobian change that triggers a bisection (> 0).
+        final_policy: After the last iteration, linearize and run the backward pass once more
+            where the last step moved the trajectory, so the returned ``gains``/``feedforward``
+            belong to the returned trajectory (not an iteration; its seconds are
+            ``SolveResult.policy_time``). Off only where nobody executes the policy (e.g. a
+            warm-start stage).
     """
 
     max_iterations: int = 100
@@ -106,16 +117,28 @@ class SolverOptions:
     keypoints: Keypoints = "off"
     keypoint_interval: int = 5
     keypoint_tolerance: float = 0.1
+    final_policy: bool = True
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 1):
+        # Types first, so that every later comparison is between numbers (bool is an int in
+        # Python, and a string compared with a float raises TypeError).
+        for name in _BOOL_FIELDS:
+            value = getattr(self, name)
+            if not isinstance(value, bool | np.bool_):
+                raise InputError(f"{name} must be true or false, got {value!r}")
+            object.__setattr__(self, name, bool(value))
+        for name in _INT_FIELDS:
+            object.__setattr__(self, name, _integer(name, getattr(self, name)))
+        for name in _FLOAT_FIELDS:
+            _number(name, getattr(self, name))
+        if self.max_iterations < 1:
             raise InputError(
                 f"max_iterations must be a positive integer, got {self.max_iterations!r}"
             )
         check_choice("derivative method", self.derivative_method, DERIVATIVE_METHODS)
         check_choice("regularization", self.regularization, REGULARIZATIONS)
         check_choice("keypoint mode", self.keypoints, KEYPOINT_MODES)
-        if not (isinstance(self.keypoint_interval, int) and self.keypoint_interval >= 1):
+        if self.keypoint_interval < 1:
             raise InputError(f"keypoint_interval must be >= 1, got {self.keypoint_interval!r}")
         if not (np.isfinite(self.keypoint_tolerance) and self.keypoint_tolerance > 0):
             raise InputError(f"keypoint_tolerance must be > 0, got {self.keypoint_tolerance!r}")
@@ -133,12 +156,12 @@ class SolverOptions:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not (isinstance(self.stall_iterations, int) and self.stall_iterations >= 1):
+        if self.stall_iterations < 1:
             raise InputError(f"stall_iterations must be >= 1, got {self.stall_iterations!r}")
         _in_range("damping_step", self.damping_step, 0.0, 1.0, closed_low=True, closed_high=True)
-        if not (isinstance(self.workers, int) and self.workers >= 1):
+        if self.workers < 1:
             raise InputError(f"workers must be a positive integer, got {self.workers!r}")
-        if not self.mu_factor > 1.0:
+        if not (np.isfinite(self.mu_factor) and self.mu_factor > 1.0):
             raise InputError(f"mu_factor must be > 1, got {self.mu_factor!r}")
 
     @classmethod
@@ -161,6 +184,54 @@ class SolverOptions:
     def to_dict(self) -> dict:
         """JSON-serializable copy."""
         return asdict(self)
+
+
+_BOOL_FIELDS = ("final_policy",)
+_INT_FIELDS = ("max_iterations", "stall_iterations", "workers", "keypoint_interval")
+_FLOAT_FIELDS = (
+    "armijo",
+    "step_decrease",
+    "min_step",
+    "mu_init",
+    "mu_min",
+    "mu_max",
+    "mu_factor",
+    "damping_step",
+    "rel_cost_tolerance",
+    "abs_cost_tolerance",
+    "expected_reduction_tolerance",
+    "keypoint_tolerance",
+)
+
+
+def _integer(name: str, value) -> int:
+    """``value`` as an int; InputError for anything else, bool included."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _number(name: str, value) -> float:
+    """``value`` as a float; InputError for anything but a real number (bool excluded)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
+        raise InputError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def _positive_int(name: str, value) -> int:
+    value = _integer(name, value)
+    if value < 1:
+        raise InputError(f"{name} must be a positive integer, got {value}")
+    return value
+
+
+def _nonnegative(name: str, value) -> float:
+    value = _number(name, value)
+    if not (np.isfinite(value) and value >= 0.0):
+        raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+    return value
 
 
 def _in_range(name, value, low, high, closed_low=False, closed_high=False) -> None:
@@ -288,6 +359,128 @@ def rollout_policy(
     return xs, us
 
 
+class StepOutcome(StrEnum):
+    """What one :meth:`ILQR.step` did (``SolverState.outcome``)."""
+
+    ACCEPTED = "accepted"  # the line search took a step
+    REJECTED = "rejected"  # no trial step decreased the cost enough
+    NO_DIRECTION = "no_direction"  # the backward pass failed at every allowed mu
+    MODEL_CONVERGED = "model_converged"  # negligible expected reduction: no line search run
+
+
+@dataclass(eq=False)
+class SolverState:
+    """One solve in progress: the iterate and the solver's bookkeeping (see :meth:`ILQR.start`).
+
+    Attributes:
+        problem: The problem being solved.
+        xs: (N+1, nx) current states. us: (N, nu) current inputs. cost: Their cost.
+        initial_cost: Cost of the initial guess.
+        mu: Regularization of the next backward pass. delta: Factor of Tassa's mu schedule.
+        max_iterations: Iteration cap. workers: Pool workers a step uses (1 without a pool).
+        gains: (N, nu, ndx) K and feedforward: (N, nu) kappa of the latest backward pass
+            (paper sign). policy_current: Whether they belong to ``xs``/``us``.
+        started: ``time.perf_counter()`` at the start.
+        history: The iteration records so far. recent: Relative cost reductions of the
+            accepted steps. last_step: eps of the latest accepted step (0 after a rejection).
+        A, B: Jacobians along ``xs``/``us``, None when they must be recomputed.
+        outcome: What the latest step did. status: Why the solve stopped (None while running).
+        policy_time: Seconds of the final policy's linearization and backward pass.
+    """
+
+    problem: Problem
+    xs: np.ndarray
+    us: np.ndarray
+    cost: float
+    initial_cost: float
+    mu: float
+    max_iterations: int
+    workers: int
+    gains: np.ndarray
+    feedforward: np.ndarray
+    started: float
+    delta: float = 1.0
+    policy_current: bool = False
+    history: list[IterationRecord] = field(default_factory=list)
+    recent: list[float] = field(default_factory=list)
+    last_step: float = 1.0
+    A: np.ndarray | None = None
+    B: np.ndarray | None = None
+    outcome: StepOutcome | None = None
+    status: SolveStatus | None = None
+    policy_time: float = 0.0
+
+    @property
+    def iteration(self) -> int:
+        """Iterations run so far."""
+        return len(self.history)
+
+    def record(self, record: IterationRecord) -> IterationRecord:
+        """Appends ``record`` to the history and returns it."""
+        self.history.append(record)
+        return record
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """The stop test, applied after each :meth:`ILQR.step` to its outcome.
+
+    - ``NO_DIRECTION``: ``regularization_limit`` (or ``backward_pass_failed`` without
+      regularization);
+    - ``MODEL_CONVERGED`` (see :meth:`model_converged`): ``converged_expected_reduction``;
+    - ``REJECTED``: ``line_search_failed`` without regularization, ``regularization_limit``
+      once mu exceeds ``mu_max``;
+    - ``ACCEPTED``: ``converged`` when the step lowered the cost by less than
+      ``abs_cost_tolerance``, or was a full step lowering it by less than
+      ``rel_cost_tolerance`` of it, or the last ``stall_iterations`` accepted steps together did;
+    - otherwise ``max_iterations`` at the cap, else None (go on).
+    """
+
+    options: SolverOptions
+
+    def model_converged(self, state: SolverState, expected: float) -> bool:
+        """Whether a full step expected to lower the cost by ``expected`` is not worth trying.
+
+        Only while mu < 1: a heavily damped model predicts little because it is damped.
+        """
+        tolerance = self.options.expected_reduction_tolerance
+        return (
+            tolerance > 0.0
+            and expected <= tolerance * max(abs(state.cost), 1e-12)
+            and state.mu < 1.0
+        )
+
+    def __call__(self, state: SolverState) -> SolveStatus | None:
+        opts = self.options
+        adaptive = opts.regularization != "none"
+        outcome = state.outcome
+        if outcome is StepOutcome.NO_DIRECTION:
+            return (
+                SolveStatus.REGULARIZATION_LIMIT if adaptive else SolveStatus.BACKWARD_PASS_FAILED
+            )
+        if outcome is StepOutcome.MODEL_CONVERGED:
+            return SolveStatus.CONVERGED_EXPECTED
+        if outcome is StepOutcome.REJECTED:
+            if not adaptive:
+                return SolveStatus.LINE_SEARCH_FAILED
+            if state.mu > opts.mu_max:
+                return SolveStatus.REGULARIZATION_LIMIT
+        elif outcome is StepOutcome.ACCEPTED:
+            record, recent = state.history[-1], state.recent
+            # Relative progress counts after a full step (the model's own answer) or when
+            # several accepted steps in a row all make negligible progress.
+            stalled = len(recent) >= opts.stall_iterations and sum(
+                recent[-opts.stall_iterations :]
+            ) < opts.rel_cost_tolerance
+            if record.actual_reduction < opts.abs_cost_tolerance or (
+                (record.step_size == 1.0 and recent[-1] < opts.rel_cost_tolerance) or stalled
+            ):
+                return SolveStatus.CONVERGED
+        if state.iteration >= state.max_iterations:
+            return SolveStatus.MAX_ITERATIONS
+        return None
+
+
 class ILQR:
     """The iLQR solver. It keeps its own working state; the problem is never modified.
 
@@ -314,13 +507,15 @@ class ILQR:
         inner = differentiator or make_differentiator(self.options.derivative_method)
         self._owns_pool = pool is None and self.options.workers > 1
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
+        self._parallel = None
         if self.pool is not None:
-            inner = ParallelDifferentiator(inner, self.pool)
+            inner = self._parallel = ParallelDifferentiator(inner, self.pool)
         if self.options.keypoints != "off":
             inner = KeypointDifferentiator(inner, self.options.keypoint_interval,
                                            adaptive=self.options.keypoints == "adaptive",
                                            tolerance=self.options.keypoint_tolerance)
         self.differentiator = inner
+        self.stop_rule = StopRule(self.options)
 
     def close(self) -> None:
         """Stops the worker processes this solver started."""
@@ -334,30 +529,40 @@ class ILQR:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def solve(
+    def start(
         self,
         problem: Problem,
         us0=None,
-        callback: Callable[[IterationRecord], None] | None = None,
         *,
         mu0: float | None = None,
         max_iterations: int | None = None,
-    ) -> SolveResult:
-        """Optimizes the inputs of ``problem`` from the initial guess ``us0`` (N, nu; 0 if None).
+        workers: int | None = None,
+    ) -> SolverState:
+        """Rolls out the initial guess and returns the state :meth:`step` advances.
 
         Args:
             problem: The problem.
-            us0: Initial input trajectory, clipped to the bounds.
-            callback: Called with each :class:`IterationRecord` as it completes.
-            mu0: Start regularization instead of ``options.mu_init`` (a warm-started resolve
-                passes the previous solve's ``final_regularization``).
-            max_iterations: Iteration cap instead of ``options.max_iterations``.
+            us0: (N, nu) initial inputs, clipped to the bounds; zeros if None.
+            mu0: Start regularization (finite, >= 0) instead of ``options.mu_init``.
+            max_iterations: Iteration cap (>= 1) instead of ``options.max_iterations``.
+            workers: Pool workers this solve may use at once (1 <= workers <= pool size);
+                all of the pool by default. Results do not depend on it.
 
         Raises:
-            InputError: Bad initial guess. HydroIlqrError: the initial guess cannot be simulated.
+            InputError: Bad initial guess, mu0, max_iterations or workers. HydroIlqrError: the
+                initial guess cannot be simulated.
         """
         opts = self.options
-        start = time.perf_counter()
+        started = time.perf_counter()
+        cap = opts.max_iterations if max_iterations is None else _positive_int(
+            "max_iterations", max_iterations)
+        if mu0 is not None:
+            mu0 = _nonnegative("mu0", mu0)
+        capacity = self.pool.size if self.pool is not None else 1
+        if workers is not None:
+            workers = _positive_int("workers", workers)
+            if workers > capacity:
+                raise InputError(f"workers must be at most the pool's {capacity}, got {workers}")
         dyn = problem.dynamics
         N, nu = problem.horizon, problem.nu
         us = problem.check_inputs(np.zeros((N, nu)) if us0 is None else us0)
@@ -368,158 +573,234 @@ class ILQR:
         cost = problem.cost(xs, us)
         if not np.isfinite(cost):
             raise HydroIlqrError("the cost of the initial guess is not finite")
-        initial_cost = cost
         adaptive = opts.regularization != "none"
-        state_reg = opts.regularization == "state"
-        mu = (opts.mu_init if mu0 is None else float(mu0)) if adaptive else 0.0
-        delta = 1.0
-        bounded = problem.has_bounds
-        history: list[IterationRecord] = []
-        recent: list[float] = []  # relative cost reductions of the accepted iterations
-        status = SolveStatus.MAX_ITERATIONS
-        gains = np.zeros((N, nu, dyn.ndx))
-        feedforward = np.zeros((N, nu))
-        A = B = None
-        last_step = 1.0  # eps of the latest accepted step (or 0 after a failed line search)
-        cap = opts.max_iterations if max_iterations is None else int(max_iterations)
-        for iteration in range(1, cap + 1):
-            t0 = t1 = time.perf_counter()
-            if A is None:  # a rejected step leaves the trajectory, hence its Jacobians, unchanged
-                A, B = self.differentiator.jacobians(dyn, xs, us)
-                t1 = time.perf_counter()
-            running = problem.running_cost.expand(xs[:-1], us)
-            terminal = problem.terminal_cost.expand(xs[-1])
-            lo = problem.u_lower - us if bounded else None
-            hi = problem.u_upper - us if bounded else None
-            bp = backward_pass(A, B, running, terminal, mu, lo, hi, state_reg)
-            while bp is None and adaptive and mu <= opts.mu_max:
-                mu, delta = _increase(mu, delta, opts)
-                bp = backward_pass(A, B, running, terminal, mu, lo, hi, state_reg)
-            t2 = time.perf_counter()
-            if bp is None:
-                status = (
-                    SolveStatus.REGULARIZATION_LIMIT
-                    if adaptive
-                    else SolveStatus.BACKWARD_PASS_FAILED
-                )
-                history.append(
-                    IterationRecord(
-                        iteration, cost, 0.0, 0.0, 0.0, mu, False, 0, t1 - t0, t2 - t1, 0.0
-                    )
-                )
-                break
-            gains, feedforward = -bp.K, -bp.k
-            full_expected = -(bp.dV1 + bp.dV2)
-            if (
-                opts.expected_reduction_tolerance > 0.0
-                and full_expected <= opts.expected_reduction_tolerance * max(abs(cost), 1e-12)
-                # A heavily damped model predicts little because it is damped, not converged.
-                and mu < 1.0
-            ):
-                history.append(
-                    IterationRecord(
-                        iteration,
-                        cost,
-                        full_expected,
-                        0.0,
-                        0.0,
-                        mu,
-                        False,
-                        0,
-                        t1 - t0,
-                        t2 - t1,
-                        0.0,
-                    )
-                )
-                status = SolveStatus.CONVERGED_EXPECTED
-                _notify(callback, history[-1])
-                break
-            accepted, eps, expected, trials = _line_search(
-                opts, problem, xs, us, cost, bp, self.pool, speculate=last_step < 1.0
-            )
-            t3 = time.perf_counter()
-            if accepted is None:
-                last_step = 0.0
-                history.append(
-                    IterationRecord(
-                        iteration,
-                        cost,
-                        expected,
-                        0.0,
-                        0.0,
-                        mu,
-                        False,
-                        trials,
-                        t1 - t0,
-                        t2 - t1,
-                        t3 - t2,
-                    )
-                )
-                _notify(callback, history[-1])
-                if not adaptive:
-                    status = SolveStatus.LINE_SEARCH_FAILED
-                    break
-                mu, delta = _increase(mu, delta, opts)
-                if mu > opts.mu_max:
-                    status = SolveStatus.REGULARIZATION_LIMIT
-                    break
-                continue
-            xs, us, new_cost = accepted
-            last_step = eps
-            reduction = cost - new_cost
-            history.append(
-                IterationRecord(
-                    iteration,
-                    new_cost,
-                    expected,
-                    reduction,
-                    eps,
-                    mu,
-                    True,
-                    trials,
-                    t1 - t0,
-                    t2 - t1,
-                    t3 - t2,
-                )
-            )
-            _notify(callback, history[-1])
-            previous, cost = cost, new_cost
-            A = B = None
-            recent.append(reduction / max(abs(previous), 1e-300))
-            if adaptive:
-                # A step cut far back means the model overreached: damp more, as a trust region
-                # would shrink, instead of relaxing because the (tiny) step happened to pass.
-                if eps < opts.damping_step:
-                    mu, delta = _increase(mu, delta, opts)
-                else:
-                    mu, delta = _decrease(mu, delta, opts)
-            # Relative progress counts as convergence after a full step (the model's own answer)
-            # or when several accepted steps in a row all make negligible progress.
-            stalled = len(recent) >= opts.stall_iterations and sum(
-                recent[-opts.stall_iterations :]
-            ) < opts.rel_cost_tolerance
-            if reduction < opts.abs_cost_tolerance or (
-                (eps == 1.0 and recent[-1] < opts.rel_cost_tolerance) or stalled
-            ):
-                status = SolveStatus.CONVERGED
-                break
-        return SolveResult(
+        mu = (opts.mu_init if mu0 is None else mu0) if adaptive else 0.0
+        return SolverState(
+            problem=problem,
             xs=xs,
             us=us,
-            gains=gains,
-            feedforward=feedforward,
-            cost=float(cost),
-            status=status,
-            history=tuple(history),
-            solve_time=time.perf_counter() - start,
+            cost=cost,
+            initial_cost=cost,
+            mu=mu,
+            max_iterations=cap,
+            workers=workers or capacity,
+            gains=np.zeros((N, nu, dyn.ndx)),
+            feedforward=np.zeros((N, nu)),
+            started=started,
+        )
+
+    def step(self, state: SolverState, workers: int | None = None) -> IterationRecord:
+        """One iteration: Jacobians if the trajectory changed, the backward pass (raising mu
+        until it succeeds), the line search and the mu schedule.
+
+        The line search is skipped when the model expects a negligible reduction
+        (:meth:`StopRule.model_converged`). ``state.outcome`` says what happened; the record is
+        appended to ``state.history`` and returned. Call :attr:`stop_rule` afterwards.
+
+        Args:
+            state: From :meth:`start`; updated in place.
+            workers: Pool workers to use for this iteration instead of ``state.workers``.
+        """
+        if state.status is not None:
+            raise HydroIlqrError(f"the solve has already stopped ({state.status.value})")
+        opts = self.options
+        problem = state.problem
+        workers = state.workers if workers is None else workers
+        adaptive = opts.regularization != "none"
+        iteration = state.iteration + 1
+        cost, mu = state.cost, state.mu
+        t0 = t1 = time.perf_counter()
+        if state.A is None:  # a rejected step leaves the trajectory, hence its Jacobians
+            state.A, state.B = self._jacobians(problem, state.xs, state.us, workers)
+            t1 = time.perf_counter()
+        bp, mu, state.delta = self._direction(problem, state, mu, state.delta)
+        state.mu = mu
+        t2 = time.perf_counter()
+        if bp is None:
+            state.outcome = StepOutcome.NO_DIRECTION
+            return state.record(
+                IterationRecord(iteration, cost, 0.0, 0.0, 0.0, mu, False, 0, t1 - t0, t2 - t1, 0.0)
+            )
+        state.gains, state.feedforward = -bp.K, -bp.k
+        state.policy_current = True
+        full_expected = -(bp.dV1 + bp.dV2)
+        if self.stop_rule.model_converged(state, full_expected):
+            state.outcome = StepOutcome.MODEL_CONVERGED
+            return state.record(
+                IterationRecord(
+                    iteration, cost, full_expected, 0.0, 0.0, mu, False, 0, t1 - t0, t2 - t1, 0.0
+                )
+            )
+        accepted, eps, expected, trials = _line_search(
+            opts, problem, state.xs, state.us, cost, bp, self.pool,
+            speculate=state.last_step < 1.0, workers=workers,
+        )
+        t3 = time.perf_counter()
+        if accepted is None:
+            state.last_step = 0.0
+            state.outcome = StepOutcome.REJECTED
+            record = state.record(
+                IterationRecord(
+                    iteration, cost, expected, 0.0, 0.0, mu, False, trials,
+                    t1 - t0, t2 - t1, t3 - t2,
+                )
+            )
+            if adaptive:
+                state.mu, state.delta = _increase(mu, state.delta, opts)
+            return record
+        state.xs, state.us, new_cost = accepted
+        state.last_step = eps
+        reduction = cost - new_cost
+        record = state.record(
+            IterationRecord(
+                iteration, new_cost, expected, reduction, eps, mu, True, trials,
+                t1 - t0, t2 - t1, t3 - t2,
+            )
+        )
+        state.outcome = StepOutcome.ACCEPTED
+        state.cost = new_cost
+        state.A = state.B = None
+        state.policy_current = False
+        state.recent.append(reduction / max(abs(cost), 1e-300))
+        if adaptive:
+            # A step cut far back means the model overreached: damp more, as a trust region
+            # would shrink, instead of relaxing because the (tiny) step happened to pass.
+            if eps < opts.damping_step:
+                state.mu, state.delta = _increase(mu, state.delta, opts)
+            else:
+                state.mu, state.delta = _decrease(mu, state.delta, opts)
+        return record
+
+    def iterate(
+        self,
+        state: SolverState,
+        callback: Callable[[IterationRecord], object] | None = None,
+        workers: int | None = None,
+    ) -> SolveStatus | None:
+        """:meth:`step`, the callback, then the stop rule; sets and returns ``state.status``.
+
+        A callback that returns ``True`` stops the solve with
+        :attr:`SolveStatus.STOPPED_BY_CALLBACK` (unless the stop rule stops it anyway).
+        """
+        record = self.step(state, workers)
+        wants_stop = callback(record) if callback is not None else None
+        status = self.stop_rule(state)
+        if status is None and wants_stop is True:
+            status = SolveStatus.STOPPED_BY_CALLBACK
+        state.status = status
+        return status
+
+    def finish(self, state: SolverState, final_policy: bool | None = None) -> SolveResult:
+        """The result of a solve at ``state`` (stopped or not).
+
+        Args:
+            state: From :meth:`start` and :meth:`step`.
+            final_policy: Whether to make the gains those of the returned trajectory (one more
+                linearization and backward pass when the last iteration moved it; not counted
+                as an iteration); ``options.final_policy`` if None.
+        """
+        final_policy = self.options.final_policy if final_policy is None else final_policy
+        # After a failed backward pass a retry at the same trajectory and mu fails again.
+        if (
+            final_policy
+            and not state.policy_current
+            and state.outcome is not StepOutcome.NO_DIRECTION
+        ):
+            started = time.perf_counter()
+            self._final_policy(state)
+            state.policy_time += time.perf_counter() - started
+        problem = state.problem
+        dyn = problem.dynamics
+        return SolveResult(
+            xs=state.xs,
+            us=state.us,
+            gains=state.gains,
+            feedforward=state.feedforward,
+            cost=float(state.cost),
+            status=state.status or SolveStatus.MAX_ITERATIONS,
+            history=tuple(state.history),
+            solve_time=time.perf_counter() - state.started,
             state_space=dyn.state_space,
             u_lower=problem.u_lower.copy(),
             u_upper=problem.u_upper.copy(),
             time_step=dyn.time_step,
-            initial_cost=float(initial_cost),
+            initial_cost=float(state.initial_cost),
             derivative_method=method_name(self.differentiator),
-            final_regularization=float(mu),
+            final_regularization=float(state.mu),
+            policy_time=state.policy_time,
         )
+
+    def solve(
+        self,
+        problem: Problem,
+        us0=None,
+        callback: Callable[[IterationRecord], object] | None = None,
+        *,
+        mu0: float | None = None,
+        max_iterations: int | None = None,
+        final_policy: bool | None = None,
+    ) -> SolveResult:
+        """Optimizes the inputs of ``problem`` from the initial guess ``us0`` (N, nu; 0 if None).
+
+        :meth:`start`, then :meth:`iterate` until the stop rule (or the callback) stops, then
+        :meth:`finish`.
+
+        Args:
+            problem: The problem.
+            us0: Initial input trajectory, clipped to the bounds.
+            callback: Called with each :class:`IterationRecord` as it completes; returning
+                ``True`` stops the solve (status ``stopped_by_callback``).
+            mu0: Start regularization instead of ``options.mu_init`` (a warm-started resolve
+                passes the previous solve's ``final_regularization``).
+            max_iterations: Iteration cap instead of ``options.max_iterations``.
+            final_policy: Overrides ``options.final_policy`` (False for a solve whose policy
+                nobody executes, e.g. a warm-start stage).
+
+        Raises:
+            InputError: Bad initial guess, mu0 or max_iterations. HydroIlqrError: the initial
+                guess cannot be simulated.
+        """
+        state = self.start(problem, us0, mu0=mu0, max_iterations=max_iterations)
+        while self.iterate(state, callback) is None:
+            pass
+        return self.finish(state, final_policy)
+
+    def _jacobians(self, problem: Problem, xs, us, workers: int):
+        if self._parallel is not None:
+            self._parallel.workers = workers
+        return self.differentiator.jacobians(problem.dynamics, xs, us)
+
+    def _direction(self, problem: Problem, state: SolverState, mu: float, delta: float):
+        """Backward pass at state's trajectory, raising mu (adaptive only) until it succeeds.
+
+        Returns (BackwardPassResult or None, mu, delta).
+        """
+        opts = self.options
+        adaptive = opts.regularization != "none"
+        state_reg = opts.regularization == "state"
+        us = state.us
+        running = problem.running_cost.expand(state.xs[:-1], us)
+        terminal = problem.terminal_cost.expand(state.xs[-1])
+        bounded = problem.has_bounds
+        lo = problem.u_lower - us if bounded else None
+        hi = problem.u_upper - us if bounded else None
+        bp = backward_pass(state.A, state.B, running, terminal, mu, lo, hi, state_reg)
+        while bp is None and adaptive and mu <= opts.mu_max:
+            mu, delta = _increase(mu, delta, opts)
+            bp = backward_pass(state.A, state.B, running, terminal, mu, lo, hi, state_reg)
+        return bp, mu, delta
+
+    def _final_policy(self, state: SolverState) -> None:
+        """Gains of the current trajectory at the current mu (the state's mu is kept).
+
+        If no backward pass succeeds there (mu past its maximum, or any failure without
+        regularization), the previous gains are kept.
+        """
+        state.A, state.B = self._jacobians(state.problem, state.xs, state.us, state.workers)
+        bp, _, _ = self._direction(state.problem, state, state.mu, state.delta)
+        if bp is not None:
+            state.gains, state.feedforward = -bp.K, -bp.k
+            state.policy_current = True
 
 
 def _line_search(
@@ -531,14 +812,16 @@ def _line_search(
     bp: BackwardPassResult,
     pool: WorkerPool | None = None,
     speculate: bool = False,
+    workers: int | None = None,
 ):
     """Backtracking over eps = 1, d, d^2, ... (d = ``step_decrease``) down to ``min_step``.
 
     The first acceptable eps wins: its cost is finite, lower than ``cost`` and lower by at least
     ``armijo`` times the model's expected reduction. With a pool, step sizes after the first are
-    rolled out ``pool.size`` at a time and the same rule picks among them, so the outcome equals
-    the serial one. ``speculate`` batches the full step with the next ones too (worth it when the
-    previous step was cut back, as it then often is again); the outcome is the same either way.
+    rolled out ``workers`` (default ``pool.size``) at a time and the same rule picks among them,
+    so the outcome equals the serial one. ``speculate`` batches the full step with the next ones
+    too (worth it when the previous step was cut back, as it then often is again); the outcome is
+    the same either way.
 
     Returns:
         ((xs, us, cost) or None, eps, expected reduction at eps, number of trials).
@@ -549,8 +832,8 @@ def _line_search(
         steps.append(eps)
         eps *= opts.step_decrease
     # Unless speculating, the full step is tried alone, here: it is usually accepted. Otherwise
-    # ``pool.size`` steps are rolled out at once (the largest here, the rest by workers).
-    batch = 1 if pool is None else pool.size
+    # ``workers`` steps are rolled out at once (the largest here, the rest by workers).
+    batch = 1 if pool is None else (pool.size if workers is None else workers)
     first = batch if speculate else 1
     groups = [steps[:first]] + [steps[i : i + batch] for i in range(first, len(steps), batch)]
     trial = _Trial(problem, xs, us, bp)
