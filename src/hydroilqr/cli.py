@@ -390,9 +390,10 @@ def _cmd_playback(args: argparse.Namespace) -> int:
         entry = {"label": label, "controller": config.controller, "speed": config.speed,
                  "saturated_fraction": run.saturated_fraction,
                  **({"solver_seconds": run.solver_seconds} if config.controller == "mpc" else {}),
-                 # Whole-state miss at the end (tangent norm, mixed units): every example has it.
+                 # Whole-state miss at the end (tangent norm, mixed units): every example has it;
+                 # against the plan as executed at this speed (velocities scaled).
                  "final_state_discrepancy": float(np.linalg.norm(
-                     space.diff(run.xs[-1], plan.xs[-1])))}
+                     space.diff(run.xs[-1], run.reference[-1])))}
         if points is not None:
             entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
             entry["final_position"] = points[-1].tolist()

@@ -4,14 +4,15 @@ The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepp
 ``time_step`` (1 ms), possibly with a mismatched model, by one of two controllers:
 
     pd:    u = u_bar - Kp (q_J - q_bar_J) - Kd (v_J - s v_bar_J)     (PD+, joints only)
-    ilqr:  u = u_bar - K diff(x, x_bar)                               (the plan's local policy)
+    ilqr:  u = u_bar - K diff(x, x_ref),  x_ref = [q_bar; s v_bar]   (the plan's local policy)
     mpc:   the ilqr law, replanned every ``replan_every`` knots from the state reached
            (shrinking-horizon MPC towards the plan's final time, warm-started from the plan)
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
-plan knot: 20 ms at the paper's half speed); the velocity reference is scaled by s because the
-plan is stretched in time. Torques are clipped to
+plan knot: 20 ms at the paper's half speed). At speed s the plan is stretched in time, so the
+state it asks for at execution time t is x_ref(t) = [q_bar(s t); s v_bar(s t)]: positions follow
+the stretched time and velocities are scaled by s, for both controllers. Torques are clipped to
 the actuators' effort limits, as a real arm's drives would saturate.
 """
 
@@ -91,6 +92,8 @@ class PlaybackResult:
         saturated_fraction: Fraction of commands clipped at an effort limit.
         config: The playback settings.
         solver_seconds: ``mpc``: time spent replanning.
+        reference: (N+1, nx) the plan's states as this execution should follow them (velocities
+            scaled by the speed); compare ``xs[-1]`` with ``reference[-1]``.
 
     ``mpc`` records the states at the plan's knots only (its controller runs at that rate).
     """
@@ -102,6 +105,7 @@ class PlaybackResult:
     saturated_fraction: float
     config: PlaybackConfig
     solver_seconds: float = 0.0
+    reference: np.ndarray | None = None
 
 
 def actuated_indices(dynamics: DrakeDynamics) -> tuple[np.ndarray, np.ndarray]:
@@ -115,6 +119,13 @@ def actuated_indices(dynamics: DrakeDynamics) -> tuple[np.ndarray, np.ndarray]:
         q_idx.append(joint.position_start())
         v_idx.append(joint.velocity_start())
     return np.array(q_idx), np.array(v_idx)
+
+
+def reference_states(plan: SolveResult, nq: int, speed: float) -> np.ndarray:
+    """(N+1, nx) the plan's states executed at ``speed``: the same positions, velocities * speed."""
+    reference = np.array(plan.xs, dtype=float)
+    reference[:, nq:] *= speed
+    return reference
 
 
 def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
@@ -145,9 +156,10 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
     n_plan = plan.us.shape[0]
     duration = n_plan * dt_plan / config.speed
     steps = round(duration / dt)
-    policy = plan.policy()
     q_idx, v_idx = actuated_indices(system)
     nq = system.state_space.nq
+    reference = reference_states(plan, nq, config.speed)
+    policy = replace(plan.policy(), xs=reference)  # u_bar - K diff(x, x_ref)
     lower, upper = (system.u_lower, system.u_upper) if config.clip_to_effort_limits else (
         np.full(system.nu, -np.inf), np.full(system.nu, np.inf))
     xs = np.empty((steps + 1, system.nx))
@@ -165,8 +177,8 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         if config.controller == "ilqr":
             u = policy.command(k, x)
         else:
-            q_err = x[q_idx] - plan.xs[k, q_idx]
-            v_err = x[nq + v_idx] - config.speed * plan.xs[k, nq + v_idx]
+            q_err = x[q_idx] - reference[k, q_idx]
+            v_err = x[nq + v_idx] - reference[k, nq + v_idx]
             u = plan.us[k] - config.kp * q_err - config.kd * v_err
         clipped = np.clip(u, lower, upper)
         saturated += int(np.any(clipped != u))
@@ -179,6 +191,7 @@ def play(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         plan_times=np.arange(n_plan + 1) * dt_plan / config.speed,
         saturated_fraction=saturated / max(steps, 1),
         config=config,
+        reference=reference,
     )
 
 
@@ -206,4 +219,5 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         saturated_fraction=float(np.mean(saturated)),
         config=config,
         solver_seconds=result.wall_time,
+        reference=plan.xs,
     )

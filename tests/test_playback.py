@@ -1,0 +1,47 @@
+"""Playback semantics: at speed s the plan is followed in stretched time by both controllers."""
+
+import numpy as np
+import pytest
+from systems import DoubleIntegrator
+
+from hydroilqr import DrakeDynamics, DynamicsConfig
+from hydroilqr.playback import PlaybackConfig, play
+from hydroilqr.result import SolveResult, SolveStatus
+
+DT, N, V, KD = 0.1, 10, 1.0, 8.0
+
+
+def coasting_plan(dynamics: DrakeDynamics) -> SolveResult:
+    """A mass coasting at V (no input) with velocity feedback only: u = -KD (v - v_bar)."""
+    ks = np.arange(N + 1)
+    xs = np.column_stack([V * DT * ks, np.full(N + 1, V)])
+    gains = np.tile([[[0.0, KD]]], (N, 1, 1))
+    return SolveResult(xs=xs, us=np.zeros((N, 1)), gains=gains, feedforward=np.zeros((N, 1)),
+                       cost=0.0, status=SolveStatus.CONVERGED, history=(), solve_time=0.0,
+                       state_space=dynamics.state_space, u_lower=dynamics.u_lower,
+                       u_upper=dynamics.u_upper, time_step=DT, initial_cost=0.0)
+
+
+@pytest.mark.parametrize("controller", ["ilqr", "pd"])
+def test_half_speed_follows_the_plan_at_half_the_velocity(controller):
+    """At speed s the reference is [q_bar(s t); s v_bar(s t)]: a mass started at s V coasts
+    exactly along it (no corrective input) and ends where the plan ends, at s V."""
+    planning = DrakeDynamics(DoubleIntegrator(2.0), DynamicsConfig(DT))
+    plan = coasting_plan(planning)
+    fine = planning.with_config(time_step=0.01)
+    speed = 0.5
+    config = PlaybackConfig(controller, speed, kp=0.0, kd=KD)
+    run = play(plan, fine, config, x0=np.array([0.0, speed * V]))
+    assert run.times[-1] == pytest.approx(N * DT / speed)
+    assert np.max(np.abs(run.us)) < 1e-9  # velocity error zero at every reference update
+    assert np.allclose(run.xs[-1], [V * DT * N, speed * V], atol=1e-9)
+    assert np.allclose(run.reference[-1], run.xs[-1], atol=1e-9)
+    assert np.array_equal(run.reference[:, 0], plan.xs[:, 0])  # positions are the plan's
+
+
+def test_full_speed_reference_is_the_plan():
+    planning = DrakeDynamics(DoubleIntegrator(2.0), DynamicsConfig(DT))
+    plan = coasting_plan(planning)
+    run = play(plan, planning, PlaybackConfig("ilqr", 1.0))
+    assert np.array_equal(run.reference, plan.xs)
+    assert np.allclose(run.xs, plan.xs, atol=1e-12)
