@@ -193,3 +193,38 @@ def test_cli_solve_runs_the_warm_start_stage(tmp_path, capsys):
                  "--max-iterations", "1", "--workers", "1", "-o", str(fine)]) == 0
     stage = json.loads((fine / "result.json").read_text())["summary"]["warm_start_stages"][0]
     assert (stage["params"]["time_step"], stage["params"]["horizon"]) == (0.01, 2)
+
+
+def _materials(dynamics) -> dict[str, tuple[float, float, float]]:
+    """(modulus, dissipation, static friction) of the ball and ground collision geometries."""
+    inspector = dynamics.scene_graph.model_inspector()
+    out = {}
+    for gid in inspector.GetAllGeometryIds():
+        name = inspector.GetName(gid).split("::")[-1]
+        if name in ("ball", "ground"):
+            props = inspector.GetProximityProperties(gid)
+            out[name] = (props.GetProperty("hydroelastic", "hydroelastic_modulus"),
+                         props.GetProperty("material", "hunt_crossley_dissipation"),
+                         props.GetProperty("material", "coulomb_friction").static_friction())
+    return out
+
+
+def test_mismatch_changes_the_ball_only():
+    """``--mismatch modulus=..,friction=..,mass=..`` scales the ball's; the ground stays."""
+    from hydroilqr.examples.kinova_ball import BALL_BODY, EXAMPLE, KinovaBallBuilder
+
+    problem = make_problem(scenario="forward", horizon=2)
+    planned = _materials(problem.dynamics)
+    system = EXAMPLE.playback_system(problem, 0.001, {"modulus": 1.0, "friction": -0.5,
+                                                       "mass": 0.2})
+    played = _materials(system)
+    assert played["ground"] == planned["ground"]
+    assert played["ball"][0] == pytest.approx(2.0 * planned["ball"][0])
+    assert played["ball"][2] == pytest.approx(0.5 * planned["ball"][2])
+    ball = system.plant.GetBodyByName(BALL_BODY)
+    assert ball.default_mass() == pytest.approx(1.2 * 0.258)
+    # The plan's own scene: the ground shares the ball's material (the authors' code).
+    assert planned["ground"][:2] == planned["ball"][:2]
+    assert params_from_dict(make_problem(horizon=2, builder=KinovaBallBuilder(
+        ground_material=system.builder.ground_material)).metadata["params"]).builder == (
+        KinovaBallBuilder(ground_material=system.builder.ground_material))

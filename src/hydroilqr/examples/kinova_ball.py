@@ -109,6 +109,9 @@ class KinovaBallBuilder:
             geometry must be rigid hydroelastic and its self-collisions filtered.
         arm_base_link: Body of ``arm_model`` welded to the world.
         base_height: Height of the base weld in m (0: on the ground plane).
+        ground_material: Modulus, dissipation and friction (before ``ground_friction_scale``)
+            of the ground; None: the ball's, as in the authors' code. A model mismatch of the
+            ball sets it to the unchanged ball so that the ground stays as planned.
     """
 
     ball: BallParams = field(default_factory=BallParams)
@@ -116,6 +119,7 @@ class KinovaBallBuilder:
     arm_model: str | None = None
     arm_base_link: str = BASE_LINK
     base_height: float = 0.0
+    ground_material: BallParams | None = None
 
     def __call__(self, plant, scene_graph) -> None:
         del scene_graph
@@ -132,11 +136,12 @@ class KinovaBallBuilder:
         plant.RegisterCollisionGeometry(ball, RigidTransform(), Sphere(b.radius), "ball", props)
         plant.RegisterVisualGeometry(ball, RigidTransform(), Sphere(b.radius), "ball_visual",
                                      [0.8, 1.0, 0.0, 0.6])
+        g = self.ground_material or b
         ground = ProximityProperties()
-        AddCompliantHydroelasticProperties(0.5, b.modulus, ground)
+        AddCompliantHydroelasticProperties(0.5, g.modulus, ground)
         scale = self.ground_friction_scale
-        AddContactMaterial(dissipation=b.dissipation,
-                           friction=CoulombFriction(scale * b.mu_static, scale * b.mu_dynamic),
+        AddContactMaterial(dissipation=g.dissipation,
+                           friction=CoulombFriction(scale * g.mu_static, scale * g.mu_dynamic),
                            properties=ground)
         X_WG = RigidTransform([0.0, 0.0, -0.5 * GROUND_SIZE[2]])
         plant.RegisterCollisionGeometry(plant.world_body(), X_WG, Box(*GROUND_SIZE), "ground",
@@ -245,6 +250,8 @@ def params_from_dict(data: dict) -> KinovaBallParams:
     """Inverse of ``asdict(KinovaBallParams)`` (as stored in result metadata)."""
     builder = dict(data["builder"])
     builder["ball"] = BallParams(**builder["ball"])
+    if builder.get("ground_material") is not None:
+        builder["ground_material"] = BallParams(**builder["ground_material"])
     return KinovaBallParams(**{**data, "builder": KinovaBallBuilder(**builder)})
 
 
@@ -354,14 +361,17 @@ class KinovaBallExample(Example):
 
     def playback_system(self, problem: Problem, time_step: float,
                         mismatch: dict[str, float] | None = None) -> DrakeDynamics:
-        """The scene at ``time_step`` with the ball's mass/friction/modulus scaled by 1 + x."""
+        """The scene at ``time_step`` with the ball's mass/friction/modulus scaled by 1 + x.
+
+        Only the ball changes: the ground keeps the material it was planned with.
+        """
         mismatch = mismatch or {}
         for key in mismatch:
             check_choice("mismatch parameter", key, MISMATCH_KEYS)
         builder = problem.dynamics.builder
         scaled = builder.ball.scaled(**{k: 1.0 + v for k, v in mismatch.items()})
-        new_builder = KinovaBallBuilder(scaled, builder.ground_friction_scale, builder.arm_model,
-                                        builder.arm_base_link, builder.base_height)
+        new_builder = replace(builder, ball=scaled,
+                              ground_material=builder.ground_material or builder.ball)
         return DrakeDynamics(new_builder, DynamicsConfig(
             time_step, contact_approximation=problem.dynamics.config.contact_approximation))
 
