@@ -75,3 +75,27 @@ def test_solver_owns_and_closes_its_pool():
         assert solver.pool is not None and solver.pool.size == 2
         solver.solve(make_problem(horizon=20))
     assert solver.pool is None
+
+
+@pytest.mark.parametrize("method", ["central", "auto"])
+def test_a_given_keypoint_differentiator_stays_outermost_with_workers(pools, method):
+    """Keypoints chosen here, their Jacobians computed by the workers: as the serial keypoints
+    (interpolated in between, not exact at every knot), and an inner ``auto`` decides once."""
+    from hydroilqr.derivatives import KeypointDifferentiator
+
+    problem = make_problem(horizon=30)
+    dyn = problem.dynamics
+    us = np.sin(np.arange(30))[:, None] * 20
+    xs = dyn.rollout(problem.x0, us)
+    given = KeypointDifferentiator(make_differentiator(method), interval=4)
+    solver = ILQR(SolverOptions(max_iterations=1), differentiator=given, pool=pools[2])
+    A, B = solver.differentiator.jacobians(dyn, xs, us)
+    if method == "central":
+        serial = KeypointDifferentiator(make_differentiator("central"), interval=4)
+        As, Bs = serial.jacobians(dyn, xs, us)
+        assert np.array_equal(A, As) and np.array_equal(B, Bs)
+    exact = make_differentiator("central").jacobians(dyn, xs, us)[0]
+    assert not np.allclose(A[2], exact[2])  # interpolated between keypoints
+    assert list(solver.differentiator.last_keypoints) == [0, 4, 8, 12, 16, 20, 24, 28, 29]
+    assert given.inner.name == method  # the caller's object is not rewired
+    assert solver.solve(problem, us).iterations == 1

@@ -19,6 +19,7 @@ Methods, chosen by name (:data:`DERIVATIVE_METHODS`):
 
 from __future__ import annotations
 
+import copy
 import itertools
 import time
 from abc import ABC, abstractmethod
@@ -255,6 +256,13 @@ class KeypointDifferentiator(Differentiator):
 
     def knot(self, dynamics, x, u, x_next):
         return self.inner.knot(dynamics, x, u, x_next)
+
+    def with_inner(self, inner: Differentiator) -> KeypointDifferentiator:
+        """A copy with the same keypoint settings that computes its keypoints by ``inner``."""
+        out = copy.copy(self)
+        out.inner = inner
+        out.last_keypoints = np.empty(0, dtype=int)
+        return out
 
     def jacobians(self, dynamics, xs, us, knots=None):
         if knots is not None:  # explicit knots are computed exactly

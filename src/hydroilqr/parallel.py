@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .derivatives import AutoSelect, Differentiator
+from .derivatives import AutoSelect, Differentiator, KeypointDifferentiator
 from .errors import InputError
 
 if TYPE_CHECKING:
@@ -200,3 +200,16 @@ class ParallelDifferentiator(Differentiator):
 
     def __repr__(self) -> str:
         return f"ParallelDifferentiator({self.inner!r}, workers={self.pool.size})"
+
+
+def parallelize(differentiator: Differentiator, pool: WorkerPool) -> Differentiator:
+    """``differentiator`` with its per-knot work spread over ``pool``.
+
+    Keypoints stay outermost: a :class:`KeypointDifferentiator` selects its knots in this
+    process and hands each round to its inner method, so the parallel layer goes around that
+    inner method (a copy is returned; the caller's object is left as it was). Wrapped the other
+    way round, the workers would call the keypoints' per-knot ``knot`` and compute every knot.
+    """
+    if isinstance(differentiator, KeypointDifferentiator):
+        return differentiator.with_inner(parallelize(differentiator.inner, pool))
+    return ParallelDifferentiator(differentiator, pool)

@@ -41,7 +41,7 @@ from .derivatives import (
     method_name,
 )
 from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
-from .parallel import ParallelDifferentiator, WorkerPool
+from .parallel import WorkerPool, parallelize
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
 
@@ -315,7 +315,7 @@ class ILQR:
         self._owns_pool = pool is None and self.options.workers > 1
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
         if self.pool is not None:
-            inner = ParallelDifferentiator(inner, self.pool)
+            inner = parallelize(inner, self.pool)  # inside any keypoints the caller gave
         if self.options.keypoints != "off":
             inner = KeypointDifferentiator(inner, self.options.keypoint_interval,
                                            adaptive=self.options.keypoints == "adaptive",
