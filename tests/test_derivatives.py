@@ -1,11 +1,14 @@
 """Every derivative method against an independent central-difference reference."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from systems import FloatingBodyOnGround
 
 from hydroilqr import DrakeDynamics, DynamicsConfig, make_differentiator
-from hydroilqr.examples.cart_pole_wall import CartPoleWallBuilder
+from hydroilqr.derivatives import Differentiator
+from hydroilqr.examples.cart_pole_wall import CartPoleWallBuilder, make_problem
 from hydroilqr.state import quat_exp
 
 # (method, relative tolerance on the Jacobian's max entry). Forward differences carry an O(h)
@@ -138,11 +141,86 @@ def test_keypoints_exact_at_keypoints_and_interpolated_between(cart_pole):
     assert np.abs(Aa - A).max() <= np.abs(coarse - A).max()
 
 
-def test_keypoints_are_off_by_default():
-    from hydroilqr import ILQR, SolverOptions
+class _KnotFunction(Differentiator):
+    """Jacobians A_k = B_k = f(k) I known in closed form; records every call's knots."""
+
+    name = "fake"
+
+    def __init__(self, f) -> None:
+        self.f = f
+        self.calls: list[list[int]] = []
+
+    def knot(self, dynamics, x, u, x_next):
+        raise NotImplementedError("called with knots only")
+
+    def jacobians(self, dynamics, xs, us, knots=None):
+        knots = np.arange(us.shape[0]) if knots is None else np.asarray(knots)
+        self.calls.append([int(k) for k in knots])
+        values = np.array([self.f(k) for k in knots])[:, None, None]
+        return values * np.ones((1, 2, 2)), values * np.ones((1, 2, 1))
+
+
+FAKE = SimpleNamespace(ndx=2, nu=1)  # all a KeypointDifferentiator asks of the dynamics
+
+
+def _adaptive(f, n=17, interval=8, tolerance=0.05):
     from hydroilqr.derivatives import KeypointDifferentiator
 
-    assert SolverOptions().keypoints == "off"
-    assert not isinstance(ILQR().differentiator, KeypointDifferentiator)
-    assert isinstance(ILQR(SolverOptions(keypoints="adaptive")).differentiator,
-                      KeypointDifferentiator)
+    inner = _KnotFunction(f)
+    keypoints = KeypointDifferentiator(inner, interval=interval, adaptive=True,
+                                       tolerance=tolerance)
+    A, _ = keypoints.jacobians(FAKE, np.zeros((n + 1, 2)), np.zeros((n, 1)))
+    return keypoints, inner, A[:, 0, 0]
+
+
+def test_adaptive_keypoints_check_the_midpoint_against_the_interpolation():
+    """A bump between keypoints whose ends agree (a brief contact) is found and computed."""
+    def bump(k):
+        return 1.0 + 10.0 * np.exp(-((k - 4.0) ** 2))
+
+    keypoints, _, A = _adaptive(bump)
+    assert 4 in keypoints.last_keypoints and A[4] == bump(4)
+    exact = np.array([bump(k) for k in range(17)])
+    assert np.abs(A - exact).max() <= 0.05 * exact.max()
+    # The flat second segment passes its one check: nothing computed there but its midpoint.
+    assert [k for k in keypoints.last_keypoints if k > 8] == [12, 16]
+
+
+def test_adaptive_keypoints_keep_a_steep_change_that_interpolates_exactly():
+    """A linear ramp: every midpoint lies on the interpolation, so one round suffices."""
+    keypoints, inner, A = _adaptive(lambda k: 1.0 + 3.0 * k)
+    assert list(keypoints.last_keypoints) == [0, 4, 8, 12, 16]
+    assert inner.calls == [[0, 4, 8, 12, 16]]  # keypoints and midpoints in one call
+    assert np.allclose(A, 1.0 + 3.0 * np.arange(17))
+
+
+def test_interval_keypoints_are_every_interval_and_the_last():
+    from hydroilqr.derivatives import KeypointDifferentiator
+
+    inner = _KnotFunction(lambda k: float(k * k))
+    A, _ = KeypointDifferentiator(inner, interval=5).jacobians(FAKE, np.zeros((13, 2)),
+                                                               np.zeros((12, 1)))
+    assert inner.calls == [[0, 5, 10, 11]]
+    assert A[2, 0, 0] == pytest.approx(0.6 * 0 + 0.4 * 25)
+
+
+def test_keypoints_off_computes_every_knot_exactly():
+    from hydroilqr import ILQR, SolverOptions
+
+    problem = make_problem(horizon=12)
+    for mode, computed in (("off", 12), ("interval", 4)):  # interval 5: knots 0, 5, 10, 11
+        counting = _Counting(make_differentiator("central"))
+        options = SolverOptions(max_iterations=1, keypoints=mode)
+        ILQR(options, differentiator=counting).solve(problem)
+        assert counting.knots == computed, mode
+
+
+class _Counting(Differentiator):
+    """Counts the knots whose Jacobians ``inner`` computes."""
+
+    def __init__(self, inner: Differentiator) -> None:
+        self.inner, self.name, self.knots = inner, inner.name, 0
+
+    def knot(self, dynamics, x, u, x_next):
+        self.knots += 1
+        return self.inner.knot(dynamics, x, u, x_next)

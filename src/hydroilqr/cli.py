@@ -107,7 +107,8 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--keypoint-interval", type=_positive_int, default=5,
                    help="knots between keypoints (5)")
     g.add_argument("--keypoint-tolerance", type=_positive_float, default=0.1,
-                   help="relative Jacobian change that adds a keypoint (adaptive; 0.1)")
+                   help="relative interpolation error at a segment's midpoint that "
+                   "bisects it (adaptive; 0.1)")
     g.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="set any SolverOptions field, e.g. --option mu_init=1 --option "
                    "rel_cost_tolerance=1e-3 (repeatable; applied last)")

@@ -225,11 +225,15 @@ class KeypointDifferentiator(Differentiator):
     """Jacobians at selected knots only, linearly interpolated in between.
 
     ``interval``: keypoints every ``interval`` knots (and the last knot). ``adaptive``: start
-    from those keypoints and bisect every segment whose midpoint Jacobian differs from the
-    interpolation by more than ``tolerance`` (relative, in the max norm), down to adjacent
-    knots, so knots where contact changes the dynamics quickly are computed exactly. Every
-    round of new keypoints goes to ``inner`` in one call (so a parallel inner computes it in
-    parallel). Keypoints are exact; the saving is the knots in between.
+    from those keypoints and check every segment at its midpoint: when the midpoint's Jacobian
+    differs from the linear interpolation of the segment's ends by more than ``tolerance``
+    (relative to the largest of the three, in the max norm), bisect the segment and check both
+    halves the same way, down to adjacent knots, so knots where contact changes the dynamics
+    quickly are computed exactly. A check costs the midpoint's Jacobian, which is kept as a
+    keypoint either way. Comparing the ends alone would miss a contact that starts and ends
+    inside a segment and would bisect a smooth but steep change that interpolation gets right.
+    Every round of new keypoints goes to ``inner`` in one call (so a parallel inner computes it
+    in parallel). Keypoints are exact; the saving is the knots in between.
 
     Args:
         inner: Computes the keypoint Jacobians.
@@ -272,14 +276,19 @@ class KeypointDifferentiator(Differentiator):
         A = np.empty((n, dynamics.ndx, dynamics.ndx))
         B = np.empty((n, dynamics.ndx, dynamics.nu))
         known = np.zeros(n, dtype=bool)
-        new = keys
+        # Segments to check at their midpoints (adaptive); the midpoints of the first ones are
+        # computed with the initial keypoints, in the same call.
+        segments = ([(a, b) for a, b in itertools.pairwise(keys) if b - a > 1] if self.adaptive
+                    else [])
+        new = sorted(set(keys) | {(a + b) // 2 for a, b in segments})
         while new:
             An, Bn = self.inner.jacobians(dynamics, xs, us, np.array(new))
             A[new], B[new] = An, Bn
             known[new] = True
-            keys = sorted(set(keys) | set(new))
-            new = self._refine(keys, A, B, known) if self.adaptive else []
-        self.last_keypoints = np.array(keys)
+            segments = self._split(segments, A, B)
+            new = sorted({(a + b) // 2 for a, b in segments})
+        keys = np.flatnonzero(known)
+        self.last_keypoints = keys
         for a, b in itertools.pairwise(keys):
             if b - a > 1:
                 w = ((np.arange(a + 1, b) - a) / (b - a))[:, None, None]
@@ -287,28 +296,27 @@ class KeypointDifferentiator(Differentiator):
                 B[a + 1 : b] = (1 - w) * B[a] + w * B[b]
         return A, B
 
-    def _refine(self, keys, A, B, known) -> list[int]:
-        """Midpoints of segments whose end Jacobians disagree by more than the tolerance.
-
-        The midpoint test compares the two ends of a segment: when they differ by more than
-        ``tolerance`` relative to their size, linear interpolation cannot be trusted there.
-        """
+    def _split(self, segments, A, B) -> list[tuple[int, int]]:
+        """The halves (longer than one step) of the segments that fail the midpoint check."""
         out = []
-        for a, b in itertools.pairwise(keys):
-            if b - a < 2:
-                continue
-            scale = max(np.abs(A[a]).max(), np.abs(A[b]).max(), 1e-12)
-            jump = max(np.abs(A[b] - A[a]).max() / scale,
-                       np.abs(B[b] - B[a]).max() / max(np.abs(B[a]).max(), np.abs(B[b]).max(),
-                                                       1e-12))
+        for a, b in segments:
             mid = (a + b) // 2
-            if jump > self.tolerance and not known[mid]:
-                out.append(mid)
+            w = (mid - a) / (b - a)
+            error = max(_relative_error(J[mid], (1 - w) * J[a] + w * J[b], J[a], J[b])
+                        for J in (A, B))
+            if error > self.tolerance:
+                out += [(s, e) for s, e in ((a, mid), (mid, b)) if e - s > 1]
         return out
 
     def __repr__(self) -> str:
         mode = f"adaptive, tolerance={self.tolerance:g}" if self.adaptive else "interval"
         return f"KeypointDifferentiator({self.inner!r}, {self.interval}, {mode})"
+
+
+def _relative_error(exact: np.ndarray, interpolated: np.ndarray, *ends: np.ndarray) -> float:
+    """max |exact - interpolated| relative to the largest entry of exact and the ends."""
+    scale = max(np.abs(exact).max(), *(np.abs(e).max() for e in ends), 1e-12)
+    return float(np.abs(exact - interpolated).max() / scale)
 
 
 def make_differentiator(method: str) -> Differentiator:

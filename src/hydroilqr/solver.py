@@ -79,10 +79,12 @@ class SolverOptions:
         workers: Worker processes for derivatives and line-search trials (>= 1; 1 = serial).
             Results are identical for every value; see ``parallel.py``.
         keypoints: ``off`` (every knot), ``interval`` (every ``keypoint_interval`` knots,
-            linearly interpolated) or ``adaptive`` (those, bisected where the Jacobians change
-            by more than ``keypoint_tolerance``); see ``KeypointDifferentiator``.
+            linearly interpolated) or ``adaptive`` (those, bisected where the interpolation
+            misses a segment's midpoint by more than ``keypoint_tolerance``); see
+            ``KeypointDifferentiator``.
         keypoint_interval: Keypoint spacing in knots (>= 1).
-        keypoint_tolerance: Relative Jacobian change that triggers a bisection (> 0).
+        keypoint_tolerance: Relative error of the interpolation at a segment's midpoint that
+            triggers a bisection (> 0).
     """
 
     max_iterations: int = 100
