@@ -31,6 +31,14 @@ def test_result_round_trip(tmp_path, short_result):
     assert np.array_equal(r.gains, result.gains)
     assert r.history == result.history
     assert r.status == result.status and r.cost == result.cost
+    # What a warm-started resolve starts from (the default solver stops still regularized).
+    assert result.final_regularization > 0.0
+    assert r.final_regularization == result.final_regularization
+    assert r.initial_cost == result.initial_cost
+    assert r.derivative_method == result.derivative_method != ""
+    times = r.iteration_times()
+    assert times.shape == (result.iterations,) and np.all(times > 0)
+    assert sum(times) == pytest.approx(sum(r.phase_times().values()), rel=1e-12)
     meta = loaded.metadata
     assert meta["options"]["max_iterations"] == 3
     assert meta["problem"]["horizon"] == 30

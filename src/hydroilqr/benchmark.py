@@ -56,14 +56,12 @@ def _solve_record(case: str, label: str, problem: Problem, us0, options: SolverO
     start = time.perf_counter()
     result = solver.solve(problem, us0)
     wall = time.perf_counter() - start
-    h = result.history_arrays()
     return {
         "case": case, "solver": label, "kind": "solve", "cost": result.cost,
         "status": result.status.value, "iterations": result.iterations, "time_s": wall,
         "derivative_method": result.derivative_method, "workers": pool.size if pool else 1,
         "phase_times_s": result.phase_times(),
-        "iteration_times_s": (h["time_derivatives"] + h["time_backward"]
-                              + h["time_forward"]).tolist(),
+        "iteration_times_s": result.iteration_times().tolist(),
     }, result
 
 

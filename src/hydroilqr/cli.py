@@ -628,8 +628,7 @@ def _iteration_samples(directories: Sequence[Path]) -> dict[str, np.ndarray]:
             label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
         else:
             loaded = load_result(directory)
-            h = loaded.result.history_arrays()
-            times = h["time_derivatives"] + h["time_backward"] + h["time_forward"]
+            times = loaded.result.iteration_times()
             summary = loaded.metadata.get("summary", {})
             label = loaded.metadata.get("example", directory.name)
             if "scenario" in summary:

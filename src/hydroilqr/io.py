@@ -134,6 +134,7 @@ def result_metadata(
         "accepted_iterations": result.accepted_iterations,
         "solve_time": result.solve_time,
         "derivative_method": result.derivative_method,
+        "final_regularization": result.final_regularization,
         "phase_times": result.phase_times(),
         "state_space": result.state_space.to_dict(),
         "versions": versions(),
@@ -225,6 +226,8 @@ def load_result(directory: str | Path) -> LoadedResult:
         if meta.get("initial_cost") is not None
         else np.nan,
         derivative_method=meta.get("derivative_method", ""),
+        # Files written before it was saved: the field's default.
+        final_regularization=float(meta.get("final_regularization") or 0.0),
     )
     return LoadedResult(result, meta, directory)
 

@@ -280,14 +280,12 @@ class _State:
         self.x = xs[-1].copy()
         self.guess = (result.us[s:] if cfg.shrinking else
                       np.concatenate([result.us[s:], np.repeat(result.us[-1:], s, axis=0)]))
-        h = result.history_arrays()
-        phases = {p: float(np.sum(h[f"time_{p}"])) for p in ("derivatives", "backward", "forward")}
+        phases = result.phase_times()
         self.stats.append(ResolveStats(r, result.iterations, result.cost, result.initial_cost,
                                        result.status.value, result.solve_time,
                                        phases["derivatives"], phases["backward"],
                                        phases["forward"]))
-        self.iteration_times.extend(
-            (h["time_derivatives"] + h["time_backward"] + h["time_forward"]).tolist())
+        self.iteration_times.extend(result.iteration_times().tolist())
         self.method = _method_of(differentiator)
         self.time_step = result.time_step
         self.mu = result.final_regularization

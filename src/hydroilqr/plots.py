@@ -32,9 +32,7 @@ def convergence_png(results: Mapping[str, SolveResult], title: str = "") -> byte
         iterations = np.concatenate([[0], h["iteration"]])
         costs = np.concatenate([[result.initial_cost], h["cost"]])
         ax_cost.semilogy(iterations, costs, marker=".", label=f"{label} ({result.cost:.4g})")
-        elapsed = np.concatenate(
-            [[0.0], np.cumsum(h["time_derivatives"] + h["time_backward"] + h["time_forward"])]
-        )
+        elapsed = np.concatenate([[0.0], np.cumsum(result.iteration_times())])
         ax_time.semilogy(elapsed, costs, marker=".", label=label)
     ax_cost.set_xlabel("iteration")
     ax_cost.set_ylabel("cost")

@@ -171,6 +171,10 @@ class SolveResult:
             for name in HISTORY_FIELDS
         }
 
+    def iteration_times(self) -> np.ndarray:
+        """(iterations,) seconds spent in each iteration (:attr:`IterationRecord.time_total`)."""
+        return np.array([r.time_total for r in self.history], dtype=float)
+
     def phase_times(self) -> dict[str, float]:
         """Total seconds per phase over all iterations."""
         arrays = self.history_arrays()
