@@ -21,7 +21,10 @@ from hydroilqr.playback import PlaybackConfig, play
 
 @pytest.fixture(scope="module")
 def forward_solve():
-    problem = make_problem(scenario="forward", horizon=20)
+    # With the paper's terminal weight this short push sits on a plateau where the ball barely
+    # moves; whether 20 iterations leave it depends on rounding (they do on Drake 1.51.1, not on
+    # 1.58.0). The raised target weight pushes the ball forward on both.
+    problem = make_problem(scenario="forward", horizon=20, target_weight=1000.0)
     options = SolverOptions(max_iterations=20, derivative_method="autodiff")
     result = ILQR(options).solve(problem, gravity_compensation(problem))
     return problem, result

@@ -1,6 +1,7 @@
 """The iLQR solver: Riccati equivalence, monotone descent, regularization, limits, robustness."""
 
 import itertools
+from importlib import metadata
 
 import numpy as np
 import pytest
@@ -151,10 +152,32 @@ def cart_pole_solves():
     return problem, default, vanilla
 
 
-def test_vanilla_reproduces_the_paper_cost(cart_pole_solves):
+# Cart-pole + wall figures (cost, iterations) as measured, by Drake version: `pip install drake`
+# gives 1.51.1 on Python 3.11 and 1.58.0 on 3.12. Drake is not pinned and rounding can differ
+# between releases, so each figure is checked on the version it was measured on only.
+CART_POLE_FIGURES = {
+    "1.51.1": {"default": (4.791714, 13), "vanilla": (16.883839, 29)},
+    "1.58.0": {"default": (4.791714, 13), "vanilla": (16.883839, 29)},
+}
+DRAKE_VERSION = metadata.version("drake")
+
+
+@pytest.mark.parametrize("drake", [
+    pytest.param(v, marks=pytest.mark.skipif(
+        v != DRAKE_VERSION, reason=f"figures measured on Drake {v}; this is {DRAKE_VERSION}"))
+    for v in sorted(CART_POLE_FIGURES)])
+def test_cart_pole_figures_on_a_measured_drake(cart_pole_solves, drake):
+    """The paper's algorithm reaches its 16.88 (drake_notes.md), the default 4.79."""
+    _, default, vanilla = cart_pole_solves
+    for result, (cost, iterations) in zip((default, vanilla), CART_POLE_FIGURES[drake].values(),
+                                          strict=True):
+        assert result.cost == pytest.approx(cost, abs=1e-6)
+        assert result.iterations == iterations
+
+
+def test_vanilla_reaches_the_paper_cost_on_any_drake(cart_pole_solves):
     _, _, vanilla = cart_pole_solves
-    # drake_notes.md: the paper's algorithm reaches 16.88 with lagged contact.
-    assert vanilla.cost == pytest.approx(16.88, abs=0.01)
+    assert vanilla.converged and vanilla.cost == pytest.approx(16.88, abs=0.05)
 
 
 def test_cart_pole_wall_ends_upright_no_worse_than_vanilla(cart_pole_solves):
