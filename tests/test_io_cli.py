@@ -67,32 +67,66 @@ def run_cli(capsys, *argv):
     return code, out.out, out.err
 
 
-@pytest.mark.parametrize(
-    ("argv", "words"),
-    [
-        (["solve", "cart-pole-wall", "--modulus", "-5"], ["modulus", "-5"]),
-        (["solve", "cart-pole-wall", "--modulus", "abc"], ["--modulus"]),
-        (["solve", "cart-pole-floor"], ["invalid choice", "cart-pole-floor"]),
-        (["solve", "cart-pole-wall", "--derivatives", "magic"], ["--derivatives", "magic"]),
-        (["solve", "cart-pole-wall", "--frobnicate"], ["unrecognized", "--frobnicate"]),
-        (["solve", "cart-pole-wall", "--horizon", "0"], ["horizon"]),
-        (["sweep-modulus", "--min", "1e6", "--max", "1e5", "--count", "2"], ["--min"]),
-        (["solve", "cart-pole-wall", "--option", "frobnicate=1"], ["solver option", "frobnicate"]),
-        (["solve", "cart-pole-wall", "--option", "mu_init=abc"], ["mu_init", "abc"]),
-        (["solve", "cart-pole-wall", "--option", "mu_init"], ["NAME=VALUE"]),
-        (["solve", "cart-pole-wall", "--option", "mu_init=-1"], ["mu_init"]),
-        (["solve", "cart-pole-wall", "--option", "max_iterations=2.5"], ["max_iterations"]),
-    ],
-)
-def test_cli_errors_are_one_line_and_write_nothing(tmp_path, capsys, argv, words):
-    out_dir = tmp_path / "out"
-    code, _, err = run_cli(capsys, *argv, "-o", str(out_dir))
-    assert code == 2
+# Rejected by argparse while parsing, before any command runs.
+PARSE_ERRORS = [
+    (["solve", "cart-pole-wall", "--modulus", "abc"], ["--modulus"]),
+    (["solve", "cart-pole-floor"], ["invalid choice", "cart-pole-floor"]),
+    (["solve", "cart-pole-wall", "--derivatives", "magic"], ["--derivatives", "magic"]),
+    (["solve", "cart-pole-wall", "--frobnicate"], ["unrecognized", "--frobnicate"]),
+]
+# Parsed, then rejected by the command or the library (InputError).
+COMMAND_ERRORS = [
+    (["solve", "cart-pole-wall", "--modulus", "-5"], ["modulus", "-5"]),
+    (["solve", "cart-pole-wall", "--horizon", "0"], ["horizon"]),
+    (["sweep-modulus", "--min", "1e6", "--max", "1e5", "--count", "2"], ["--min"]),
+    (["solve", "cart-pole-wall", "--option", "frobnicate=1"], ["solver option", "frobnicate"]),
+    (["solve", "cart-pole-wall", "--option", "mu_init=abc"], ["mu_init", "abc"]),
+    (["solve", "cart-pole-wall", "--option", "mu_init"], ["NAME=VALUE"]),
+    (["solve", "cart-pole-wall", "--option", "mu_init=-1"], ["mu_init"]),
+    (["solve", "cart-pole-wall", "--option", "max_iterations=2.5"], ["max_iterations"]),
+]
+
+
+def assert_one_line(err, words):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err
     for w in words:
         assert w in lines[0]
+
+
+@pytest.mark.parametrize(("argv", "words"), PARSE_ERRORS)
+def test_cli_parse_errors_are_one_line(tmp_path, capsys, argv, words):
+    with pytest.raises(SystemExit) as exc:  # the parser itself: no command started
+        main([*argv, "-o", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    assert_one_line(capsys.readouterr().err, words)
+
+
+@pytest.mark.parametrize(("argv", "words"), COMMAND_ERRORS)
+def test_cli_command_errors_are_one_line_and_write_nothing(tmp_path, capsys, argv, words):
+    out_dir = tmp_path / "out"
+    assert main([*argv, "-o", str(out_dir)]) == 2  # returned by the command, not argparse
+    assert_one_line(capsys.readouterr().err, words)
     assert not out_dir.exists()
+    # An earlier result in the directory is left exactly as it was.
+    out_dir.mkdir()
+    (out_dir / "result.json").write_text("earlier")
+    assert main([*argv, "-o", str(out_dir)]) == 2
+    assert os.listdir(out_dir) == ["result.json"]
+    assert (out_dir / "result.json").read_text() == "earlier"
+
+
+def test_cli_output_that_is_a_file_is_refused_before_the_work(tmp_path, capsys):
+    path = tmp_path / "taken"
+    path.write_text("keep")
+    for argv in (["solve", "cart-pole-wall", "--horizon", "5", "--max-iterations", "1",
+                  "--workers", "1"],
+                 ["sweep-modulus", "--count", "1", "--min", "1e6", "--max", "1e7"]):
+        assert main([*argv, "-o", str(path)]) == 2
+        out = capsys.readouterr()
+        assert_one_line(out.err, ["--output", "not a directory"])
+        assert out.out == ""  # refused before solving
+        assert path.read_text() == "keep"
 
 
 def test_cli_help(capsys):
