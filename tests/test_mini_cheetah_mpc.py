@@ -44,10 +44,12 @@ def test_derivatives_with_feet_in_contact(task, rng):
     assert np.abs(B - Bc).max() <= 3e-3 * np.abs(Bc).max()
 
 
-def run(task, resolves, checkpoint=None, resume=False, stop_after=None, plant=None):
+def run(task, resolves, checkpoint=None, resume=False, stop_after=None, plant=None, solved=None):
     config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=resolves, max_iterations=2)
 
     def on_resolve(stats):
+        if solved is not None:
+            solved.append(stats.resolve)
         if stop_after is not None and stats.resolve == stop_after:
             raise KeyboardInterrupt  # the run is killed right after this resolve's checkpoint
 
@@ -61,7 +63,9 @@ def test_resume_after_interrupt_is_bit_exact(task, tmp_path):
     assert full.xs.shape == (7, 37) and full.us.shape == (6, 12) and len(full.stats) == 3
     with pytest.raises(KeyboardInterrupt):
         run(task, 3, checkpoint=tmp_path, stop_after=0)
-    resumed = run(task, 3, checkpoint=tmp_path, resume=True)
+    solved = []
+    resumed = run(task, 3, checkpoint=tmp_path, resume=True, solved=solved)
+    assert solved == [1, 2]  # continued from the checkpoint, not solved again from the start
     assert np.array_equal(resumed.xs, full.xs)
     assert np.array_equal(resumed.us, full.us)
     assert np.array_equal(resumed.gains, full.gains)
