@@ -107,7 +107,8 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--keypoint-interval", type=_positive_int, default=5,
                    help="knots between keypoints (5)")
     g.add_argument("--keypoint-tolerance", type=_positive_float, default=0.1,
-                   help="relative Jacobian change that adds a keypoint (adaptive; 0.1)")
+                   help="relative interpolation error at a segment's midpoint that "
+                   "bisects it (adaptive; 0.1)")
     g.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                    help="set any SolverOptions field, e.g. --option mu_init=1 --option "
                    "rel_cost_tolerance=1e-3 (repeatable; applied last)")
@@ -390,9 +391,10 @@ def _cmd_playback(args: argparse.Namespace) -> int:
         entry = {"label": label, "controller": config.controller, "speed": config.speed,
                  "saturated_fraction": run.saturated_fraction,
                  **({"solver_seconds": run.solver_seconds} if config.controller == "mpc" else {}),
-                 # Whole-state miss at the end (tangent norm, mixed units): every example has it.
+                 # Whole-state miss at the end (tangent norm, mixed units): every example has it;
+                 # against the plan as executed at this speed (velocities scaled).
                  "final_state_discrepancy": float(np.linalg.norm(
-                     space.diff(run.xs[-1], plan.xs[-1])))}
+                     space.diff(run.xs[-1], run.reference[-1])))}
         if points is not None:
             entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
             entry["final_position"] = points[-1].tolist()
@@ -626,8 +628,7 @@ def _iteration_samples(directories: Sequence[Path]) -> dict[str, np.ndarray]:
             label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
         else:
             loaded = load_result(directory)
-            h = loaded.result.history_arrays()
-            times = h["time_derivatives"] + h["time_backward"] + h["time_forward"]
+            times = loaded.result.iteration_times()
             summary = loaded.metadata.get("summary", {})
             label = loaded.metadata.get("example", directory.name)
             if "scenario" in summary:
@@ -807,6 +808,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "figure": _cmd_figure, "benchmark": _cmd_benchmark,
     }
     try:
+        # Every command but figure writes a directory: a file in the way would fail only when
+        # the results are written, after the work (figure's -o is the PNG file itself).
+        output = getattr(args, "output", None)
+        if args.command != "figure" and output is not None and output.exists() and (
+                not output.is_dir()):
+            raise InputError(f"--output {output} is a file, not a directory")
         if args.command in commands:
             return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")

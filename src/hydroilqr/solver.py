@@ -47,7 +47,7 @@ from .derivatives import (
     method_name,
 )
 from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
-from .parallel import ParallelDifferentiator, WorkerPool
+from .parallel import WorkerPool, parallelize
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
 
@@ -85,10 +85,12 @@ class SolverOptions:
         workers: Worker processes for derivatives and line-search trials (>= 1; 1 = serial).
             Results are identical for every value; see ``parallel.py``.
         keypoints: ``off`` (every knot), ``interval`` (every ``keypoint_interval`` knots,
-            linearly interpolated) or ``adaptive`` (those, bisected where the Jacobians change
-            by more than ``keypoint_tolerance``); see ``KeypointDifferentiator``.
+            linearly interpolated) or ``adaptive`` (those, bisected where the interpolation
+            misses a segment's midpoint by more than ``keypoint_tolerance``); see
+            ``KeypointDifferentiator``.
         keypoint_interval: Keypoint spacing in knots (>= 1).
-        keypoint_tolerance: Relative Jacobian change that triggers a bisection (> 0).
+        keypoint_tolerance: Relative error of the interpolation at a segment's midpoint that
+            triggers a bisection (> 0).
         final_policy: After the last iteration, linearize and run the backward pass once more
             where the last step moved the trajectory, so the returned ``gains``/``feedforward``
             belong to the returned trajectory (not an iteration; its seconds are
@@ -509,7 +511,8 @@ class ILQR:
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
         self._parallel = None
         if self.pool is not None:
-            inner = self._parallel = ParallelDifferentiator(inner, self.pool)
+            inner = parallelize(inner, self.pool)  # inside any keypoints the caller gave
+            self._parallel = inner.inner if isinstance(inner, KeypointDifferentiator) else inner
         if self.options.keypoints != "off":
             inner = KeypointDifferentiator(inner, self.options.keypoint_interval,
                                            adaptive=self.options.keypoints == "adaptive",
