@@ -357,11 +357,14 @@ def _mismatch(text: str) -> dict[str, float]:
 
 
 def _cmd_playback(args: argparse.Namespace) -> int:
-    from .io import json_bytes, npz_bytes, write_files_atomically
+    from .io import check_output_dir, json_bytes, load_plan, npz_bytes, write_files_atomically
     from .playback import PlaybackConfig, play
     from .plots import tracked_paths_png
 
-    example, problem, plan, meta = _playback_plan(args.result)
+    saved = load_plan(args.result)
+    example, problem, plan, meta = saved.example, saved.problem, saved.plan, saved.metadata
+    out = check_output_dir(args.output or args.result / "playback")
+    _check_divides("--time-step", args.time_step, plan.time_step)
     system = example.playback_system(problem, args.time_step, args.mismatch)
 
     def make_config(controller: str, speed: float) -> PlaybackConfig:
@@ -401,7 +404,6 @@ def _cmd_playback(args: argparse.Namespace) -> int:
         report.append(entry)
         arrays.update({f"run{i}_times": run.times, f"run{i}_xs": run.xs, f"run{i}_us": run.us})
         print(_json_line(entry))
-    out = args.output or args.result / "playback"
     files = {out / "playback.npz": npz_bytes(arrays),
              out / "playback.json": json_bytes({"format": "hydroilqr-playback/1", "runs": report,
                                                 "mismatch": args.mismatch,
@@ -417,6 +419,14 @@ def _cmd_playback(args: argparse.Namespace) -> int:
     write_files_atomically(files)
     print(json.dumps({"output": str(out)}))
     return 0
+
+
+def _check_divides(option: str, step: float, plan_step: float) -> None:
+    """A simulation step must divide the plan's step, or the plan's knots fall between steps."""
+    ratio = plan_step / step
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise InputError(f"{option} {step:g} s must divide the plan's step {plan_step:g} s "
+                         f"(e.g. {plan_step / max(1, round(ratio)):g})")
 
 
 def _check_scale_out(args: argparse.Namespace, options: SolverOptions) -> None:
@@ -476,8 +486,22 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_mpc(args: argparse.Namespace) -> int:
-    from .io import json_bytes, npz_bytes, versions, write_files_atomically
-    from .mpc import STATS_FIELDS, RecedingHorizon, RecedingHorizonConfig, clear_checkpoint
+    from .io import (
+        MPC_FORMAT,
+        MPC_JSON,
+        MPC_NPZ,
+        bundle_files,
+        check_output_dir,
+        versions,
+        write_files_atomically,
+    )
+    from .mpc import (
+        STATS_FIELDS,
+        RecedingHorizon,
+        RecedingHorizonConfig,
+        clear_checkpoint,
+        resolves_done,
+    )
     from .plots import base_velocity_png, gait_diagram_png
     from .progress import progress_bar
 
@@ -486,21 +510,21 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
                                    max_iterations=args.max_iterations or 5)
-    out = args.output or Path("results") / f"{example.name}-mpc"
+    out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
+    # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
-                "options": options.to_dict(), "execute_time_step": args.execute_time_step}
+                "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
+                "execute_time_step": args.execute_time_step}
     plant = None
     if args.execute_time_step is not None:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
+        _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
+    # Everything that can be refused is checked before the progress bar starts.
+    done = resolves_done(out, config, identity) if args.resume else 0
     # The pool is started before the progress bar's thread: forked workers inherit no threads.
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
-        if args.resume:
-            from .mpc import CHECKPOINT_JSON
-
-            done = json.loads((out / CHECKPOINT_JSON).read_text())["next_resolve"] if (
-                out / CHECKPOINT_JSON).is_file() else 0
-            bar.update(task, completed=done)
+        bar.update(task, completed=done)
         driver = RecedingHorizon(solver, setup.make_problem, config, plant)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
                             identity=identity, on_resolve=lambda st: bar.advance(task))
@@ -511,7 +535,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
              for s in result.stats]
     iterations = [s["iterations"] for s in stats]
     meta = {
-        "format": "hydroilqr-mpc/1", "example": example.name, "params": setup.identity,
+        "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
         "execute_time_step": args.execute_time_step,
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
@@ -522,7 +546,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
               "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
               "contacts": contacts}
-    files = {out / "mpc.npz": npz_bytes(arrays), out / "mpc.json": json_bytes(meta)}
+    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta)
     nq = setup.dynamics.state_space.nq
     if setup.dynamics.state_space.quaternion_starts:
         v_des = setup.identity.get("v_des", 0.0)
@@ -550,44 +574,19 @@ def _json_line(data: dict) -> str:
 
 
 def _solve_result(directory: Path):
-    """(example, problem rebuilt from the stored parameters, LoadedResult) of a solve result."""
+    """(example, problem, LoadedResult) of a solve result (kept for callers; see io.load_result)."""
     from .io import load_result
 
     loaded = load_result(directory)
-    example = get_example(loaded.metadata.get("example", ""))
-    params = loaded.metadata.get("problem", {}).get("metadata", {}).get("params")
-    if params is None:
-        raise InputError(f"{directory} does not record its problem parameters")
-    return example, example.rebuild(params), loaded
-
-
-def _playback_plan(directory: Path):
-    """(example, problem, plan, metadata) of a solve result or of a receding-horizon run.
-
-    A receding-horizon run's plan is its executed trajectory with each step's first-knot
-    feedback gains: the policy the controller actually applied, ready to replay at a finer step.
-    """
-    from .result import SolveResult, SolveStatus
-
-    mpc_json = directory / "mpc.json"
-    if not mpc_json.is_file():
-        example, problem, loaded = _solve_result(directory)
-        return example, problem, loaded.result, loaded.metadata
-    meta = json.loads(mpc_json.read_text())
-    example = get_example(meta["example"])
-    problem = example.rebuild(meta["params"])
-    with np.load(directory / "mpc.npz") as data:
-        xs, us, gains, dt = data["xs"], data["us"], data["gains"], float(data["time_step"])
-    plan = SolveResult(xs, us, gains, np.zeros_like(us), float("nan"), SolveStatus.CONVERGED,
-                       (), 0.0, problem.dynamics.state_space, problem.u_lower.copy(),
-                       problem.u_upper.copy(), dt, float("nan"))
-    return example, problem, plan, meta
+    return loaded.example(), loaded.rebuild_problem(), loaded
 
 
 def _load_trajectory(directory: Path):
     """(example, problem, xs, dt, metadata) of a solve or mpc result."""
-    example, problem, plan, meta = _playback_plan(directory)
-    return example, problem, plan.xs, plan.time_step, meta
+    from .io import load_plan
+
+    saved = load_plan(directory)
+    return saved.example, saved.problem, saved.plan.xs, saved.plan.time_step, saved.metadata
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -614,28 +613,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _iteration_samples(directories: Sequence[Path]) -> dict[str, np.ndarray]:
-    """Seconds of every iteration per result (solve or mpc), labelled by task."""
-    from .io import load_result
+    """Seconds of every iteration per result (see io.iteration_samples)."""
+    from .io import iteration_samples
 
-    samples = {}
-    for directory in directories:
-        if (directory / "mpc.json").is_file():
-            meta = json.loads((directory / "mpc.json").read_text())
-            with np.load(directory / "mpc.npz") as data:
-                times = data["iteration_times"]
-            label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
-        else:
-            loaded = load_result(directory)
-            h = loaded.result.history_arrays()
-            times = h["time_derivatives"] + h["time_backward"] + h["time_forward"]
-            summary = loaded.metadata.get("summary", {})
-            label = loaded.metadata.get("example", directory.name)
-            if "scenario" in summary:
-                label = f"{label} {summary['scenario']}"
-        if label in samples:  # two variants of one task: tell them apart by directory
-            label = f"{label} ({directory.name})"
-        samples[label] = times
-    return samples
+    return iteration_samples(directories)
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
@@ -659,23 +640,10 @@ def _cmd_figure(args: argparse.Namespace) -> int:
 
 
 def _initial_inputs(directory: Path, problem) -> np.ndarray:
-    """The inputs of a saved result, checked against ``problem`` (for ``--init``).
+    """The inputs of a saved result for ``--init`` (see io.initial_inputs)."""
+    from .io import initial_inputs
 
-    A result with another time step is resampled onto this problem's (each input held over its
-    own step), e.g. to refine a 10 ms plan at 5 ms.
-    """
-    from .io import load_result
-
-    saved = load_result(directory).result
-    try:
-        us = problem.inputs_from(saved.us, saved.time_step)
-    except InputError as exc:
-        raise InputError(f"--init {directory}: {exc}") from exc
-    expected = (problem.horizon, problem.nu)
-    if us.shape != expected:
-        raise InputError(f"--init {directory}: inputs have shape {us.shape}, this problem needs "
-                         f"{expected}")
-    return us
+    return initial_inputs(directory, problem)
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:

@@ -23,7 +23,9 @@ MPC for a task with a fixed end time, such as replanning a Kinova plan while it 
 
 After every resolve the driver can write a checkpoint; a run resumed from it computes
 exactly the same trajectory as an uninterrupted one (the checkpoint stores the warm start and the
-state bit for bit, and the derivative method ``auto`` chose).
+state bit for bit, and the derivative method ``auto`` chose). A checkpoint is replaced whole or
+not at all (:func:`~hydroilqr.io.write_files_atomically`): a run killed while writing one
+resumes from the last complete checkpoint.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ import numpy as np
 from .derivatives import AutoSelect, innermost, make_differentiator, method_name
 from .dynamics import DrakeDynamics
 from .errors import InputError
-from .io import json_bytes, npz_bytes, write_files_atomically
+from .io import bundle_files, json_bytes, read_bundle, recover, write_files_atomically
 from .problem import Problem
 from .result import SolveResult
 from .solver import ILQR
@@ -216,6 +218,19 @@ class RecedingHorizon:
             base.chosen = make_differentiator(method)
 
 
+def resolves_done(checkpoint_dir: str | Path, config: RecedingHorizonConfig,
+                  identity: dict | None = None) -> int:
+    """Checks the checkpoint a resume would read and returns how many resolves it holds.
+
+    For a caller that wants every refusal before it starts work (e.g. a progress bar).
+
+    Raises:
+        InputError: No checkpoint, a damaged one, or one from another run.
+    """
+    meta = {"config": asdict(config), "identity": identity or {}}
+    return _State.load(Path(checkpoint_dir), meta).next_resolve
+
+
 def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
             ) -> tuple[np.ndarray, np.ndarray]:
     """Runs the first ``steps`` knots of ``plan``'s policy on ``plant`` from ``plan.xs[0]``.
@@ -303,31 +318,42 @@ class _State:
         info = {**meta, "next_resolve": self.next_resolve, "method": self.method,
                 "time_step": self.time_step, "status": [s.status for s in self.stats],
                 "mu": self.mu}
-        write_files_atomically({directory / CHECKPOINT_NPZ: npz_bytes(arrays),
-                                directory / CHECKPOINT_JSON: json_bytes(info)})
+        write_files_atomically(bundle_files(directory, CHECKPOINT_NPZ, arrays, CHECKPOINT_JSON,
+                                            info))
 
     @classmethod
     def load(cls, directory: Path, meta: dict) -> _State:
+        if directory.is_dir():
+            recover(directory)  # completes a checkpoint whose write was interrupted
         npz, js = directory / CHECKPOINT_NPZ, directory / CHECKPOINT_JSON
-        if not (npz.is_file() and js.is_file()):
+        if not (npz.is_file() or js.is_file()):
             raise InputError(f"no checkpoint to resume in {directory}")
-        info = json.loads(js.read_text())
+        remedy = (f"remove {CHECKPOINT_NPZ} and {CHECKPOINT_JSON} from {directory} to start "
+                  "the run over")
+        a, info = read_bundle(directory, CHECKPOINT_NPZ, CHECKPOINT_JSON, remedy=remedy,
+                              required=("x", "guess", "xs", "us", "gains", "iteration_times",
+                                        "stats"))
         for key in ("config", "identity"):
             if info.get(key) != json.loads(json_bytes(meta[key])):
                 raise InputError(f"the checkpoint in {directory} is from a run with a different "
                                  f"{key}; remove it or use another output directory")
-        with np.load(npz) as data:
-            a = {k: data[k] for k in data.files}
         numeric = [f for f in STATS_FIELDS if f != "status"]
-        stats = []
-        for row, status in zip(a["stats"], info["status"], strict=True):
-            values = dict(zip(numeric, row.tolist(), strict=True))
-            values["resolve"] = int(values["resolve"])
-            values["iterations"] = int(values["iterations"])
-            stats.append(ResolveStats(status=status, **values))
-        return cls(int(info["next_resolve"]), a["x"], a["guess"], list(a["xs"]), list(a["us"]),
-                   list(a["gains"]), stats, a["iteration_times"].tolist(), info["method"],
-                   float(info["time_step"]), info.get("mu"))
+        try:
+            stats = []
+            for row, status in zip(a["stats"], info["status"], strict=True):
+                values = dict(zip(numeric, row.tolist(), strict=True))
+                values["resolve"] = int(values["resolve"])
+                values["iterations"] = int(values["iterations"])
+                stats.append(ResolveStats(status=status, **values))
+            state = cls(int(info["next_resolve"]), a["x"], a["guess"], list(a["xs"]),
+                        list(a["us"]), list(a["gains"]), stats, a["iteration_times"].tolist(),
+                        info["method"], float(info["time_step"]), info.get("mu"))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the checkpoint in {directory} is inconsistent "
+                             f"({type(exc).__name__}: {exc}); {remedy}") from exc
+        if len(state.stats) != state.next_resolve or len(state.xs) != len(state.us) + 1:
+            raise InputError(f"the checkpoint in {directory} is inconsistent; {remedy}")
+        return state
 
     def result(self) -> RecedingHorizonResult:
         return RecedingHorizonResult(

@@ -1,0 +1,318 @@
+"""Result and checkpoint files are replaced whole or not at all; damaged ones are refused."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from systems import DoubleIntegrator
+
+from hydroilqr import (
+    ILQR,
+    DrakeDynamics,
+    DynamicsConfig,
+    InputError,
+    Problem,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    SolverOptions,
+)
+from hydroilqr.cli import main
+from hydroilqr.io import (
+    JOURNAL_PREFIX,
+    load_result,
+    read_bundle,
+    recover,
+    save_result,
+    write_files_atomically,
+)
+from hydroilqr.mpc import CHECKPOINT_JSON, CHECKPOINT_NPZ, RecedingHorizon, RecedingHorizonConfig
+
+TESTS = Path(__file__).parent
+
+# Writes OLD files, then NEW ones with the process SIGKILLed at (stage, index) of the commit.
+KILLED_WRITER = textwrap.dedent("""
+    import os, signal, sys
+    from pathlib import Path
+    import hydroilqr.io as hio
+    directory, stage, index = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3])
+    names = ("a.npz", "a.json", "b.png")
+    hio.write_files_atomically({directory / n: b"old " + n.encode() for n in names})
+    def hook(at, i):
+        if (at, i) == (stage, index):
+            os.kill(os.getpid(), signal.SIGKILL)
+    hio._fault_hook = hook
+    hio.write_files_atomically({directory / n: b"new " + n.encode() for n in names})
+""")
+
+
+def contents(directory: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
+@pytest.mark.parametrize(("stage", "index", "expected"), [
+    ("written", 0, "old"),     # every temporary file complete, no commit yet
+    ("committed", 0, "new"),   # journal in place, nothing renamed
+    ("renamed", 0, "new"),     # the torn state of issue 11: one file new, the others old
+    ("renamed", 1, "new"),
+])
+def test_a_killed_write_is_whole_after_recovery(tmp_path, stage, index, expected):
+    proc = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(tmp_path), stage, str(index)],
+                          capture_output=True, check=False)
+    assert proc.returncode == -9, proc.stderr  # really killed mid-write
+    assert any(p.name.endswith(".tmp") for p in tmp_path.iterdir())  # a kill leaves debris
+    recover(tmp_path)
+    assert contents(tmp_path) == {n: f"{expected} {n}".encode()
+                                  for n in ("a.json", "a.npz", "b.png")}
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]  # no temp, no journal
+
+
+def test_the_next_write_finishes_an_interrupted_one_first(tmp_path):
+    """A journal rolled forward after a newer write would bring back older files."""
+    proc = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(tmp_path), "committed", "0"],
+                          capture_output=True, check=False)
+    assert proc.returncode == -9
+    write_files_atomically({tmp_path / "a.npz": b"newest"})
+    assert contents(tmp_path) == {"a.json": b"new a.json", "a.npz": b"newest",
+                                  "b.png": b"new b.png"}
+
+
+def test_live_writers_temporaries_are_left_alone(tmp_path):
+    mine = tmp_path / f".a.npz.{os.getpid()}.abcdefgh.tmp"
+    dead = tmp_path / ".a.npz.999999999.abcdefgh.tmp"  # beyond any pid: its writer is gone
+    legacy = tmp_path / ".a.npz.k2j4h6g8.tmp"           # written before temps carried a pid
+    for path in (mine, dead, legacy):
+        path.write_bytes(b"partial")
+    recover(tmp_path)
+    assert sorted(os.listdir(tmp_path)) == [mine.name]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Two cart-pole results of different horizons (as in issue 11's torn pair)."""
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+    root = tmp_path_factory.mktemp("results")
+    options = SolverOptions(max_iterations=1, derivative_method="central")
+    for name, horizon in (("long", 21), ("short", 10)):
+        problem = make_problem(horizon=horizon)
+        result = ILQR(options).solve(problem)
+        save_result(root / name, result, problem, options, extra={"example": "cart-pole-wall"})
+    return root
+
+
+def fresh(results, tmp_path, name="short") -> Path:
+    target = tmp_path / name
+    shutil.copytree(results / name, target)
+    return target
+
+
+def run_cli(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    return code, err
+
+
+def assert_one_line(code, err, *words):
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    for word in words:
+        assert word in err, err
+
+
+def test_a_mixed_result_is_refused(results, tmp_path, capsys):
+    torn = fresh(results, tmp_path)
+    shutil.copy(results / "long" / "result.npz", torn / "result.npz")  # new npz, old json
+    with pytest.raises(InputError, match="does not match"):
+        load_result(torn)
+    code, err = run_cli(capsys, "playback", str(torn), "-o", str(tmp_path / "play"))
+    assert_one_line(code, err, "result.npz", "result.json", "different writes")
+    assert not (tmp_path / "play").exists()
+
+
+def without_manifest(directory: Path) -> None:
+    """Strips the npz's size and hash from result.json, like a file written before them."""
+    meta = json.loads((directory / "result.json").read_text())
+    del meta["files"]
+    (directory / "result.json").write_text(json.dumps(meta))
+
+
+def test_a_mixed_result_without_manifest_is_refused_by_its_shapes(results, tmp_path):
+    torn = fresh(results, tmp_path)
+    without_manifest(torn)
+    assert load_result(torn).result.us.shape == (10, 1)  # old files still load
+    shutil.copy(results / "long" / "result.npz", torn / "result.npz")
+    with pytest.raises(InputError, match="21 steps but the metadata says 10"):
+        load_result(torn)
+
+
+@pytest.mark.parametrize(("damage", "words"), [
+    ("random npz", ["result.npz", "not a readable npz"]),
+    ("truncated npz", ["result.npz", "not a readable npz"]),
+    ("object npz", ["result.npz", "not a readable npz"]),
+    ("latin-1 json", ["result.json", "not valid JSON"]),
+    ("garbage json", ["result.json", "not valid JSON"]),
+    ("list json", ["result.json", "not a JSON object"]),
+    ("missing npz", ["result.npz"]),
+    ("missing key", ["inconsistent or incomplete", "KeyError"]),
+    ("missing array", ["lacks the array", "gains"]),
+])
+def test_damaged_results_are_one_line_errors(results, tmp_path, capsys, damage, words):
+    bad = fresh(results, tmp_path)
+    without_manifest(bad)  # the readers' own checks (the manifest would refuse all of these)
+    npz, js = bad / "result.npz", bad / "result.json"
+    rng = np.random.default_rng(11)
+    if damage == "random npz":
+        npz.write_bytes(rng.bytes(4000))
+    elif damage == "truncated npz":
+        npz.write_bytes(npz.read_bytes()[:-300])
+    elif damage == "object npz":
+        arrays = dict(np.load(npz))
+        arrays["xs"] = np.array([{"pickled": 1}], dtype=object)
+        np.savez(npz, **arrays)
+    elif damage == "latin-1 json":
+        js.write_bytes(js.read_text().replace('"status"', '"st\u00e4tus"').encode("latin-1"))
+    elif damage == "garbage json":
+        js.write_bytes(b"{not json")
+    elif damage == "list json":
+        js.write_text("[1, 2]")
+    elif damage == "missing npz":
+        npz.unlink()
+    elif damage == "missing key":
+        meta = json.loads(js.read_text())
+        del meta["solve_time"]
+        js.write_text(json.dumps(meta))
+    elif damage == "missing array":
+        arrays = dict(np.load(npz))
+        del arrays["gains"]
+        np.savez(npz, **arrays)
+    with pytest.raises(InputError) as err:
+        load_result(bad)
+    assert "\n" not in str(err.value) and all(w in str(err.value) for w in words), err.value
+    for argv in (["playback", str(bad), "-o", str(tmp_path / "play")],
+                 ["view", str(bad), "--html", str(tmp_path / "v.html")],
+                 ["figure", "iteration-times", str(bad), "-o", str(tmp_path / "f.png")],
+                 ["solve", "cart-pole-wall", "--horizon", "10", "--init", str(bad),
+                  "-o", str(tmp_path / "warm")]):
+        code, err_text = run_cli(capsys, *argv)
+        assert_one_line(code, err_text, *words)
+    assert sorted(os.listdir(tmp_path)) == ["short"]  # nothing written by any of them
+
+
+def test_corrupt_bytes_are_caught_by_the_manifest(results, tmp_path):
+    bad = fresh(results, tmp_path)
+    data = bytearray((bad / "result.npz").read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte inside the compressed arrays
+    (bad / "result.npz").write_bytes(bytes(data))
+    with pytest.raises(InputError, match="size or SHA-256 differ"):
+        load_result(bad)
+
+
+def test_an_mpc_directory_missing_its_npz(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "mpc.json").write_text('{"format": "hydroilqr-mpc/1"}')
+    for argv in (["view", str(run)], ["figure", "iteration-times", str(run), "-o",
+                                      str(tmp_path / "f.png")],
+                 ["figure", "base-velocity", str(run), "-o", str(tmp_path / "f.png")]):
+        code, err = run_cli(capsys, *argv)
+        assert_one_line(code, err, "mpc.npz")
+    assert not (tmp_path / "f.png").exists()
+
+
+# ---- checkpoints ----------------------------------------------------------------------------
+
+def tiny_problem(k0, x_start):
+    dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
+    space = dynamics.state_space
+    target = np.array([1.0 + 0.01 * k0, 0.0])
+    return Problem(dynamics, x_start, 6,
+                   QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), target),
+                   QuadraticTerminalCost(space, 10 * np.eye(2), target))
+
+
+CONFIG = RecedingHorizonConfig(window=6, shift=2, resolves=4, max_iterations=3)
+
+
+def run_mpc(checkpoint=None, resume=False):
+    driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
+                             CONFIG)
+    return driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=checkpoint, resume=resume,
+                      identity={"tiny": 1})
+
+
+# Runs the receding horizon and is SIGKILLed while writing the checkpoint of resolve 2.
+KILLED_MPC = textwrap.dedent("""
+    import os, signal, sys
+    from pathlib import Path
+    sys.path.insert(0, sys.argv[4])
+    import hydroilqr.io as hio
+    import test_result_files as t
+    stage, index, writes = sys.argv[2], int(sys.argv[3]), []
+    def hook(at, i):
+        if at == "written" and i == 0:
+            writes.append(1)
+        if len(writes) == 3 and (at, i) == (stage, index):
+            os.kill(os.getpid(), signal.SIGKILL)
+    hio._fault_hook = hook
+    t.run_mpc(Path(sys.argv[1]))
+""")
+
+
+@pytest.mark.parametrize(("stage", "index", "done"), [
+    ("written", 0, 2),    # before the commit: resumes from resolve 1's checkpoint
+    ("renamed", 0, 3),    # torn on disk (new npz, old json): rolled forward to resolve 2's
+])
+def test_resume_after_a_kill_while_checkpointing_is_bit_exact(tmp_path, stage, index, done):
+    from hydroilqr.mpc import resolves_done
+
+    full = run_mpc()
+    proc = subprocess.run([sys.executable, "-c", KILLED_MPC, str(tmp_path), stage, str(index),
+                           str(TESTS)], capture_output=True, check=False)
+    assert proc.returncode == -9, proc.stderr
+    assert resolves_done(tmp_path, CONFIG, {"tiny": 1}) == done
+    resumed = run_mpc(tmp_path, resume=True)
+    assert np.array_equal(resumed.xs, full.xs) and np.array_equal(resumed.us, full.us)
+    assert np.array_equal(resumed.gains, full.gains)
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".")]
+
+
+def test_a_mixed_checkpoint_is_refused_in_one_line(tmp_path):
+    early, late = tmp_path / "early", tmp_path / "late"
+    for directory, last in ((early, 0), (late, 1)):
+        def stop(stats, last=last):
+            if stats.resolve == last:
+                raise KeyboardInterrupt  # interrupted right after this resolve's checkpoint
+
+        driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")),
+                                 tiny_problem, CONFIG)
+        with pytest.raises(KeyboardInterrupt):
+            driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=directory,
+                       identity={"tiny": 1}, on_resolve=stop)
+    shutil.copy(late / CHECKPOINT_NPZ, early / CHECKPOINT_NPZ)
+    with pytest.raises(InputError) as err:
+        run_mpc(early, resume=True)
+    assert "does not match" in str(err.value) and "start the run over" in str(err.value)
+    # The same mix from a version that recorded no hash: the zip() crash of issue 11.
+    meta = json.loads((early / CHECKPOINT_JSON).read_text())
+    del meta["files"]
+    (early / CHECKPOINT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="inconsistent"):
+        run_mpc(early, resume=True)
+    (early / CHECKPOINT_JSON).write_bytes(b"\xff\xfe garbage")
+    with pytest.raises(InputError, match="not valid JSON"):
+        read_bundle(early, CHECKPOINT_NPZ, CHECKPOINT_JSON)
+
+
+def test_no_journal_is_left_by_a_normal_write(tmp_path):
+    write_files_atomically({tmp_path / "x.bin": b"1", tmp_path / "sub" / "y.bin": b"2"})
+    assert not list(tmp_path.glob(f"{JOURNAL_PREFIX}*"))
+    assert (tmp_path / "sub" / "y.bin").read_bytes() == b"2"
