@@ -22,7 +22,7 @@ import numpy as np
 from .benchmark import EXAMPLE_CASES
 from .derivatives import DERIVATIVE_METHODS
 from .dynamics import CONTACT_APPROXIMATIONS
-from .errors import HydroIlqrError, InputError, check_choice
+from .errors import HydroIlqrError, InputError, check_choice, one_line
 from .examples import EXAMPLES, get_example
 from .examples.base import Example
 from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
@@ -45,6 +45,19 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+# More processes than this only thrash: each holds its own Drake system (~160 MB).
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+
+
+def _workers(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(
+            f"{value} processes on {os.cpu_count() or 1} cores: at most {MAX_WORKERS} "
+            "(4 per core) are allowed")
     return value
 
 
@@ -97,7 +110,7 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--workers",
-        type=_positive_int,
+        type=_workers,
         default=None,
         help=f"worker processes for derivatives and line search (default {DEFAULT_WORKERS}, "
         "the cores here, or 1 when solves already run in parallel; 1 runs serially)",
@@ -118,7 +131,7 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("scale-out")
     g.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="where the independent solves run (default local)")
-    g.add_argument("--jobs", type=_positive_int, default=1,
+    g.add_argument("--jobs", type=_workers, default=1,
                    help="local processes, or LocalCluster workers for dask (default 1)")
     g.add_argument("--scheduler", default=None,
                    help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
@@ -177,6 +190,8 @@ def _option_overrides(items: list[str]) -> dict:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``hydroilqr`` command."""
     parser = _Parser(prog="hydroilqr", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error (or HYDROILQR_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     solve_p = sub.add_parser(
@@ -256,7 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     for example in EXAMPLES.values():
         if type(example).receding_horizon is Example.receding_horizon:
             continue
-        ex_p = mpc_examples.add_parser(example.name, help=example.description)
+        text = example.mpc_description or example.description
+        ex_p = mpc_examples.add_parser(example.name, help=text, description=text)
         example.add_arguments(ex_p)
         ex_p.add_argument("--resolves", type=_positive_int, default=100,
                           help="number of windows solved (100)")
@@ -297,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
                              description="Every example: the paper's algorithm (serial "
                              "autodiff) and the default solver in the same run, per-phase "
                              "times, worker scaling; JSON lines and a Fig. 9 box plot.")
-    bench_p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+    bench_p.add_argument("--workers", type=_workers, default=os.cpu_count() or 1,
                          help="worker processes of the default solver (default: all cores)")
     bench_p.add_argument("--cases", default=",".join(EXAMPLE_CASES),
                          help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)})")
@@ -326,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="mpc: plan knots executed between replans (5)")
     play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
                         help="mpc: iteration cap of each replan (5)")
-    play_p.add_argument("--workers", type=_positive_int, default=None,
+    play_p.add_argument("--workers", type=_workers, default=None,
                         help=f"mpc: solver worker processes (default {DEFAULT_WORKERS})")
     play_p.add_argument("--time-step", type=_positive_float, default=0.001,
                         help="simulation step in s (default 0.001)")
@@ -437,7 +453,7 @@ def _check_scale_out(args: argparse.Namespace, options: SolverOptions) -> None:
 def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
     from .errors import check_choice
     from .examples.kinova_ball import SCENARIOS
-    from .io import json_bytes, versions, write_files_atomically
+    from .io import check_output_dir, json_bytes, versions, write_files_atomically
     from .progress import progress_bar
     from .sweeps import kinova_grid, open_executor
 
@@ -447,6 +463,7 @@ def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
     limits = {"both": [True, False], "on": [True], "off": [False]}[args.limits]
     options = _options(args)
     _check_scale_out(args, options)
+    check_output_dir(args.output)
     with open_executor(args.executor, args.jobs, args.scheduler) as executor, progress_bar() as bar:
         task = bar.add_task("kinova grid", total=len(scenarios) * len(limits))
         rows = kinova_grid(scenarios, limits, options, executor,
@@ -464,10 +481,11 @@ def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from .benchmark import run_all
-    from .io import write_files_atomically
+    from .io import check_output_dir, write_files_atomically
     from .plots import iteration_time_boxplot_png
     from .progress import comparison_table
 
+    check_output_dir(args.output)
     cases = tuple(c.strip() for c in args.cases.split(",") if c.strip())
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
@@ -506,11 +524,11 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     from .progress import progress_bar
 
     example = get_example(args.example)
+    out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
     options = _options(args)
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
                                    max_iterations=args.max_iterations or 5)
-    out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
@@ -590,12 +608,14 @@ def _load_trajectory(directory: Path):
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from .io import write_files_atomically
+    from .io import check_output_dir, check_output_file, write_files_atomically
     from .viewer import play_live, record_html, snapshot_pngs
 
     example, problem, xs, dt, _ = _load_trajectory(args.result)
     files = {}
-    html_path = args.html or args.result / "view.html"
+    html_path = check_output_file(args.html or args.result / "view.html", "--html")
+    if args.snapshots:
+        check_output_dir(args.result, "snapshot directory")
     files[html_path] = record_html(problem.dynamics, xs, dt, title=example.name).encode()
     if args.snapshots:
         try:
@@ -620,16 +640,20 @@ def _iteration_samples(directories: Sequence[Path]) -> dict[str, np.ndarray]:
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
-    from .io import write_files_atomically
+    from .io import check_output_file, write_files_atomically
     from .plots import base_velocity_png, iteration_time_boxplot_png
 
+    check_output_file(args.output)
     if args.kind == "iteration-times":
         samples = _iteration_samples(args.results)
         png = iteration_time_boxplot_png(samples, title="seconds per iteration")
     else:
         runs = {}
         for directory in args.results:
-            _, problem, xs, dt, meta = _load_trajectory(directory)
+            example, problem, xs, dt, meta = _load_trajectory(directory)
+            if not problem.dynamics.state_space.quaternion_starts:
+                raise InputError(f"figure base-velocity needs a floating-base result; {directory} "
+                                 f"({example.name}) has a fixed base")
             nq = problem.dynamics.state_space.nq
             v_des = meta.get("params", {}).get("v_des", 0.0)
             runs[f"v_des {v_des:g}"] = (np.arange(len(xs)) * dt, xs[:, nq + 3], v_des)
@@ -647,11 +671,12 @@ def _initial_inputs(directory: Path, problem) -> np.ndarray:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from .io import save_result
+    from .io import check_output_dir, save_result
     from .plots import convergence_png
     from .progress import IterationTable
 
     example = get_example(args.example)
+    out = check_output_dir(args.output or Path("results") / example.name)
     options = _options(args)
     problem, us0 = example.build(args)
     stages = [] if args.init is not None else example.warm_start_stages(problem)
@@ -671,7 +696,6 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     summary = example.summarize(problem, result.xs, result.us)
     if stage_records:
         summary["warm_start_stages"] = stage_records
-    out = args.output or Path("results") / example.name
     png = convergence_png({args.solver: result}, title=example.name)
     save_result(
         out,
@@ -702,13 +726,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .io import json_bytes, versions, write_files_atomically
+    from .io import check_output_dir, json_bytes, versions, write_files_atomically
     from .plots import modulus_sweep_png
     from .progress import progress_bar
     from .sweeps import log_moduli, modulus_sweep, open_executor, points_csv, tunnelling_onset
 
     options = _options(args)
     _check_scale_out(args, options)
+    check_output_dir(args.output)
     if args.moduli:
         moduli = np.array(sorted(args.moduli))
     else:
@@ -766,9 +791,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the process exit status."""
+    """Entry point; returns the process exit status.
+
+    2 for a user's error (bad input, unreadable or unwritable file: one line on stderr), 1 for
+    an unexpected exception (one line; ``--debug`` or ``HYDROILQR_DEBUG=1`` shows the
+    traceback), 130 when interrupted.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = args.debug or os.environ.get("HYDROILQR_DEBUG", "") not in ("", "0")
     commands = {
         "solve": _cmd_solve, "sweep-modulus": _cmd_sweep, "sweep-kinova": _cmd_sweep_kinova,
         "mpc": _cmd_mpc, "playback": _cmd_playback, "view": _cmd_view,
@@ -778,12 +809,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command in commands:
             return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
-    except HydroIlqrError as exc:
-        print(f"hydroilqr: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("hydroilqr: interrupted", file=sys.stderr)
         return 130
+    except HydroIlqrError as exc:
+        if debug:
+            raise
+        print(f"hydroilqr: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # permissions, a full disk, a vanished file: the user's to fix
+        if debug:
+            raise
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"hydroilqr: error: {exc.strerror or one_line(exc)}{where}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: say so in one line, never hide it
+        if debug:
+            raise
+        print(f"hydroilqr: internal error: {type(exc).__name__}: {one_line(exc)} (rerun with "
+              "--debug or HYDROILQR_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -40,6 +40,7 @@ class Example(ABC):
 
     name: str = ""
     description: str = ""
+    mpc_description: str = ""  # what ``hydroilqr mpc NAME`` does (default: description)
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Adds the example's own CLI options (the common ones are added by the CLI)."""

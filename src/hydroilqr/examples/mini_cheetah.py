@@ -219,6 +219,8 @@ class MiniCheetahExample(Example):
 
     name = "mini-cheetah"
     description = "Mini Cheetah: one 0.2 s window from standing (use 'hydroilqr mpc' for gaits)"
+    mpc_description = ("Mini Cheetah gait discovery: windows (0.2 s by default) solved one "
+                       "after another, each shifted and warm-started (--resolves of them)")
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--v-des", type=float, default=1.0, help="target speed, m/s (1.0)")

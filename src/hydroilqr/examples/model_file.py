@@ -117,7 +117,10 @@ def read_spec(path: str | Path) -> dict:
     if not path.is_file():
         raise InputError(f"problem spec not found: {path}")
     try:
-        spec = tomllib.loads(path.read_text())
+        spec = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path} is not UTF-8 text (TOML must be): {exc.reason} at byte "
+                         f"{exc.start}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: {exc}") from exc
     _table(spec, "top level", ("model", "problem"))

@@ -1,0 +1,195 @@
+"""The CLI refuses bad output locations before any work and reports every failure in one line."""
+
+import errno
+import json
+import os
+import tempfile
+
+import pytest
+
+from hydroilqr import cli
+from hydroilqr.cli import main
+from hydroilqr.io import load_result, save_result
+
+
+def run_cli(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse errors and --help
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def assert_one_line(code, err, *words, status=2):
+    assert code == status, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    for word in words:
+        assert word in err, err
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    """A short cart-pole result saved as the CLI would."""
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+    directory = tmp_path_factory.mktemp("saved") / "cart-pole"
+    problem = make_problem(horizon=10)
+    options = SolverOptions(max_iterations=1, derivative_method="central")
+    save_result(directory, ILQR(options).solve(problem), problem, options,
+                extra={"example": "cart-pole-wall"})
+    return directory
+
+
+@pytest.fixture
+def no_solving(monkeypatch):
+    """Any solve (or benchmark) fails the test: the refusal must come before the work."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("work started before the output location was checked")
+
+    monkeypatch.setattr("hydroilqr.solver.ILQR.solve", refuse)
+    monkeypatch.setattr("hydroilqr.benchmark.run_all", refuse)
+
+
+def output_commands(saved, out):
+    """Every command that writes, with ``out`` as its output location."""
+    return [
+        ["solve", "cart-pole-wall", "--horizon", "10", "-o", out],
+        ["sweep-modulus", "--count", "2", "-o", out],
+        ["sweep-kinova", "--scenarios", "forward", "--limits", "on", "-o", out],
+        ["mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--no-progress", "-o", out],
+        ["playback", str(saved), "-o", out],
+        ["benchmark", "--cases", "cart-pole", "-o", out],
+    ]
+
+
+def test_an_output_that_is_a_file_is_refused_before_solving(saved, tmp_path, capsys, no_solving):
+    occupied = tmp_path / "occupied"
+    occupied.write_text("mine")
+    for argv in output_commands(saved, str(occupied)):
+        code, _, err = run_cli(capsys, *argv)
+        assert_one_line(code, err, str(occupied), "not a directory")
+    for argv in output_commands(saved, str(occupied / "below")):
+        code, _, err = run_cli(capsys, *argv)
+        assert_one_line(code, err, "not a directory")
+    assert occupied.read_text() == "mine"
+    code, _, err = run_cli(capsys, "figure", "iteration-times", str(saved), "-o", str(tmp_path))
+    assert_one_line(code, err, "is a directory")
+    code, _, err = run_cli(capsys, "view", str(saved), "--html", str(tmp_path))
+    assert_one_line(code, err, "--html", "is a directory")
+    assert sorted(os.listdir(tmp_path)) == ["occupied"]
+
+
+def unwritable_directory(tmp_path):
+    """A directory this process cannot write in (root ignores permission bits: use sysfs)."""
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    for candidate in (locked, "/sys"):
+        try:
+            fd, probe = tempfile.mkstemp(dir=candidate)
+        except OSError:
+            return candidate
+        os.close(fd)
+        os.unlink(probe)
+    pytest.skip("no unwritable directory here")
+
+
+def test_an_unwritable_output_is_refused_before_solving(saved, tmp_path, capsys, no_solving):
+    out = os.path.join(unwritable_directory(tmp_path), "hydroilqr-out")
+    for argv in output_commands(saved, out):
+        code, _, err = run_cli(capsys, *argv)
+        assert_one_line(code, err, "cannot write")
+    code, _, err = run_cli(capsys, "figure", "iteration-times", str(saved), "-o", out + ".png")
+    assert_one_line(code, err, "cannot write")
+    assert not os.path.exists(out)
+
+
+def test_os_errors_are_one_line_and_leave_no_partial_file(tmp_path, capsys, monkeypatch):
+    def disk_full(path, data, mode):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr("hydroilqr.io._write_temp", disk_full)
+    out = tmp_path / "run"
+    code, _, err = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "10",
+                           "--max-iterations", "1", "--derivatives", "central", "-o", str(out))
+    assert_one_line(code, err, "No space left on device", "result.npz")
+    assert not out.exists() or not os.listdir(out)
+
+
+def test_unexpected_errors_are_one_line_unless_debugging(saved, tmp_path, capsys, monkeypatch):
+    def bug(args):
+        return {}["missing"]
+
+    monkeypatch.setattr(cli, "_cmd_figure", bug)
+    argv = ("figure", "iteration-times", str(saved), "-o", str(tmp_path / "f.png"))
+    code, _, err = run_cli(capsys, *argv)
+    assert_one_line(code, err, "internal error", "KeyError", "--debug", status=1)
+    with pytest.raises(KeyError):
+        main(["--debug", *argv])
+    monkeypatch.setenv("HYDROILQR_DEBUG", "1")
+    with pytest.raises(KeyError):
+        main(list(argv))
+
+
+def test_non_utf8_spec_is_a_one_line_error(tmp_path, capsys):
+    spec = tmp_path / "problem.toml"
+    spec.write_bytes("[model]\nfiles = ['r\u00f6bot.urdf']\n".encode("latin-1"))
+    code, _, err = run_cli(capsys, "solve", "model", "--spec", str(spec), "-o",
+                           str(tmp_path / "out"))
+    assert_one_line(code, err, "problem.toml", "not UTF-8")
+
+
+def test_base_velocity_of_a_fixed_base_result(saved, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "figure", "base-velocity", str(saved), "-o",
+                           str(tmp_path / "v.png"))
+    assert_one_line(code, err, "floating-base", "cart-pole-wall")
+    assert not (tmp_path / "v.png").exists()
+
+
+def test_worker_counts_are_capped(capsys):
+    for argv in (["solve", "cart-pole-wall", "--workers", "1000"],
+                 ["sweep-modulus", "--jobs", "1000"],
+                 ["playback", "x", "--workers", "1000"],
+                 ["benchmark", "--workers", "1000"]):
+        code, _, err = run_cli(capsys, *argv)
+        assert_one_line(code, err, "1000", f"at most {cli.MAX_WORKERS}")
+
+
+def test_playback_step_must_divide_the_plan_step(saved, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "playback", str(saved), "--time-step", "0.003",
+                           "-o", str(tmp_path / "play"))
+    assert_one_line(code, err, "--time-step", "0.003", "divide", "0.01")
+    assert not (tmp_path / "play").exists()
+
+
+def test_mpc_refusals_come_before_the_progress_bar(tmp_path, capsys):
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2")
+    code, _, err = run_cli(capsys, *common, "--execute-time-step", "0.003", "-o",
+                           str(tmp_path / "a"))
+    assert_one_line(code, err, "--execute-time-step", "divide")
+    code, _, err = run_cli(capsys, *common, "--resume", "-o", str(tmp_path / "b"))
+    assert_one_line(code, err, "no checkpoint")
+    code, out, _ = run_cli(capsys, "mpc", "--help")
+    assert code == 0 and "one 0.2 s window" not in out and "gait" in out
+
+
+def test_mpc_resumes_with_another_worker_count(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("hydroilqr.mpc.clear_checkpoint", lambda directory: None)
+    out = str(tmp_path / "run")
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--shift", "2",
+              "--max-iterations", "1", "--derivatives", "forward", "--no-progress", "-o", out)
+    code, _, err = run_cli(capsys, *common, "--workers", "1")
+    assert code == 0, err
+    first = json.loads((tmp_path / "run" / "mpc.json").read_text())
+    code, _, err = run_cli(capsys, *common, "--workers", "2", "--resume")
+    assert code == 0, err
+    again = json.loads((tmp_path / "run" / "mpc.json").read_text())
+    assert again["stats"] == first["stats"]  # nothing re-solved: the same run, resumed
+    code, _, err = run_cli(capsys, *common, "--resume", "--v-des", "0.5")
+    assert_one_line(code, err, "different identity")
+
+
+def test_saved_result_loads_after_checks(saved):
+    assert load_result(saved).result.us.shape == (10, 1)
