@@ -316,3 +316,46 @@ def test_no_journal_is_left_by_a_normal_write(tmp_path):
     write_files_atomically({tmp_path / "x.bin": b"1", tmp_path / "sub" / "y.bin": b"2"})
     assert not list(tmp_path.glob(f"{JOURNAL_PREFIX}*"))
     assert (tmp_path / "sub" / "y.bin").read_bytes() == b"2"
+
+
+# ---- saving and loading from Python -----------------------------------------------------------
+
+def test_api_result_round_trip(tmp_path, rng):
+    import hydroilqr
+
+    problem = tiny_problem(0, np.array([0.2, -0.1]))
+    problem = Problem(problem.dynamics, problem.x0, problem.horizon, problem.running_cost,
+                      problem.terminal_cost, u_lower=-3.0, u_upper=3.0)
+    options = SolverOptions(derivative_method="forward", max_iterations=4)
+    with ILQR(options) as solver:
+        result = solver.solve(problem)
+    out = hydroilqr.save_result(tmp_path / "mine", result, problem, options,
+                                summary={"miss": 0.25}, extra={"note": "first try"})
+    loaded = hydroilqr.load_result(out)
+    assert isinstance(loaded, hydroilqr.LoadedResult)
+    r = loaded.result
+    for name in ("xs", "us", "gains", "feedforward", "u_lower", "u_upper"):
+        assert np.array_equal(getattr(r, name), getattr(result, name)), name
+    assert r.history == result.history and r.time_step == result.time_step
+    assert (r.status, r.cost, r.derivative_method) == (result.status, result.cost,
+                                                       result.derivative_method)
+    assert loaded.metadata["note"] == "first try" and loaded.metadata["summary"]["miss"] == 0.25
+    assert loaded.metadata["problem"]["horizon"] == 6
+    policy, original = loaded.policy(), result.policy()
+    for k in range(problem.horizon):
+        x = result.xs[k] + rng.normal(scale=0.5, size=2)
+        assert np.array_equal(policy(k, x), original(k, x))
+    assert np.any(policy(0, np.array([50.0, 0.0])) == -3.0)  # the saved bounds clip
+    with pytest.raises(InputError, match="not written by an example"):
+        loaded.rebuild_problem()
+    with pytest.raises(InputError, match="needs a SolveResult"):
+        hydroilqr.save_result(result, tmp_path / "swapped")
+    assert not (tmp_path / "swapped").exists()
+
+
+def test_an_example_result_rebuilds_its_problem(results):
+    loaded = load_result(results / "short")
+    problem = loaded.rebuild_problem()
+    assert problem.horizon == 10 and loaded.example().name == "cart-pole-wall"
+    assert np.allclose(problem.dynamics.rollout(problem.x0, loaded.result.us)[-1],
+                       loaded.result.xs[-1], atol=1e-9)

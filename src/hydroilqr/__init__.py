@@ -17,6 +17,7 @@ from .derivatives import (
 )
 from .dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
 from .errors import DynamicsError, HydroIlqrError, InputError
+from .io import LoadedResult, load_result, save_result
 from .problem import Problem
 from .result import IterationRecord, Policy, SolveResult, SolveStatus
 from .solver import ILQR, SolverOptions, solve
@@ -36,6 +37,7 @@ __all__ = [
     "HydroIlqrError",
     "InputError",
     "IterationRecord",
+    "LoadedResult",
     "Policy",
     "Problem",
     "QuadraticRunningCost",
@@ -49,6 +51,8 @@ __all__ = [
     "SystemBuilder",
     "TerminalCost",
     "TerminalExpansion",
+    "load_result",
     "make_differentiator",
+    "save_result",
     "solve",
 ]
