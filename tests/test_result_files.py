@@ -85,11 +85,12 @@ def test_the_next_write_finishes_an_interrupted_one_first(tmp_path):
 def test_live_writers_temporaries_are_left_alone(tmp_path):
     mine = tmp_path / f".a.npz.{os.getpid()}.abcdefgh.tmp"
     dead = tmp_path / ".a.npz.999999999.abcdefgh.tmp"  # beyond any pid: its writer is gone
-    legacy = tmp_path / ".a.npz.k2j4h6g8.tmp"           # written before temps carried a pid
-    for path in (mine, dead, legacy):
+    legacy = tmp_path / ".result.npz.k2j4h6g8.tmp"      # written before temps carried a pid
+    foreign = tmp_path / ".notes.k2j4h6g8.tmp"          # someone else's: left alone
+    for path in (mine, dead, legacy, foreign):
         path.write_bytes(b"partial")
     recover(tmp_path)
-    assert sorted(os.listdir(tmp_path)) == [mine.name]
+    assert sorted(os.listdir(tmp_path)) == sorted([mine.name, foreign.name])
 
 
 @pytest.fixture(scope="module")

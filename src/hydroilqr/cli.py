@@ -442,7 +442,7 @@ def _check_divides(option: str, step: float, plan_step: float) -> None:
     ratio = plan_step / step
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
         raise InputError(f"{option} {step:g} s must divide the plan's step {plan_step:g} s "
-                         f"(e.g. {plan_step / max(1, round(ratio)):g})")
+                         "(be that step over a whole number)")
 
 
 def _check_scale_out(args: argparse.Namespace, options: SolverOptions) -> None:

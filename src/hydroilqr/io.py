@@ -49,6 +49,9 @@ JOURNAL_PREFIX = ".hydroilqr-commit."
 # Temporary files are named .NAME.PID.RANDOM.tmp: a temp whose writer is dead is stale.
 _TEMP = re.compile(r"^\.(?P<name>.+?)\.(?:(?P<pid>\d+)\.)?[A-Za-z0-9_]{8}\.tmp$")
 
+_LEGACY_NAMES = frozenset({"result.npz", "result.json", "convergence.png", "mpc.npz", "mpc.json",
+                           "checkpoint.npz", "checkpoint.json"})
+
 # Test hook: called as _fault_hook(stage, index) at "written" (all temps complete), "committed"
 # (journal in place) and "renamed" (after the index-th rename); tests kill the process there.
 _fault_hook: Callable[[str, int], None] | None = None
@@ -137,7 +140,7 @@ def recover(directory: str | Path) -> None:
                 journal.unlink()
         for path in directory.iterdir():
             match = _TEMP.match(path.name)
-            if match and not _alive(match["pid"]):
+            if match and not _alive(match["pid"], match["name"]):
                 with contextlib.suppress(FileNotFoundError):
                     path.unlink()
     except PermissionError as exc:
@@ -180,10 +183,11 @@ def _fsync_directory(directory: Path) -> None:
         os.close(fd)
 
 
-def _alive(pid: str | None) -> bool:
+def _alive(pid: str | None, name: str) -> bool:
     """Whether the process that wrote a temporary file may still be writing it."""
     if pid is None:
-        return False  # written before temporary names carried the writer's pid
+        # Written before temporary names carried the writer's pid: only ours are removed.
+        return name not in _LEGACY_NAMES
     if int(pid) == os.getpid():
         return True
     try:
@@ -268,7 +272,9 @@ def read_npz(path: str | Path, required: Sequence[str] = ()) -> dict[str, np.nda
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}  # decompresses all: damage shows here
     except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
-        raise InputError(f"{path} is not a readable npz archive ({one_line(exc, 120)})") from exc
+        reason = ("it holds pickled objects, which are never loaded" if "pickle" in str(exc)
+                  else one_line(exc, 120))
+        raise InputError(f"{path} is not a readable npz archive ({reason})") from exc
     missing = [k for k in required if k not in arrays]
     if missing:
         raise InputError(f"{path} lacks the array(s) {', '.join(missing)}")
