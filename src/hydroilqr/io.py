@@ -306,8 +306,9 @@ def read_bundle(directory: str | Path, npz_name: str, json_name: str, *, fmt: st
     if directory.is_dir():
         recover(directory)
     npz_path, json_path = directory / npz_name, directory / json_name
-    if not json_path.is_file() or not npz_path.is_file():
-        raise InputError(f"no {json_name} and {npz_name} in {directory}")
+    missing = [p.name for p in (json_path, npz_path) if not p.is_file()]
+    if missing:
+        raise InputError(f"{' and '.join(missing)} not found in {directory}; {remedy}")
     try:
         meta = read_json(json_path)
         if fmt is not None and meta.get("format") != fmt:
