@@ -535,8 +535,8 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
                 "execute_time_step": args.execute_time_step}
     plant = None
     if args.execute_time_step is not None:
-        plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
         _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
+        plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     # Everything that can be refused is checked before the progress bar starts.
     done = resolves_done(out, config, identity) if args.resume else 0
     # The pool is started before the progress bar's thread: forked workers inherit no threads.
