@@ -360,3 +360,13 @@ def test_an_example_result_rebuilds_its_problem(results):
     assert problem.horizon == 10 and loaded.example().name == "cart-pole-wall"
     assert np.allclose(problem.dynamics.rollout(problem.x0, loaded.result.us)[-1],
                        loaded.result.xs[-1], atol=1e-9)
+
+
+def test_a_reader_rolling_a_live_write_forward_does_not_break_it(tmp_path, monkeypatch):
+    """A reader may recover() between the writer's commit and its renames."""
+    import hydroilqr.io as hio
+
+    monkeypatch.setattr(hio, "_fault_hook",
+                        lambda stage, i: recover(tmp_path) if stage == "committed" else None)
+    write_files_atomically({tmp_path / "a.npz": b"1", tmp_path / "a.json": b"2"})
+    assert contents(tmp_path) == {"a.json": b"2", "a.npz": b"1"}

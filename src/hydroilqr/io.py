@@ -100,11 +100,14 @@ def write_files_atomically(files: dict[Path, bytes]) -> None:
         committed = True
         _fire("committed", 0)
         for i, (tmp, path) in enumerate(temps):
-            os.replace(tmp, path)
+            # A concurrent reader may have rolled this batch forward already (see recover).
+            with contextlib.suppress(FileNotFoundError):
+                os.replace(tmp, path)
             _fire("renamed", i)
         for directory in dict.fromkeys(path.parent for path in files):
             _fsync_directory(directory)
-        journal.unlink()
+        with contextlib.suppress(FileNotFoundError):
+            journal.unlink()
     finally:
         if not committed:
             for tmp, _ in temps:
