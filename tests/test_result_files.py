@@ -352,6 +352,9 @@ def test_api_result_round_trip(tmp_path, rng):
     with pytest.raises(InputError, match="needs a SolveResult"):
         hydroilqr.save_result(result, tmp_path / "swapped")
     assert not (tmp_path / "swapped").exists()
+    with pytest.raises(InputError, match=r"cannot be saved as JSON.*object"):
+        hydroilqr.save_result(out, result, extra={"solver": object()})
+    assert load_result(out).metadata["note"] == "first try"  # the earlier result is intact
 
 
 def test_an_example_result_rebuilds_its_problem(results):

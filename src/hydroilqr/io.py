@@ -216,8 +216,15 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 
 
 def json_bytes(data: dict) -> bytes:
-    """Pretty JSON as bytes; non-finite floats become null."""
-    return (json.dumps(clean_json(data), indent=2, sort_keys=False) + "\n").encode()
+    """Pretty JSON as bytes; non-finite floats become null.
+
+    Raises:
+        InputError: ``data`` holds a value JSON cannot represent (e.g. an object in ``extra``).
+    """
+    try:
+        return (json.dumps(clean_json(data), indent=2, sort_keys=False) + "\n").encode()
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"metadata cannot be saved as JSON: {one_line(exc)}") from exc
 
 
 def clean_json(value):
