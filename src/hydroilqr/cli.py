@@ -22,7 +22,7 @@ import numpy as np
 from .benchmark import EXAMPLE_CASES
 from .derivatives import DERIVATIVE_METHODS
 from .dynamics import CONTACT_APPROXIMATIONS
-from .errors import HydroIlqrError, InputError, check_choice
+from .errors import HydroIlqrError, InputError, check_choice, one_line
 from .examples import EXAMPLES, get_example
 from .examples.base import Example
 from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
@@ -45,6 +45,19 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+# More processes than this only thrash: each holds its own Drake system (~160 MB).
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+
+
+def _workers(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(
+            f"{value} processes on {os.cpu_count() or 1} cores: at most {MAX_WORKERS} "
+            "(4 per core) are allowed")
     return value
 
 
@@ -97,7 +110,7 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--workers",
-        type=_positive_int,
+        type=_workers,
         default=None,
         help=f"worker processes for derivatives and line search (default {DEFAULT_WORKERS}, "
         "the cores here, or 1 when solves already run in parallel; 1 runs serially)",
@@ -119,7 +132,7 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("scale-out")
     g.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="where the independent solves run (default local)")
-    g.add_argument("--jobs", type=_positive_int, default=1,
+    g.add_argument("--jobs", type=_workers, default=1,
                    help="local processes, or LocalCluster workers for dask (default 1)")
     g.add_argument("--scheduler", default=None,
                    help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
@@ -178,6 +191,8 @@ def _option_overrides(items: list[str]) -> dict:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``hydroilqr`` command."""
     parser = _Parser(prog="hydroilqr", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an unexpected error (or HYDROILQR_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     solve_p = sub.add_parser(
@@ -257,7 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     for example in EXAMPLES.values():
         if type(example).receding_horizon is Example.receding_horizon:
             continue
-        ex_p = mpc_examples.add_parser(example.name, help=example.description)
+        text = example.mpc_description or example.description
+        ex_p = mpc_examples.add_parser(example.name, help=text, description=text)
         example.add_arguments(ex_p)
         ex_p.add_argument("--resolves", type=_positive_int, default=100,
                           help="number of windows solved (100)")
@@ -298,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
                              description="Every example: the paper's algorithm (serial "
                              "autodiff) and the default solver in the same run, per-phase "
                              "times, worker scaling; JSON lines and a Fig. 9 box plot.")
-    bench_p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
+    bench_p.add_argument("--workers", type=_workers, default=os.cpu_count() or 1,
                          help="worker processes of the default solver (default: all cores)")
     bench_p.add_argument("--cases", default=",".join(EXAMPLE_CASES),
                          help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)})")
@@ -327,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="mpc: plan knots executed between replans (5)")
     play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
                         help="mpc: iteration cap of each replan (5)")
-    play_p.add_argument("--workers", type=_positive_int, default=None,
+    play_p.add_argument("--workers", type=_workers, default=None,
                         help=f"mpc: solver worker processes (default {DEFAULT_WORKERS})")
     play_p.add_argument("--time-step", type=_positive_float, default=0.001,
                         help="simulation step in s (default 0.001)")
@@ -358,11 +374,14 @@ def _mismatch(text: str) -> dict[str, float]:
 
 
 def _cmd_playback(args: argparse.Namespace) -> int:
-    from .io import json_bytes, npz_bytes, write_files_atomically
+    from .io import check_output_dir, json_bytes, load_plan, npz_bytes, write_files_atomically
     from .playback import PlaybackConfig, play
     from .plots import tracked_paths_png
 
-    example, problem, plan, meta = _playback_plan(args.result)
+    saved = load_plan(args.result)
+    example, problem, plan, meta = saved.example, saved.problem, saved.plan, saved.metadata
+    out = check_output_dir(args.output or args.result / "playback")
+    _check_divides("--time-step", args.time_step, plan.time_step)
     system = example.playback_system(problem, args.time_step, args.mismatch)
 
     def make_config(controller: str, speed: float) -> PlaybackConfig:
@@ -403,7 +422,6 @@ def _cmd_playback(args: argparse.Namespace) -> int:
         report.append(entry)
         arrays.update({f"run{i}_times": run.times, f"run{i}_xs": run.xs, f"run{i}_us": run.us})
         print(_json_line(entry))
-    out = args.output or args.result / "playback"
     files = {out / "playback.npz": npz_bytes(arrays),
              out / "playback.json": json_bytes({"format": "hydroilqr-playback/1", "runs": report,
                                                 "mismatch": args.mismatch,
@@ -421,6 +439,14 @@ def _cmd_playback(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_divides(option: str, step: float, plan_step: float) -> None:
+    """A simulation step must divide the plan's step, or the plan's knots fall between steps."""
+    ratio = plan_step / step
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise InputError(f"{option} {step:g} s must divide the plan's step {plan_step:g} s "
+                         "(be that step over a whole number)")
+
+
 def _check_scale_out(args: argparse.Namespace, options: SolverOptions) -> None:
     if options.workers > 1 and (args.jobs > 1 or args.executor == "dask"):
         raise InputError("use either parallel solves (--jobs/--executor) or --workers, not both")
@@ -429,7 +455,7 @@ def _check_scale_out(args: argparse.Namespace, options: SolverOptions) -> None:
 def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
     from .errors import check_choice
     from .examples.kinova_ball import SCENARIOS
-    from .io import json_bytes, versions, write_files_atomically
+    from .io import check_output_dir, json_bytes, versions, write_files_atomically
     from .progress import progress_bar
     from .sweeps import kinova_grid, open_executor
 
@@ -439,6 +465,7 @@ def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
     limits = {"both": [True, False], "on": [True], "off": [False]}[args.limits]
     options = _options(args)
     _check_scale_out(args, options)
+    check_output_dir(args.output)
     with open_executor(args.executor, args.jobs, args.scheduler) as executor, progress_bar() as bar:
         task = bar.add_task("kinova grid", total=len(scenarios) * len(limits))
         rows = kinova_grid(scenarios, limits, options, executor,
@@ -456,10 +483,11 @@ def _cmd_sweep_kinova(args: argparse.Namespace) -> int:
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from .benchmark import run_all
-    from .io import write_files_atomically
+    from .io import check_output_dir, write_files_atomically
     from .plots import iteration_time_boxplot_png
     from .progress import comparison_table
 
+    check_output_dir(args.output)
     cases = tuple(c.strip() for c in args.cases.split(",") if c.strip())
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
@@ -478,31 +506,45 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_mpc(args: argparse.Namespace) -> int:
-    from .io import json_bytes, npz_bytes, versions, write_files_atomically
-    from .mpc import STATS_FIELDS, RecedingHorizon, RecedingHorizonConfig, clear_checkpoint
+    from .io import (
+        MPC_FORMAT,
+        MPC_JSON,
+        MPC_NPZ,
+        bundle_files,
+        check_output_dir,
+        versions,
+        write_files_atomically,
+    )
+    from .mpc import (
+        STATS_FIELDS,
+        RecedingHorizon,
+        RecedingHorizonConfig,
+        clear_checkpoint,
+        resolves_done,
+    )
     from .plots import base_velocity_png, gait_diagram_png
     from .progress import progress_bar
 
     example = get_example(args.example)
+    out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
     options = _options(args)
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
                                    max_iterations=args.max_iterations or 5)
-    out = args.output or Path("results") / f"{example.name}-mpc"
+    # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
-                "options": options.to_dict(), "execute_time_step": args.execute_time_step}
+                "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
+                "execute_time_step": args.execute_time_step}
     plant = None
     if args.execute_time_step is not None:
+        _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
+    # Everything that can be refused is checked before the progress bar starts.
+    done = resolves_done(out, config, identity) if args.resume else 0
     # The pool is started before the progress bar's thread: forked workers inherit no threads.
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
-        if args.resume:
-            from .mpc import CHECKPOINT_JSON
-
-            done = json.loads((out / CHECKPOINT_JSON).read_text())["next_resolve"] if (
-                out / CHECKPOINT_JSON).is_file() else 0
-            bar.update(task, completed=done)
+        bar.update(task, completed=done)
         driver = RecedingHorizon(solver, setup.make_problem, config, plant)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
                             identity=identity, on_resolve=lambda st: bar.advance(task))
@@ -513,7 +555,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
              for s in result.stats]
     iterations = [s["iterations"] for s in stats]
     meta = {
-        "format": "hydroilqr-mpc/1", "example": example.name, "params": setup.identity,
+        "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
         "execute_time_step": args.execute_time_step,
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
@@ -524,7 +566,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
               "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
               "contacts": contacts}
-    files = {out / "mpc.npz": npz_bytes(arrays), out / "mpc.json": json_bytes(meta)}
+    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta)
     nq = setup.dynamics.state_space.nq
     if setup.dynamics.state_space.quaternion_starts:
         v_des = setup.identity.get("v_des", 0.0)
@@ -552,53 +594,38 @@ def _json_line(data: dict) -> str:
 
 
 def _solve_result(directory: Path):
-    """(example, problem rebuilt from the stored parameters, LoadedResult) of a solve result."""
+    """(example, problem, LoadedResult) of a solve result (kept for callers; see io.load_result)."""
     from .io import load_result
 
     loaded = load_result(directory)
-    example = get_example(loaded.metadata.get("example", ""))
-    params = loaded.metadata.get("problem", {}).get("metadata", {}).get("params")
-    if params is None:
-        raise InputError(f"{directory} does not record its problem parameters")
-    return example, example.rebuild(params), loaded
+    return loaded.example(), loaded.rebuild_problem(), loaded
 
 
 def _playback_plan(directory: Path):
-    """(example, problem, plan, metadata) of a solve result or of a receding-horizon run.
+    """(example, problem, plan, metadata) of a solve or mpc result (see io.load_plan)."""
+    from .io import load_plan
 
-    A receding-horizon run's plan is its executed trajectory with each step's first-knot
-    feedback gains: the policy the controller actually applied, ready to replay at a finer step.
-    """
-    from .result import SolveResult, SolveStatus
-
-    mpc_json = directory / "mpc.json"
-    if not mpc_json.is_file():
-        example, problem, loaded = _solve_result(directory)
-        return example, problem, loaded.result, loaded.metadata
-    meta = json.loads(mpc_json.read_text())
-    example = get_example(meta["example"])
-    problem = example.rebuild(meta["params"])
-    with np.load(directory / "mpc.npz") as data:
-        xs, us, gains, dt = data["xs"], data["us"], data["gains"], float(data["time_step"])
-    plan = SolveResult(xs, us, gains, np.zeros_like(us), float("nan"), SolveStatus.CONVERGED,
-                       (), 0.0, problem.dynamics.state_space, problem.u_lower.copy(),
-                       problem.u_upper.copy(), dt, float("nan"))
-    return example, problem, plan, meta
+    saved = load_plan(directory)
+    return saved.example, saved.problem, saved.plan, saved.metadata
 
 
 def _load_trajectory(directory: Path):
     """(example, problem, xs, dt, metadata) of a solve or mpc result."""
-    example, problem, plan, meta = _playback_plan(directory)
-    return example, problem, plan.xs, plan.time_step, meta
+    from .io import load_plan
+
+    saved = load_plan(directory)
+    return saved.example, saved.problem, saved.plan.xs, saved.plan.time_step, saved.metadata
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from .io import write_files_atomically
+    from .io import check_output_dir, check_output_file, write_files_atomically
     from .viewer import play_live, record_html, snapshot_pngs
 
     example, problem, xs, dt, _ = _load_trajectory(args.result)
     files = {}
-    html_path = args.html or args.result / "view.html"
+    html_path = check_output_file(args.html or args.result / "view.html", "--html")
+    if args.snapshots:
+        check_output_dir(args.result, "snapshot directory")
     files[html_path] = record_html(problem.dynamics, xs, dt, title=example.name).encode()
     if args.snapshots:
         try:
@@ -616,40 +643,27 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _iteration_samples(directories: Sequence[Path]) -> dict[str, np.ndarray]:
-    """Seconds of every iteration per result (solve or mpc), labelled by task."""
-    from .io import load_result
+    """Seconds of every iteration per result (see io.iteration_samples)."""
+    from .io import iteration_samples
 
-    samples = {}
-    for directory in directories:
-        if (directory / "mpc.json").is_file():
-            meta = json.loads((directory / "mpc.json").read_text())
-            with np.load(directory / "mpc.npz") as data:
-                times = data["iteration_times"]
-            label = f"{meta['example']} v{meta['params'].get('v_des', '')}"
-        else:
-            loaded = load_result(directory)
-            times = loaded.result.iteration_times()
-            summary = loaded.metadata.get("summary", {})
-            label = loaded.metadata.get("example", directory.name)
-            if "scenario" in summary:
-                label = f"{label} {summary['scenario']}"
-        if label in samples:  # two variants of one task: tell them apart by directory
-            label = f"{label} ({directory.name})"
-        samples[label] = times
-    return samples
+    return iteration_samples(directories)
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
-    from .io import write_files_atomically
+    from .io import check_output_file, write_files_atomically
     from .plots import base_velocity_png, iteration_time_boxplot_png
 
+    check_output_file(args.output)
     if args.kind == "iteration-times":
         samples = _iteration_samples(args.results)
         png = iteration_time_boxplot_png(samples, title="seconds per iteration")
     else:
         runs = {}
         for directory in args.results:
-            _, problem, xs, dt, meta = _load_trajectory(directory)
+            example, problem, xs, dt, meta = _load_trajectory(directory)
+            if not problem.dynamics.state_space.quaternion_starts:
+                raise InputError(f"figure base-velocity needs a floating-base result; {directory} "
+                                 f"({example.name}) has a fixed base")
             nq = problem.dynamics.state_space.nq
             v_des = meta.get("params", {}).get("v_des", 0.0)
             runs[f"v_des {v_des:g}"] = (np.arange(len(xs)) * dt, xs[:, nq + 3], v_des)
@@ -660,31 +674,19 @@ def _cmd_figure(args: argparse.Namespace) -> int:
 
 
 def _initial_inputs(directory: Path, problem) -> np.ndarray:
-    """The inputs of a saved result, checked against ``problem`` (for ``--init``).
+    """The inputs of a saved result for ``--init`` (see io.initial_inputs)."""
+    from .io import initial_inputs
 
-    A result with another time step is resampled onto this problem's (each input held over its
-    own step), e.g. to refine a 10 ms plan at 5 ms.
-    """
-    from .io import load_result
-
-    saved = load_result(directory).result
-    try:
-        us = problem.inputs_from(saved.us, saved.time_step)
-    except InputError as exc:
-        raise InputError(f"--init {directory}: {exc}") from exc
-    expected = (problem.horizon, problem.nu)
-    if us.shape != expected:
-        raise InputError(f"--init {directory}: inputs have shape {us.shape}, this problem needs "
-                         f"{expected}")
-    return us
+    return initial_inputs(directory, problem)
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from .io import save_result
+    from .io import check_output_dir, save_result
     from .plots import convergence_png
     from .progress import IterationTable
 
     example = get_example(args.example)
+    out = check_output_dir(args.output or Path("results") / example.name)
     options = _options(args)
     problem, us0 = example.build(args)
     stages = [] if args.init is not None else example.warm_start_stages(problem)
@@ -704,7 +706,6 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     summary = example.summarize(problem, result.xs, result.us)
     if stage_records:
         summary["warm_start_stages"] = stage_records
-    out = args.output or Path("results") / example.name
     png = convergence_png({args.solver: result}, title=example.name)
     save_result(
         out,
@@ -735,13 +736,14 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .io import json_bytes, versions, write_files_atomically
+    from .io import check_output_dir, json_bytes, versions, write_files_atomically
     from .plots import modulus_sweep_png
     from .progress import progress_bar
     from .sweeps import log_moduli, modulus_sweep, open_executor, points_csv, tunnelling_onset
 
     options = _options(args)
     _check_scale_out(args, options)
+    check_output_dir(args.output)
     if args.moduli:
         moduli = np.array(sorted(args.moduli))
     else:
@@ -799,9 +801,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the process exit status."""
+    """Entry point; returns the process exit status.
+
+    2 for a user's error (bad input, unreadable or unwritable file: one line on stderr), 1 for
+    an unexpected exception (one line; ``--debug`` or ``HYDROILQR_DEBUG=1`` shows the
+    traceback), 130 when interrupted.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    debug = args.debug or os.environ.get("HYDROILQR_DEBUG", "") not in ("", "0")
     commands = {
         "solve": _cmd_solve, "sweep-modulus": _cmd_sweep, "sweep-kinova": _cmd_sweep_kinova,
         "mpc": _cmd_mpc, "playback": _cmd_playback, "view": _cmd_view,
@@ -817,12 +825,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command in commands:
             return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
-    except HydroIlqrError as exc:
-        print(f"hydroilqr: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("hydroilqr: interrupted", file=sys.stderr)
         return 130
+    except HydroIlqrError as exc:
+        if debug:
+            raise
+        print(f"hydroilqr: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # permissions, a full disk, a vanished file: the user's to fix
+        if debug:
+            raise
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"hydroilqr: error: {exc.strerror or one_line(exc)}{where}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: say so in one line, never hide it
+        if debug:
+            raise
+        print(f"hydroilqr: internal error: {type(exc).__name__}: {one_line(exc)} (rerun with "
+              "--debug or HYDROILQR_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
