@@ -72,12 +72,17 @@ class FloatingBodyOnGround:
 
 @dataclass(frozen=True)
 class NonHydroelasticPair:
-    """A sphere without hydroelastic properties dropped on a rigid box: unsupported when strict."""
+    """A sphere without hydroelastic properties dropped on a rigid box: unsupported when strict
+    (``rigid``: a rigid sphere, a pair strict hydroelastic contact cannot compute either)."""
+
+    rigid: bool = False
 
     def __call__(self, plant, scene_graph) -> None:
         del scene_graph
         ball = plant.AddRigidBody("ball", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
         plain = ProximityProperties()
+        if self.rigid:
+            AddRigidHydroelasticProperties(0.1, plain)
         AddContactMaterial(friction=CoulombFriction(0.5, 0.5), properties=plain)
         plant.RegisterCollisionGeometry(ball, RigidTransform(), Sphere(0.1), "ball", plain)
         rigid = ProximityProperties()

@@ -113,8 +113,18 @@ def test_missing_model_file():
     one_line(err, "model file not found", "/nonexistent/robot.urdf")
 
 
+def test_missing_hydroelastic_properties_are_an_error_when_built():
+    # Before the first contact: a trajectory that never touched the ball would have converged.
+    with pytest.raises(InputError) as err:
+        DrakeDynamics(NonHydroelasticPair(), DynamicsConfig(0.01))
+    one_line(err, "geometry 'ball' of body 'ball'", "model instance 'DefaultModelInstance'",
+             "hydroelastic", "[contact]", "add_hydroelastic_properties")
+    # Point contact needs no hydroelastic properties.
+    DrakeDynamics(NonHydroelasticPair(), DynamicsConfig(0.01, contact_model="point"))
+
+
 def test_unsupported_geometry_pair_is_reported_not_crashed():
-    dyn = DrakeDynamics(NonHydroelasticPair(), DynamicsConfig(0.01))
+    dyn = DrakeDynamics(NonHydroelasticPair(rigid=True), DynamicsConfig(0.01))
     running = QuadraticRunningCost(dyn.state_space, dyn.nu, np.eye(2), np.eye(1), np.zeros(2))
     terminal = QuadraticTerminalCost(dyn.state_space, np.eye(2), np.zeros(2))
     problem = Problem(dyn, np.array([0.05, 0.0]), 3, running, terminal)

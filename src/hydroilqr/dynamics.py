@@ -22,6 +22,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
+from .contact import check_hydroelastic
 from .errors import DynamicsError, InputError, as_vector, check_choice, one_line
 from .state import StateSpace
 
@@ -93,7 +94,9 @@ def build_plant(builder: SystemBuilder, config: DynamicsConfig, diagram_builder:
             renderer, which must exist before geometry is registered).
 
     Raises:
-        InputError: The builder failed (e.g. a missing or unparsable model file).
+        InputError: The builder failed (e.g. a missing or unparsable model file), or, with
+            strict hydroelastic contact, a geometry that can collide has no hydroelastic
+            properties (named, with the fix).
     """
     plant_config = MultibodyPlantConfig(
         time_step=config.time_step,
@@ -113,6 +116,9 @@ def build_plant(builder: SystemBuilder, config: DynamicsConfig, diagram_builder:
         raise InputError(f"building the system failed: {one_line(exc)}") from exc
     if not plant.is_finalized():
         plant.Finalize()
+    if config.contact_model == "hydroelastic":
+        # Here, not at the first contact: a trajectory that never touches would "converge".
+        check_hydroelastic(plant, scene_graph)
     return plant, scene_graph
 
 

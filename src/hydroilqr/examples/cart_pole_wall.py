@@ -15,18 +15,11 @@ import argparse
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
-from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
-    AddContactMaterial,
-    AddRigidHydroelasticProperties,
-    Box,
-    ProximityProperties,
-    Sphere,
-)
+from pydrake.geometry import Box, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import CoulombFriction
 
+from ..contact import ContactProperties
 from ..costs import QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError
@@ -66,19 +59,15 @@ class CartPoleWallBuilder:
         del scene_graph
         Parser(plant).AddModels(drake_resource("drake/examples/multibody/cart_pole/cart_pole.sdf"))
         pole = plant.GetBodyByName("Pole")
-        tip = ProximityProperties()
-        AddCompliantHydroelasticProperties(self.resolution_hint, self.modulus, tip)
         # Frictionless, as Drake's default CoulombFriction() in the paper's code.
-        AddContactMaterial(dissipation=self.dissipation, friction=CoulombFriction(), properties=tip)
+        tip = ContactProperties("compliant", self.modulus, self.resolution_hint, self.dissipation,
+                                mu_static=0.0, mu_dynamic=0.0).proximity_properties()
         plant.RegisterCollisionGeometry(pole, RigidTransform(), Sphere(TIP_RADIUS), "tip", tip)
         plant.RegisterVisualGeometry(
             pole, RigidTransform(), Sphere(TIP_RADIUS), "tip_visual", [1.0, 0.55, 0.0, 0.6]
         )
-        wall = ProximityProperties()
-        AddRigidHydroelasticProperties(wall)
-        AddContactMaterial(
-            dissipation=self.dissipation, friction=CoulombFriction(), properties=wall
-        )
+        wall = ContactProperties("rigid", dissipation=self.dissipation, mu_static=0.0,
+                                 mu_dynamic=0.0).proximity_properties()
         X_W = RigidTransform([WALL_X, 0.0, 0.0])
         plant.RegisterCollisionGeometry(plant.world_body(), X_W, Box(*WALL_SIZE), "wall", wall)
         plant.RegisterVisualGeometry(

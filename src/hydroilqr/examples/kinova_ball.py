@@ -32,17 +32,11 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
-from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
-    AddContactMaterial,
-    Box,
-    ProximityProperties,
-    Sphere,
-)
+from pydrake.geometry import Box, Sphere
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
+from ..contact import ContactProperties
 from ..costs import QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, check_choice
@@ -125,19 +119,14 @@ class KinovaBallBuilder:
         instance = plant.AddModelInstance(BALL_BODY)
         inertia = SpatialInertia(b.mass, np.zeros(3), UnitInertia.HollowSphere(b.radius))
         ball = plant.AddRigidBody(BALL_BODY, instance, inertia)
-        props = ProximityProperties()
-        AddCompliantHydroelasticProperties(b.resolution_hint, b.modulus, props)
-        friction = CoulombFriction(b.mu_static, b.mu_dynamic)
-        AddContactMaterial(dissipation=b.dissipation, friction=friction, properties=props)
+        props = ContactProperties("compliant", b.modulus, b.resolution_hint, b.dissipation,
+                                  b.mu_static, b.mu_dynamic).proximity_properties()
         plant.RegisterCollisionGeometry(ball, RigidTransform(), Sphere(b.radius), "ball", props)
         plant.RegisterVisualGeometry(ball, RigidTransform(), Sphere(b.radius), "ball_visual",
                                      [0.8, 1.0, 0.0, 0.6])
-        ground = ProximityProperties()
-        AddCompliantHydroelasticProperties(0.5, b.modulus, ground)
         scale = self.ground_friction_scale
-        AddContactMaterial(dissipation=b.dissipation,
-                           friction=CoulombFriction(scale * b.mu_static, scale * b.mu_dynamic),
-                           properties=ground)
+        ground = ContactProperties("compliant", b.modulus, 0.5, b.dissipation,
+                                   scale * b.mu_static, scale * b.mu_dynamic).proximity_properties()
         X_WG = RigidTransform([0.0, 0.0, -0.5 * GROUND_SIZE[2]])
         plant.RegisterCollisionGeometry(plant.world_body(), X_WG, Box(*GROUND_SIZE), "ground",
                                         ground)

@@ -1,5 +1,5 @@
-"""A compliant ground welded to the world, top face at z = 0: the paper's 25 x 25 x 1 m box or a
-compliant half space with the same pressure field near its top face.
+"""A compliant ground welded to the world, top face at z = 0 (or ``z``): the paper's 25 x 25 x 1 m
+box or a compliant half space with the same pressure field near its top face.
 
 The half space (slab thickness 0.5 m: a box's field grows linearly to its medial plane, half its
 thickness deep) serves rigid geometries; compliant ones keep the box, because Drake has no
@@ -15,21 +15,18 @@ import logging
 
 import numpy as np
 from pydrake.geometry import (
-    AddCompliantHydroelasticProperties,
-    AddCompliantHydroelasticPropertiesForHalfSpace,
-    AddContactMaterial,
     Box,
     CollisionFilterDeclaration,
     GeometryId,
     GeometrySet,
     HalfSpace,
-    ProximityProperties,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
+from ..contact import ContactProperties, has_hydroelastic
 from ..errors import InputError, check_choice
 
 GROUND_SIZE = (25.0, 25.0, 1.0)
@@ -57,6 +54,7 @@ def add_ground(
     mu_static: float = 0.6,
     shape: str = "box",
     scene_graph: SceneGraph | None = None,
+    z: float = 0.0,
 ) -> GeometryId:
     """Welds a compliant ground to the world, top face at z = 0 (see the module docstring).
 
@@ -71,6 +69,7 @@ def add_ground(
             box's field for the rigid geometries, the box kept for the compliant ones (Drake
             has no compliant-compliant contact with a half space).
         scene_graph: The plant's SceneGraph (needed for ``halfspace``, to filter the pairs).
+        z: Height of the top face in m.
 
     Returns:
         The ground's collision geometry id (the half space's for ``halfspace``).
@@ -84,38 +83,35 @@ def add_ground(
             f"ground friction needs 0 <= mu_dynamic <= mu_static, got {mu_dynamic!r}, {mu_static!r}"
         )
     check_choice("ground shape", shape, GROUND_SHAPES)
+    if not (isinstance(z, int | float) and not isinstance(z, bool) and np.isfinite(z)):
+        raise InputError(f"ground z must be a finite height in m, got {z!r}")
     if shape == "halfspace" and scene_graph is None:
         raise InputError("a half-space ground needs the plant's scene_graph")
 
-    def material() -> ProximityProperties:
-        props = ProximityProperties()
-        AddContactMaterial(dissipation=dissipation, point_stiffness=None,
-                           friction=CoulombFriction(mu_static, mu_dynamic), properties=props)
-        return props
+    # A box's compliant mesh does not depend on the hint much; a large one keeps it minimal.
+    material = ContactProperties("compliant", modulus, 1.0, dissipation, mu_static, mu_dynamic,
+                                 slab_thickness=0.5 * GROUND_SIZE[2])
 
     box = Box(*GROUND_SIZE)
-    X_WG = RigidTransform([0.0, 0.0, -0.5 * GROUND_SIZE[2]])
+    X_WG = RigidTransform([0.0, 0.0, z - 0.5 * GROUND_SIZE[2]])
     world = plant.world_body()
     plant.RegisterVisualGeometry(world, X_WG, box, "ground_visual", [0.55, 0.6, 0.5, 1.0])
     existing = [g for b in range(plant.num_bodies())
                 for g in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(b)))]
-    props = material()
-    # A box's compliant mesh does not depend on the hint much; a large one keeps it minimal.
-    AddCompliantHydroelasticProperties(resolution_hint=1.0, hydroelastic_modulus=modulus,
-                                       properties=props)
+    props = material.proximity_properties(box)
     name = "ground" if shape == "box" else "ground_box"
     box_id = plant.RegisterCollisionGeometry(world, X_WG, box, name, props)
     if shape == "box":
         return box_id
-    props = material()
-    AddCompliantHydroelasticPropertiesForHalfSpace(
-        slab_thickness=0.5 * GROUND_SIZE[2], hydroelastic_modulus=modulus, properties=props
-    )
+    half_space = HalfSpace()
+    props = material.proximity_properties(half_space)
     _quiet_half_space_warning()
-    half_id = plant.RegisterCollisionGeometry(world, RigidTransform(), HalfSpace(), "ground", props)
+    half_id = plant.RegisterCollisionGeometry(world, RigidTransform([0.0, 0.0, z]), half_space,
+                                              "ground", props)
     inspector = scene_graph.model_inspector()
-    compliant = [g for g in existing if inspector.GetProximityProperties(g).HasProperty(
-        "hydroelastic", "hydroelastic_modulus")]
+    compliant = [g for g in existing if has_hydroelastic(inspector.GetProximityProperties(g))
+                 and inspector.GetProximityProperties(g).HasProperty("hydroelastic",
+                                                                     "hydroelastic_modulus")]
     rigid = [g for g in existing if g not in compliant]
     manager = scene_graph.collision_filter_manager()
     for ground, others in ((half_id, compliant), (box_id, rigid)):
