@@ -1,16 +1,37 @@
 """Your own robot from the command line: a URDF/SDF scene, a quadratic cost and a start state in a
 TOML problem file (``hydroilqr solve model --spec problem.toml``).
 
-The model files need hydroelastic proximity properties on every collision geometry that can touch
-another (contact is strict hydroelastic: an unsupported pair is an error, never a silent point
-contact). ``hydroilqr solve model --spec F --describe`` prints the state and input layout to fill
-the arrays in. Paths are relative to the spec file::
+The full format, with every key, type and default, is in ``docs/own_robot.md``. Contact is strict
+hydroelastic (an unsupported pair is an error, never a silent point contact): geometries the model
+files leave without hydroelastic properties get them from ``[contact]``.
+``hydroilqr solve model --spec F --describe`` prints the state and input layout to fill the
+arrays in. Paths are relative to the spec file::
 
     [model]
     files = ["arm.urdf"]                 # parsed in order into one plant
+    package_paths = { my_arm = "arm" }   # package:// names -> directories (or a list of dirs)
     welds = [{ frame = "base_link" }]    # optional: frames welded to the world (xyz, rpy in m/rad)
     time_step = 0.01
-    ground = { shape = "box", modulus = 5e6, dissipation = 0.0, mu_dynamic = 0.5, mu_static = 0.6 }
+    gravity = [0, 0, -9.81]
+    ground = { shape = "box", z = 0.0, modulus = 5e6, dissipation = 0.0, mu_dynamic = 0.5,
+               mu_static = 0.6 }
+    [[model.bodies]]                     # extra primitives: no mass = welded, mass = free
+    name = "box"
+    shape = "box"                        # box (x, y, z) | sphere (r) | cylinder (r, length)
+    size = [0.1, 0.1, 0.1]
+    xyz = [0.5, 0, 0.05]
+    mass = 0.5
+    contact = { compliance = "compliant", modulus = 1e5 }
+    [[model.actuators]]                  # joints the files leave unactuated
+    joint = "shoulder"
+    effort = 20.0
+
+    [contact]                            # geometries of the files without hydroelastic tags
+    compliance = "rigid"
+    [[contact.bodies]]
+    body = "finger"
+    compliance = "compliant"
+    modulus = 1e6
 
     [problem]
     horizon = 50                          # steps; N + 1 knots
@@ -32,26 +53,40 @@ from __future__ import annotations
 import argparse
 import json
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
+from pydrake.multibody.tree import JointIndex
 
+from ..contact import (
+    MARKER_SIZE,
+    ContactProperties,
+    add_hydroelastic_properties,
+    add_primitive_body,
+    primitive_shape,
+)
 from ..costs import QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
-from ..errors import InputError, as_array, as_vector, check_choice
+from ..errors import InputError, as_array, as_vector, check_choice, one_line
+from ..meshes import prepare_model_file
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..problem import Problem
 from ..statics import gravity_compensation_input
 from .base import Example
 
-MODEL_KEYS = ("files", "welds", "time_step", "ground")
+TOP_KEYS = ("model", "contact", "problem")
+MODEL_KEYS = ("files", "package_paths", "welds", "time_step", "gravity", "ground", "bodies",
+              "actuators")
 PROBLEM_KEYS = ("horizon", "x0", "x_nom", "Q", "R", "Qf", "u_nom", "initial_guess",
                 "torque_limits")
-GROUND_KEYS = ("shape", "modulus", "dissipation", "mu_dynamic", "mu_static")
+GROUND_KEYS = ("shape", "z", "modulus", "dissipation", "mu_dynamic", "mu_static")
 WELD_KEYS = ("frame", "xyz", "rpy")
+BODY_KEYS = ("name", "shape", "size", "xyz", "rpy", "mass", "contact")
+ACTUATOR_KEYS = ("joint", "effort", "name")
+CONTACT_KEYS = (*ContactProperties.keys(), "marker_size", "bodies")
 
 
 @dataclass(frozen=True)
@@ -65,41 +100,176 @@ class Weld:
 
 @dataclass(frozen=True)
 class GroundSpec:
-    """A compliant ground at z = 0 (see :mod:`hydroilqr.models.ground`)."""
+    """A compliant ground with its top face at height ``z`` (see :mod:`hydroilqr.models.ground`)."""
 
     shape: str = "box"
     modulus: float = 5e6
     dissipation: float = 0.0
     mu_dynamic: float = 0.5
     mu_static: float = 0.6
+    z: float = 0.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.shape, str):
+            raise InputError(f"ground shape must be a string, got {self.shape!r}")
         check_choice("ground shape", self.shape, GROUND_SHAPES)
 
 
 @dataclass(frozen=True)
+class BodySpec:
+    """An extra primitive body: welded to the world at (xyz, rpy) or, with a mass, free there.
+
+    Attributes:
+        name: Body (and model instance) name.
+        shape: ``box``, ``sphere`` or ``cylinder``.
+        size: Box edge lengths (x, y, z), sphere radius (r,), cylinder (r, length along z), m.
+        xyz, rpy: World pose (m, rad); a free body's default pose.
+        mass: kg; ``None`` welds the body to the world.
+        contact: Its hydroelastic material.
+    """
+
+    name: str
+    shape: str
+    size: tuple[float, ...]
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass: float | None = None
+    contact: ContactProperties = field(default_factory=ContactProperties)
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """An actuator on a joint the model files leave unactuated (effort limit in N m or N)."""
+
+    joint: str
+    effort: float = float("inf")
+    name: str | None = None
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    """Hydroelastic properties for the model files' bare collision geometry (``[contact]``)."""
+
+    default: ContactProperties = field(default_factory=ContactProperties)
+    bodies: tuple[tuple[str, ContactProperties], ...] = ()
+    marker_size: float = MARKER_SIZE
+
+
+@dataclass(frozen=True)
 class ModelFileBuilder:
-    """Parses model files into the plant, welds frames, adds an optional ground (picklable)."""
+    """Parses model files into the plant, welds frames, adds actuators, extra bodies, contact
+    properties, an optional ground and gravity (picklable)."""
 
     files: tuple[str, ...]
     welds: tuple[Weld, ...] = ()
     ground: GroundSpec | None = None
+    package_paths: tuple[tuple[str | None, str], ...] = ()
+    bodies: tuple[BodySpec, ...] = ()
+    actuators: tuple[ActuatorSpec, ...] = ()
+    contact: ContactSpec | None = None
+    gravity: tuple[float, float, float] | None = None
 
     def __call__(self, plant, scene_graph) -> None:
         parser = Parser(plant)
+        add_packages(parser.package_map(), self.package_paths)
         for path in self.files:
             if not Path(path).is_file():
                 raise InputError(f"model file not found: {path}")
-            parser.AddModels(path)
+            prepared = prepare_model_file(path, parser.package_map())
+            try:
+                parser.AddModels(prepared)
+            except RuntimeError as exc:
+                raise InputError(f"{Path(path).name}: {one_line(exc)}") from exc
         for weld in self.welds:
             if not plant.HasFrameNamed(weld.frame):
                 raise InputError(f"weld frame {weld.frame!r} is not in the model")
             pose = RigidTransform(RollPitchYaw(weld.rpy), np.asarray(weld.xyz, dtype=float))
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(weld.frame), pose)
+        for actuator in self.actuators:
+            _add_actuator(plant, actuator)
+        if plant.num_actuators() == 0:
+            joints = [j.name() for j in _movable_joints(plant)]
+            raise InputError("the model has no actuated joints (no <transmission> elements); "
+                             "actuate some with [[model.actuators]] joint = NAME, one of: "
+                             f"{', '.join(joints) or '(none: the model has no movable joints)'}")
+        for body in self.bodies:
+            pose = RigidTransform(RollPitchYaw(body.rpy), np.asarray(body.xyz, dtype=float))
+            add_primitive_body(plant, body.name, primitive_shape(body.shape, body.size), pose,
+                               body.contact, body.mass)
+        if self.contact is not None:
+            c = self.contact
+            add_hydroelastic_properties(plant, scene_graph, c.default, dict(c.bodies),
+                                        marker_size=c.marker_size)
         if self.ground is not None:
             g = self.ground
             add_ground(plant, g.modulus, g.dissipation, g.mu_dynamic, g.mu_static, g.shape,
-                       scene_graph)
+                       scene_graph, z=g.z)
+        if self.gravity is not None:
+            plant.mutable_gravity_field().set_gravity_vector(np.asarray(self.gravity))
+
+
+def add_packages(package_map, package_paths) -> None:
+    """Adds ``(name, directory)`` pairs to a Drake PackageMap; a directory's ``package.xml``, if
+    any, must carry the same name (``name`` None: the name is read from it)."""
+    for name, directory in package_paths:
+        folder = Path(directory)
+        if not folder.is_dir():
+            raise InputError(f"package directory not found: {folder}")
+        xml = folder / "package.xml"
+        if name is None:
+            if not xml.is_file():
+                raise InputError(f"{folder} has no package.xml; name the package: "
+                                 "package_paths = {{ NAME = \"DIR\" }}")
+            try:
+                package_map.AddPackageXml(str(xml))
+            except RuntimeError as exc:
+                raise InputError(f"{xml}: {one_line(exc, 150)}") from exc
+            continue
+        if xml.is_file():
+            declared = _package_xml_name(xml)
+            if declared is not None and declared != name:
+                raise InputError(f"package_paths names {folder} {name!r} but its package.xml "
+                                 f"says {declared!r}; use that name")
+        if package_map.Contains(name):
+            if Path(package_map.GetPath(name)).resolve() == folder.resolve():
+                continue
+            raise InputError(f"package {name!r} is given twice, at {package_map.GetPath(name)} "
+                             f"and {folder}")
+        package_map.Add(name, str(folder))
+
+
+def _package_xml_name(xml: Path) -> str | None:
+    import xml.etree.ElementTree as ET
+
+    try:
+        node = ET.parse(xml).getroot().find("name")
+    except ET.ParseError as exc:
+        raise InputError(f"{xml}: {exc}") from exc
+    return None if node is None or not node.text else node.text.strip()
+
+
+def _movable_joints(plant) -> list:
+    joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
+    return [j for j in joints if j.num_velocities() > 0 and j.type_name() != "quaternion_floating"]
+
+
+def _add_actuator(plant, actuator: ActuatorSpec) -> None:
+    names = [j.name() for j in _movable_joints(plant)]
+    if not plant.HasJointNamed(actuator.joint):
+        raise InputError(f"[[model.actuators]] joint {actuator.joint!r} is not in the model; "
+                         f"joints: {', '.join(names)}")
+    try:
+        joint = plant.GetJointByName(actuator.joint)
+    except RuntimeError as exc:
+        raise InputError(f"[[model.actuators]] joint {actuator.joint!r}: {one_line(exc)}") from exc
+    if joint.num_velocities() != 1:
+        raise InputError(f"[[model.actuators]] joint {actuator.joint!r} has "
+                         f"{joint.num_velocities()} degrees of freedom; only 1-dof joints "
+                         "(revolute, prismatic) can be actuated")
+    for index in plant.GetJointActuatorIndices():
+        if plant.get_joint_actuator(index).joint().index() == joint.index():
+            raise InputError(f"joint {actuator.joint!r} is already actuated by the model file")
+    plant.AddJointActuator(actuator.name or f"{actuator.joint}_actuator", joint, actuator.effort)
 
 
 def _table(data: dict, name: str, keys: tuple[str, ...]) -> dict:
@@ -111,6 +281,13 @@ def _table(data: dict, name: str, keys: tuple[str, ...]) -> dict:
     return data
 
 
+def _tables(data, name: str, keys: tuple[str, ...]) -> list[dict]:
+    """An array of tables (``[[name]]``), each checked for unknown keys."""
+    if not isinstance(data, list):
+        raise InputError(f"[[{name}]] must be an array of tables")
+    return [_table(item, name, keys) for item in data]
+
+
 def read_spec(path: str | Path) -> dict:
     """The spec file as a dict with model paths made absolute (what result metadata stores)."""
     path = Path(path)
@@ -120,18 +297,63 @@ def read_spec(path: str | Path) -> dict:
         spec = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: {exc}") from exc
-    _table(spec, "top level", ("model", "problem"))
+    _table(spec, "top level", TOP_KEYS)
     model = _table(spec.get("model", {}), "model", MODEL_KEYS)
     _table(spec.get("problem", {}), "problem", PROBLEM_KEYS)
     files = model.get("files")
     if not files or not isinstance(files, list) or not all(isinstance(f, str) for f in files):
         raise InputError("[model] files must be a non-empty list of URDF/SDF paths")
     model["files"] = [str((path.parent / f).resolve()) for f in files]
+    packages = model.get("package_paths")
+    if packages is not None:
+        if isinstance(packages, list) and all(isinstance(d, str) for d in packages):
+            model["package_paths"] = [str((path.parent / d).resolve()) for d in packages]
+        elif isinstance(packages, dict) and all(isinstance(d, str) for d in packages.values()):
+            model["package_paths"] = {name: str((path.parent / d).resolve())
+                                      for name, d in packages.items()}
+        else:
+            raise InputError("[model] package_paths must map package names to directories "
+                             "({ name = \"dir\" }) or list directories with a package.xml")
     return spec
 
 
-def builder_from_spec(model: dict) -> ModelFileBuilder:
-    """The builder described by a spec's ``[model]`` table."""
+def _string(name: str, value) -> str:
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{name} must be a non-empty string, got {value!r}")
+    return value
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        raise InputError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def contact_from_spec(contact: dict | None) -> ContactSpec | None:
+    """The ``[contact]`` table as a :class:`ContactSpec` (``None`` if absent)."""
+    if contact is None:
+        return None
+    contact = dict(_table(contact, "contact", CONTACT_KEYS))
+    overrides = _tables(contact.pop("bodies", []), "contact.bodies",
+                        ("body", *ContactProperties.keys()))
+    marker = contact.pop("marker_size", MARKER_SIZE)
+    if isinstance(marker, bool) or not isinstance(marker, int | float) or not marker >= 0:
+        raise InputError(f"[contact] marker_size must be a number >= 0 m, got {marker!r}")
+    default = ContactProperties().with_changes(contact, "[contact]")
+    bodies = []
+    for item in overrides:
+        item = dict(item)
+        if "body" not in item:
+            raise InputError("every [[contact.bodies]] entry needs a body")
+        name = _string("[[contact.bodies]] body", item.pop("body"))
+        if name in dict(bodies):
+            raise InputError(f"[[contact.bodies]] names body {name!r} twice")
+        bodies.append((name, default.with_changes(item, f"[[contact.bodies]] {name!r}")))
+    return ContactSpec(default, tuple(bodies), float(marker))
+
+
+def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuilder:
+    """The builder described by a spec's ``[model]`` and ``[contact]`` tables."""
     welds = []
     for item in model.get("welds", []):
         _table(item, "model.welds", WELD_KEYS)
@@ -141,15 +363,58 @@ def builder_from_spec(model: dict) -> ModelFileBuilder:
                           tuple(as_vector("weld rpy", item.get("rpy", [0] * 3), 3))))
     ground = model.get("ground")
     if ground is not None:
-        ground = GroundSpec(**_table(ground, "model.ground", GROUND_KEYS))
-    return ModelFileBuilder(tuple(model["files"]), tuple(welds), ground)
+        ground = dict(_table(ground, "model.ground", GROUND_KEYS))
+        if "z" in ground:
+            ground["z"] = _number("[model] ground z", ground["z"])
+        ground = GroundSpec(**ground)
+    packages = model.get("package_paths", {})
+    packages = (tuple((None, d) for d in packages) if isinstance(packages, list)
+                else tuple(packages.items()))
+    contact_spec = contact_from_spec(contact)
+    base = contact_spec.default if contact_spec is not None else ContactProperties()
+    overrides = dict(contact_spec.bodies) if contact_spec is not None else {}
+    bodies = []
+    for item in _tables(model.get("bodies", []), "model.bodies", BODY_KEYS):
+        for key in ("name", "shape", "size"):
+            if key not in item:
+                raise InputError(f"every [[model.bodies]] entry needs {key}")
+        name = _string("[[model.bodies]] name", item["name"])
+        where = f"[[model.bodies]] {name!r}"
+        own = item.get("contact", {})
+        if not isinstance(own, dict):
+            raise InputError(f"{where} contact must be a table")
+        material = overrides.pop(name, base).with_changes(own, f"{where} contact")
+        mass = item.get("mass")
+        bodies.append(BodySpec(
+            name, _string(f"{where} shape", item["shape"]),
+            tuple(as_vector(f"{where} size", item["size"])),
+            tuple(as_vector(f"{where} xyz", item.get("xyz", [0] * 3), 3)),
+            tuple(as_vector(f"{where} rpy", item.get("rpy", [0] * 3), 3)),
+            None if mass is None else _number(f"{where} mass", mass), material))
+        primitive_shape(bodies[-1].shape, list(bodies[-1].size))  # checks shape and size now
+    actuators = []
+    for item in _tables(model.get("actuators", []), "model.actuators", ACTUATOR_KEYS):
+        if "joint" not in item:
+            raise InputError("every [[model.actuators]] entry needs a joint")
+        effort = item.get("effort")
+        effort = float("inf") if effort is None else _number("[[model.actuators]] effort", effort)
+        if not effort > 0:
+            raise InputError(f"[[model.actuators]] effort must be > 0, got {effort!r}")
+        name = item.get("name")
+        actuators.append(ActuatorSpec(_string("[[model.actuators]] joint", item["joint"]), effort,
+                                      None if name is None else _string("actuator name", name)))
+    gravity = model.get("gravity")
+    if gravity is not None:
+        gravity = tuple(as_vector("[model] gravity", gravity, 3))
+    return ModelFileBuilder(tuple(model["files"]), tuple(welds), ground, packages,
+                            tuple(bodies), tuple(actuators), contact_spec, gravity)
 
 
 def dynamics_from_spec(spec: dict, contact_approximation: str = "lagged") -> DrakeDynamics:
     """The system a spec's ``[model]`` table describes."""
     model = spec["model"]
     time_step = _positive("[model] time_step", model.get("time_step", 0.01), float)
-    return DrakeDynamics(builder_from_spec(model),
+    return DrakeDynamics(builder_from_spec(model, spec.get("contact")),
                          DynamicsConfig(time_step, contact_approximation=contact_approximation))
 
 
@@ -182,7 +447,9 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
     running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
                                    time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
     terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
-    limits = bool(prob.get("torque_limits", True))
+    limits = prob.get("torque_limits", True)
+    if not isinstance(limits, bool):
+        raise InputError(f"[problem] torque_limits must be true or false, got {limits!r}")
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
     problem = Problem(dynamics, x0, n, running, terminal, name="model",
                       metadata={"params": {"spec": spec, "horizon": n,
