@@ -365,5 +365,7 @@ def add_primitive_body(
     if mass is None:
         plant.WeldFrames(plant.world_frame(), body.body_frame(), pose)
     else:
-        plant.SetDefaultFreeBodyPose(body, pose)
+        # Renamed in Drake 1.51 (the old name goes in 2026); 1.51 has both.
+        set_pose = getattr(plant, "SetDefaultFloatingBaseBodyPose", None)
+        (set_pose or plant.SetDefaultFreeBodyPose)(body, pose)
     return body

@@ -41,7 +41,7 @@ arrays in. Paths are relative to the spec file::
     R = 0.01                              # scalar, nu diagonal or nu x nu; times dt
     Qf = [...]                            # ndx diagonal (or matrix)
     u_nom = "gravity"                     # optional: "zero" (default), "gravity" or nu values
-    initial_guess = "gravity"             # "zero" (default), "gravity", or N x nu values
+    initial_guess = "gravity"             # "zero" (default), "gravity", nu values held, or N x nu
     torque_limits = true                  # the model's effort limits as input bounds
 
 ``gravity`` is the actuation that cancels gravity at x0 (B' times the gravity torque), a holding
@@ -442,7 +442,10 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
 
     u_nom = inputs("u_nom", prob.get("u_nom", "zero"))
     guess = prob.get("initial_guess", "zero")
-    us0 = (np.tile(inputs("initial_guess", guess), (n, 1)) if isinstance(guess, str)
+    # A string or nu numbers: held over the horizon; otherwise one row per step.
+    held = isinstance(guess, str) or (isinstance(guess, list) and len(guess) == nu
+                                      and not any(isinstance(g, list) for g in guess))
+    us0 = (np.tile(inputs("initial_guess", guess), (n, 1)) if held
            else as_array("initial_guess", guess, (n, nu)))
     running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
                                    time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)

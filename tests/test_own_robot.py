@@ -1,0 +1,34 @@
+"""The "your own robot" guide's examples, solved from their unmodified vendor-style files."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_io_cli import run_cli
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_robot"
+
+
+@pytest.fixture(autouse=True)
+def mesh_cache(tmp_path, monkeypatch):
+    # Converted meshes go to a fresh cache: the conversion itself is exercised every run.
+    monkeypatch.setenv("HYDROILQR_CACHE", str(tmp_path / "cache"))
+
+
+def test_the_pusher_pushes_the_box_against_the_wall(tmp_path, capsys):
+    out = tmp_path / "push"
+    code, stdout, err = run_cli(capsys, "solve", "model", "--spec",
+                                str(EXAMPLES / "push_box.toml"), "-o", str(out),
+                                "--option", "max_iterations=8")
+    assert code == 0, err
+    line = json.loads(stdout.strip().splitlines()[-1])
+    assert line["cost"] < 0.2  # from 40 at the initial guess
+    xs = np.load(out / "result.npz")["xs"]
+    box_q, box_xyz = xs[-1, 2:6], xs[-1, 6:9]
+    # The box was pushed 0.2 m, to rest against the wall's face (its centre 5 cm before it).
+    assert box_xyz[0] == pytest.approx(0.70, abs=5e-3)
+    assert abs(box_xyz[1]) < 5e-3 and box_xyz[2] == pytest.approx(0.05, abs=2e-3)
+    assert 2 * np.degrees(np.arccos(min(1.0, abs(box_q[0])))) < 2.0  # barely turned
+    assert xs[0, 6] == pytest.approx(0.5)
+    assert (tmp_path / "cache").is_dir()  # the STL meshes were converted there
