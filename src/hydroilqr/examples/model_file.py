@@ -179,7 +179,9 @@ class ModelFileBuilder:
             try:
                 parser.AddModels(prepared)
             except RuntimeError as exc:
-                raise InputError(f"{Path(path).name}: {one_line(exc)}") from exc
+                hint = ("; add it to [model] package_paths" if "unknown package" in str(exc)
+                        else "")
+                raise InputError(f"{Path(path).name}: {one_line(exc)}{hint}") from exc
         for weld in self.welds:
             if not plant.HasFrameNamed(weld.frame):
                 raise InputError(f"weld frame {weld.frame!r} is not in the model")
