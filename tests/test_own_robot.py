@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from test_io_cli import run_cli
 
+from hydroilqr.examples.model_file import dynamics_from_spec, read_spec
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_robot"
 
 
@@ -32,3 +34,22 @@ def test_the_pusher_pushes_the_box_against_the_wall(tmp_path, capsys):
     assert 2 * np.degrees(np.arccos(min(1.0, abs(box_q[0])))) < 2.0  # barely turned
     assert xs[0, 6] == pytest.approx(0.5)
     assert (tmp_path / "cache").is_dir()  # the STL meshes were converted there
+
+
+def test_the_three_joint_arm_reaches_over_the_table(tmp_path, capsys):
+    out = tmp_path / "reach"
+    code, stdout, err = run_cli(capsys, "solve", "model", "--spec", str(EXAMPLES / "reach.toml"),
+                                "-o", str(out))
+    assert code == 0, err
+    line = json.loads(stdout.strip().splitlines()[-1])
+    assert line["status"] == "converged" and line["max_input_over_limit"] <= 1.0
+    xs = np.load(out / "result.npz")["xs"]
+    target = np.array([-1.1659, 0.9578, 1.7790])
+    assert np.max(np.abs(xs[-1, :3] - target)) < 5e-3 and np.max(np.abs(xs[-1, 3:])) < 0.1
+    # The end effector (URDF frame) ends 6 cm above the table top at x = 0.5 m, pointing down.
+    plant = dynamics_from_spec(read_spec(EXAMPLES / "reach.toml")).plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, xs[-1])
+    pose = plant.GetFrameByName("end_effector").CalcPoseInWorld(context)
+    assert np.allclose(pose.translation(), [0.5, 0.0, 0.36], atol=3e-3)
+    assert pose.rotation().matrix()[2, 0] == pytest.approx(-1.0, abs=1e-4)

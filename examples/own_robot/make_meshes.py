@@ -35,7 +35,7 @@ def main() -> None:
     write(link(0.45, 0.04, 0.04), pusher / "forearm.stl")
     write(trimesh.creation.icosphere(subdivisions=1, radius=0.02), pusher / "fingertip.obj")
     arm = HERE / "reacher3_description" / "meshes"
-    write(trimesh.creation.cylinder(radius=0.08, height=0.1, sections=16), arm / "base.stl")
+    write(trimesh.creation.cylinder(radius=0.08, height=0.1, sections=16), arm / "base_link.stl")
     write(link(0.4, 0.06, 0.06), arm / "link1.stl")
     write(link(0.35, 0.05, 0.05), arm / "link2.stl")
     write(link(0.15, 0.04, 0.04), arm / "link3.stl")
