@@ -349,7 +349,7 @@ def test_package_paths_as_a_list_use_the_package_xml_names(tmp_path):
     assert problem.dynamics.nu == 1
     spec = write_bare(tmp_path, model=model, package_xml=None)
     (tmp_path / "arm_description" / "package.xml").unlink()
-    with pytest.raises(InputError, match=r"has no package\.xml"):
+    with pytest.raises(InputError, match=r"no package\.xml; name the package: package_paths = \{ "):
         problem_from_spec(read_spec(spec))
 
 

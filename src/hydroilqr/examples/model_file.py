@@ -221,7 +221,7 @@ def add_packages(package_map, package_paths) -> None:
         if name is None:
             if not xml.is_file():
                 raise InputError(f"{folder} has no package.xml; name the package: "
-                                 "package_paths = {{ NAME = \"DIR\" }}")
+                                 "package_paths = { NAME = \"DIR\" }")
             try:
                 package_map.AddPackageXml(str(xml))
             except RuntimeError as exc:
