@@ -500,7 +500,7 @@ class ModelFileExample(Example):
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--spec", type=Path, required=True,
-                            help="TOML problem file (see 'hydroilqr.examples.model_file')")
+                            help="TOML problem file (format: docs/own_robot.md)")
         parser.add_argument("--horizon", type=int, default=None,
                             help="steps (overrides the spec's horizon)")
         parser.add_argument("--describe", action="store_true",
