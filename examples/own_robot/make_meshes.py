@@ -24,7 +24,10 @@ def link(length: float, width: float, height: float, sections: int = 12) -> trim
 
 def write(mesh: trimesh.Trimesh, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    mesh.export(path)
+    if path.suffix == ".obj":  # with normals: Drake's renderers need them
+        path.write_text(trimesh.exchange.obj.export_obj(mesh, include_normals=True))
+    else:
+        mesh.export(path)
     print(path.relative_to(HERE), len(mesh.faces), "faces")
 
 

@@ -333,7 +333,7 @@ def add_primitive_body(
     pose: RigidTransform,
     contact: ContactProperties,
     mass: float | None = None,
-    color: tuple[float, float, float, float] = (0.6, 0.6, 0.7, 1.0),
+    color: tuple[float, float, float, float] | None = None,
 ) -> Body:
     """Adds a body made of one primitive, in its own model instance ``name``.
 
@@ -345,7 +345,7 @@ def add_primitive_body(
         contact: Its hydroelastic material.
         mass: ``None``: welded to the world; otherwise a free body of this mass (kg, > 0) with
             the solid's inertia.
-        color: RGBA of the visual.
+        color: RGBA of the visual (default: grey when welded, orange when free).
 
     Returns:
         The new body.
@@ -361,6 +361,8 @@ def add_primitive_body(
     body = plant.AddRigidBody(name, instance, inertia)
     plant.RegisterCollisionGeometry(body, RigidTransform(), shape, name,
                                     contact.proximity_properties(shape))
+    if color is None:
+        color = (0.6, 0.6, 0.7, 1.0) if mass is None else (0.95, 0.6, 0.2, 1.0)
     plant.RegisterVisualGeometry(body, RigidTransform(), shape, f"{name}_visual", list(color))
     if mass is None:
         plant.WeldFrames(plant.world_frame(), body.body_frame(), pose)

@@ -23,6 +23,7 @@ from .errors import InputError, one_line
 CONVERTED_EXTENSIONS = (".stl", ".dae", ".ply")
 MESH_EXTENSIONS = (".obj", ".vtk", ".gltf", ".glb", *CONVERTED_EXTENSIONS)
 # URDF: <mesh filename="..."/>; SDF: <uri>...</uri> inside <mesh>.
+_FORMAT = b"obj with vertex normals, v1"
 _REFERENCE = re.compile(r'(filename\s*=\s*")([^"]+)(")|(<uri>\s*)([^<]+?)(\s*</uri>)')
 
 
@@ -70,7 +71,8 @@ def convert_mesh(source: Path, directory: Path | None = None) -> Path:
     if not source.is_file():
         raise InputError(f"mesh file not found: {source}")
     data = source.read_bytes()
-    digest = hashlib.sha256(data).hexdigest()[:16]
+    # The export format is part of the key: a changed format never reuses an old file.
+    digest = hashlib.sha256(_FORMAT + data).hexdigest()[:16]
     target = (directory or cache_dir()) / f"{source.stem}-{digest}.obj"
     if target.is_file():
         return target
@@ -81,7 +83,8 @@ def convert_mesh(source: Path, directory: Path | None = None) -> Path:
                          "install trimesh (pip install trimesh) or convert it to .obj") from exc
     try:
         mesh = trimesh.load(source, force="mesh")
-        text = trimesh.exchange.obj.export_obj(mesh, include_normals=False,
+        # Normals: Drake's renderers (hydroilqr view) refuse an OBJ without them.
+        text = trimesh.exchange.obj.export_obj(mesh, include_normals=True,
                                                include_color=False, include_texture=False)
     except Exception as exc:  # trimesh raises many kinds for bad or unsupported files
         raise InputError(f"cannot convert mesh {source}: {one_line(exc, 150)} (convert it to "
