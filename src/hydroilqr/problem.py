@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .costs import RunningCost, TerminalCost
+from .costs import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from .dynamics import DrakeDynamics
 from .errors import InputError, as_vector
 
@@ -28,6 +28,11 @@ class Problem:
         u_lower, u_upper: (nu,) input bounds; a scalar broadcasts; None takes the model's
             actuator effort limits (which may be infinite). Pass ``-np.inf``/``np.inf`` for none.
         name: Label stored with results.
+        metadata: JSON-serializable data stored with results.
+        knot_offset: Absolute knot index of x0 (>= 0), for receding-horizon windows: cost terms
+            see knots knot_offset..knot_offset + horizon. A :class:`CostSum` /
+            :class:`TerminalCostSum` is bound to it (``running_cost`` and ``terminal_cost``
+            then hold bound copies); other costs index their knots from 0.
     """
 
     dynamics: DrakeDynamics
@@ -39,6 +44,7 @@ class Problem:
     u_upper: np.ndarray | float | None = None
     name: str = ""
     metadata: dict = field(default_factory=dict)
+    knot_offset: int = 0
 
     def __post_init__(self) -> None:
         dyn = self.dynamics
@@ -51,8 +57,18 @@ class Problem:
             raise InputError("running_cost must be a hydroilqr RunningCost")
         if not isinstance(self.terminal_cost, TerminalCost):
             raise InputError("terminal_cost must be a hydroilqr TerminalCost")
+        if not isinstance(self.knot_offset, int | np.integer) or self.knot_offset < 0:
+            raise InputError(
+                f"knot_offset must be a non-negative integer, got {self.knot_offset!r}"
+            )
+        object.__setattr__(self, "knot_offset", int(self.knot_offset))
+        self._bind_costs()
         h = self.running_cost.horizon
-        if h is not None and h != self.horizon:
+        if isinstance(self.running_cost, CostSum):
+            if h is not None and h < self.horizon:
+                raise InputError(f"running cost is defined for {h} knots from knot "
+                                 f"{self.knot_offset} but the horizon is {self.horizon}")
+        elif h is not None and h != self.horizon:
             raise InputError(
                 f"running cost is defined for {h} knots but the horizon is {self.horizon}"
             )
@@ -62,6 +78,18 @@ class Problem:
             raise InputError("u_lower must not exceed u_upper")
         object.__setattr__(self, "u_lower", lower)
         object.__setattr__(self, "u_upper", upper)
+
+    def _bind_costs(self) -> None:
+        """Gives cost sums the absolute knots of this problem; checks per-knot terminal data."""
+        if isinstance(self.running_cost, CostSum):
+            object.__setattr__(self, "running_cost", self.running_cost.at_offset(self.knot_offset))
+        if isinstance(self.terminal_cost, TerminalCostSum):
+            final = self.knot_offset + self.horizon
+            object.__setattr__(self, "terminal_cost", self.terminal_cost.at_knot(final))
+            for term in self.terminal_cost.terms:
+                if term.knots is not None and term.knots <= final:
+                    raise InputError(f"terminal cost term {term.name!r} is defined for knots "
+                                     f"0..{term.knots - 1}, not the final knot {final}")
 
     @property
     def nu(self) -> int:
@@ -118,6 +146,7 @@ class Problem:
             "running_cost": self.running_cost.describe(),
             "terminal_cost": self.terminal_cost.describe(),
             **({"metadata": self.metadata} if self.metadata else {}),
+            **({"knot_offset": self.knot_offset} if self.knot_offset else {}),
         }
 
 
