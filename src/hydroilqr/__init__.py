@@ -1,11 +1,17 @@
 """hydroilqr: contact-implicit trajectory optimization with iLQR over hydroelastic contact."""
 
 from .costs import (
+    CostSum,
+    CostTerm,
+    InputTerm,
     QuadraticRunningCost,
     QuadraticTerminalCost,
     RunningCost,
     RunningExpansion,
+    StateTerm,
+    TermExpansion,
     TerminalCost,
+    TerminalCostSum,
     TerminalExpansion,
 )
 from .derivatives import (
@@ -17,6 +23,7 @@ from .derivatives import (
 )
 from .dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
 from .errors import DynamicsError, HydroIlqrError, InputError
+from .frame_costs import FrameOrientationTerm, FramePositionTerm
 from .problem import Problem
 from .result import IterationRecord, Policy, SolveResult, SolveStatus
 from .solver import ILQR, SolverOptions, solve
@@ -28,13 +35,18 @@ __all__ = [
     "ILQR",
     "AutodiffJacobian",
     "CentralDifference",
+    "CostSum",
+    "CostTerm",
     "Differentiator",
     "DrakeDynamics",
     "DynamicsConfig",
     "DynamicsError",
     "ForwardDifference",
+    "FrameOrientationTerm",
+    "FramePositionTerm",
     "HydroIlqrError",
     "InputError",
+    "InputTerm",
     "IterationRecord",
     "Policy",
     "Problem",
@@ -46,8 +58,11 @@ __all__ = [
     "SolveStatus",
     "SolverOptions",
     "StateSpace",
+    "StateTerm",
     "SystemBuilder",
+    "TermExpansion",
     "TerminalCost",
+    "TerminalCostSum",
     "TerminalExpansion",
     "make_differentiator",
     "solve",
