@@ -23,6 +23,17 @@ the arrays in. Paths are relative to the spec file::
     initial_guess = "gravity"             # "zero" (default), "gravity", or N x nu values
     torque_limits = true                  # the model's effort limits as input bounds
 
+    [[cost.frame]]                        # optional, repeatable: task-space terms on a frame
+    frame = "end_effector_link"           # a frame (or body) name; "model::frame" if ambiguous
+    point = [0.0, 0.0, 0.1]               # P in the frame (m), default the frame's origin
+    target = [0.5, 0.2, 0.4]              # p_WP's target (m), or N + 1 of them (knots 0..N)
+    weight = 10.0                         # running 0.5 w |p_WP - target|^2, times dt (default 0)
+    terminal_weight = 1000.0              # the same at knot N (default 0)
+    rotation_target = [0.0, 3.1416, 0.0]  # 3 numbers: roll-pitch-yaw (rad); 4: quaternion wxyz
+    rotation_weight = 0.0                 # running 0.5 w |log(R_target' R_WF)|^2, times dt
+    terminal_rotation_weight = 10.0       # the same at knot N
+    name = "tool"                         # label in results (default the frame name)
+
 ``gravity`` is the actuation that cancels gravity at x0 (B' times the gravity torque), a holding
 torque for fixed-base arms; floating-base robots need contact forces, see ``statics.py``.
 """
@@ -39,9 +50,18 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 
-from ..costs import QuadraticRunningCost, QuadraticTerminalCost
+from ..costs import (
+    CostSum,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    RunningCost,
+    StateTerm,
+    TerminalCost,
+    TerminalCostSum,
+)
 from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, as_array, as_vector, check_choice
+from ..frame_costs import FrameOrientationTerm, FramePositionTerm, rpy_quaternion
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..problem import Problem
 from ..statics import gravity_compensation_input
@@ -52,6 +72,8 @@ PROBLEM_KEYS = ("horizon", "x0", "x_nom", "Q", "R", "Qf", "u_nom", "initial_gues
                 "torque_limits")
 GROUND_KEYS = ("shape", "modulus", "dissipation", "mu_dynamic", "mu_static")
 WELD_KEYS = ("frame", "xyz", "rpy")
+FRAME_COST_KEYS = ("frame", "point", "target", "weight", "terminal_weight", "rotation_target",
+                   "rotation_weight", "terminal_rotation_weight", "name")
 
 
 @dataclass(frozen=True)
@@ -120,7 +142,7 @@ def read_spec(path: str | Path) -> dict:
         spec = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: {exc}") from exc
-    _table(spec, "top level", ("model", "problem"))
+    _table(spec, "top level", ("model", "problem", "cost"))
     model = _table(spec.get("model", {}), "model", MODEL_KEYS)
     _table(spec.get("problem", {}), "problem", PROBLEM_KEYS)
     files = model.get("files")
@@ -182,6 +204,7 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
     running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
                                    time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
     terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
+    running, terminal = add_frame_terms(spec.get("cost", {}), dynamics, n, running, terminal)
     limits = bool(prob.get("torque_limits", True))
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
     problem = Problem(dynamics, x0, n, running, terminal, name="model",
@@ -189,6 +212,107 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                            "contact_approximation": contact_approximation}},
                       **bounds)
     return problem, np.clip(us0, problem.u_lower, problem.u_upper)
+
+
+def add_frame_terms(cost: dict, dynamics: DrakeDynamics, horizon: int, running: RunningCost,
+                    terminal: TerminalCost) -> tuple[RunningCost, TerminalCost]:
+    """The costs with the spec's ``[[cost.frame]]`` terms added (unchanged if there are none).
+
+    Running weights are multiplied by the time step, as Q and R are. Each entry gives a position
+    term (if it has a ``target``) and an orientation term (if it has a ``rotation_target``), in the
+    running and/or terminal cost as its weights say.
+    """
+    entries = _table(cost, "cost", ("frame",)).get("frame", [])
+    if not isinstance(entries, list):
+        raise InputError("[[cost.frame]] must be an array of tables")
+    runs, ends = [], []
+    for entry in entries:
+        _table(entry, "cost.frame", FRAME_COST_KEYS)
+        frame = entry.get("frame")
+        if not isinstance(frame, str):
+            raise InputError("every [[cost.frame]] needs a frame name")
+        label = str(entry.get("name", frame))
+        try:
+            run, end = _frame_entry(entry, frame, label, dynamics, horizon)
+        except InputError as exc:
+            raise InputError(f"[[cost.frame]] {label}: {exc}") from exc
+        runs.extend(run)
+        ends.extend(end)
+    return (CostSum(running, *runs) if runs else running,
+            TerminalCostSum(terminal, *ends) if ends else terminal)
+
+
+def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, horizon: int
+                 ) -> tuple[list, list]:
+    """The running and terminal terms of one ``[[cost.frame]]`` entry."""
+    weights = {k: _number(k, entry.get(k, 0.0)) for k in
+               ("weight", "terminal_weight", "rotation_weight", "terminal_rotation_weight")}
+    if "target" not in entry and "rotation_target" not in entry:
+        raise InputError("needs a target or a rotation_target")
+    dt, run, end = dynamics.time_step, [], []
+    if "target" in entry:
+        try:
+            target = np.asarray(entry["target"], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError("target must be 3 numbers or a list of 3-vectors") from exc
+        if target.ndim == 2 and len(target) != horizon + 1:
+            raise InputError(f"a target per knot needs N + 1 = {horizon + 1} rows (knots 0..N), "
+                             f"got {len(target)}")
+        if weights["weight"] == weights["terminal_weight"] == 0.0:
+            raise InputError("has a target but neither weight nor terminal_weight")
+        point = entry.get("point", [0.0, 0.0, 0.0])
+        name = f"{label}_position"
+        if weights["weight"] > 0:
+            run.append(FramePositionTerm(dynamics, frame, target, dt * weights["weight"], point,
+                                         name))
+        if weights["terminal_weight"] > 0:
+            end.append(FramePositionTerm(dynamics, frame, target, weights["terminal_weight"],
+                                         point, name))
+    if "rotation_target" in entry:
+        value = as_vector("rotation_target", entry["rotation_target"])
+        if len(value) not in (3, 4):
+            raise InputError("rotation_target must be roll-pitch-yaw (3 numbers, rad) or a "
+                             f"quaternion wxyz (4), got {len(value)} numbers")
+        if weights["rotation_weight"] == weights["terminal_rotation_weight"] == 0.0:
+            raise InputError("has a rotation_target but neither rotation_weight nor "
+                             "terminal_rotation_weight")
+        quaternion = rpy_quaternion(value) if len(value) == 3 else value
+        name = f"{label}_rotation"
+        if weights["rotation_weight"] > 0:
+            run.append(FrameOrientationTerm(dynamics, frame, quaternion,
+                                            dt * weights["rotation_weight"], name))
+        if weights["terminal_rotation_weight"] > 0:
+            end.append(FrameOrientationTerm(dynamics, frame, quaternion,
+                                            weights["terminal_rotation_weight"], name))
+    return run, end
+
+
+def terminal_errors(terminal: TerminalCost, x: np.ndarray) -> dict:
+    """What the terminal cost weights, at ``x``: the state error over the weighted components of
+    dx (``final_state_error``) and each frame term's error (m or rad, ``final_frame_errors``)."""
+    out, frames = {}, {}
+    for term in getattr(terminal, "terms", ()):
+        if isinstance(term, StateTerm):
+            weighted = np.any(term.W != 0.0, axis=0)
+            if np.any(weighted):
+                error = term.error(x, terminal.knot)[weighted]
+                out["final_state_error"] = float(np.linalg.norm(error))
+        elif isinstance(term, FramePositionTerm | FrameOrientationTerm):
+            weighted = np.broadcast_to(term.weight, 3) != 0.0
+            if np.any(weighted):
+                r = term.residuals(x, terminal.knot)[0][weighted]
+                frames[term.name] = float(np.linalg.norm(r))
+    if frames:
+        out["final_frame_errors"] = frames
+    return out
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+        raise InputError(f"{name} must be a number, got {value!r}")
+    if value < 0:
+        raise InputError(f"{name} must not be negative, got {value!r}")
+    return float(value)
 
 
 def _positive(name: str, value, kind: type):
@@ -247,8 +371,7 @@ class ModelFileExample(Example):
                                  params["horizon"])[0]
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
-        error = problem.dynamics.state_space.diff(xs[-1], problem.terminal_cost.x_nom)
-        return {"final_state_error": float(np.linalg.norm(error)),
+        return {**terminal_errors(problem.terminal_cost, xs[-1]),
                 "max_input_over_limit": float(np.max(np.abs(us) / problem.dynamics.u_upper))}
 
 
