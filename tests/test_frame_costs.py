@@ -2,9 +2,11 @@
 differences on a fixed-base arm (Kinova) and a floating body (quaternion)."""
 
 import pickle
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from pydrake.multibody.tree import RevoluteJoint, RpyFloatingJoint, SpatialInertia
 from systems import FloatingBodyOnGround
 
 from hydroilqr import (
@@ -30,6 +32,25 @@ from hydroilqr.statics import gravity_compensation_input
 
 EE = "end_effector_link"
 ARM_START = np.array([0.0, 0.3, 0.0, 1.5, 0.0, 0.8, 0.0])
+
+
+@dataclass(frozen=True)
+class RpyBody:
+    """A free body on roll-pitch-yaw coordinates (q-dot != v) with an actuated link."""
+
+    def __call__(self, plant, scene_graph) -> None:
+        del scene_graph
+        body = plant.AddRigidBody("body", SpatialInertia.SolidBoxWithMass(1.0, 0.3, 0.2, 0.1))
+        plant.AddJoint(RpyFloatingJoint("float", plant.world_frame(), body.body_frame()))
+        arm = plant.AddRigidBody("arm", SpatialInertia.SolidSphereWithMass(0.3, 0.05))
+        hinge = plant.AddJoint(RevoluteJoint("hinge", body.body_frame(), arm.body_frame(),
+                                             [0.0, 1.0, 0.0]))
+        plant.AddJointActuator("hinge_motor", hinge)
+
+
+@pytest.fixture(scope="module")
+def rpy_body():
+    return DrakeDynamics(RpyBody(), DynamicsConfig(0.01))
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +88,8 @@ def frame_terms(dynamics, frame, rng, knots=None):
             FrameOrientationTerm(dynamics, frame, target_q, 2.0)]
 
 
-@pytest.mark.parametrize(("system", "frame"), [("kinova", EE), ("floating", "arm")])
+@pytest.mark.parametrize(("system", "frame"),
+                         [("kinova", EE), ("floating", "arm"), ("rpy_body", "arm")])
 @pytest.mark.parametrize("per_knot", [False, True])
 def test_frame_terms_match_finite_differences(request, rng, system, frame, per_knot):
     dynamics = request.getfixturevalue(system)

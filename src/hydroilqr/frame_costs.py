@@ -6,7 +6,8 @@
 P is a point fixed in frame F (``point``, in F's coordinates). Both are :class:`CostTerm` s, in a
 :class:`~hydroilqr.costs.CostSum` (running) or :class:`~hydroilqr.costs.TerminalCostSum`. The
 residual's Jacobian comes from Drake's kinematics, d r / d dq = J (Drake's Jacobian with respect to
-q-dot, times the tangent basis of :mod:`hydroilqr.state`, so quaternion joints are exact), and
+v, which is the tangent dq of :mod:`hydroilqr.state` for revolute, prismatic and quaternion joints;
+for other joints with respect to q-dot, times the tangent basis), and
 
     l_x = J' W r,   l_xx = J' W J   (Gauss-Newton: the residual's curvature dropped)
 
@@ -94,6 +95,11 @@ def rpy_quaternion(rpy) -> np.ndarray:
     return RollPitchYaw(np.asarray(rpy, dtype=float)).ToQuaternion().wxyz()
 
 
+#: Joints whose velocities are the tangent dq of :mod:`hydroilqr.state` (q-dot = v, or a
+#: quaternion joint's world-frame angular and linear velocity).
+_TANGENT_IS_V = frozenset({"revolute", "prismatic", "weld", "quaternion_floating"})
+
+
 class _FrameTerm(CostTerm):
     """Kinematics shared by the frame terms: poses and tangent Jacobians of a frame point."""
 
@@ -115,40 +121,48 @@ class _FrameTerm(CostTerm):
     def _objects(self):
         if self._drake is None:
             plant = self.dynamics.plant
-            self._drake = (plant, find_frame(plant, self.frame), plant.CreateDefaultContext())
+            # With respect to v where the tangent dq is v (measured ~2x faster); otherwise with
+            # respect to q-dot, mapped through the tangent basis: exact for every joint type.
+            simple = all(plant.get_joint(i).type_name() in _TANGENT_IS_V
+                         for i in plant.GetJointIndices())
+            wrt = JacobianWrtVariable.kV if simple else JacobianWrtVariable.kQDot
+            self._drake = (plant, find_frame(plant, self.frame), plant.CreateDefaultContext(),
+                           wrt)
         return self._drake
 
-    def kinematics(self, xs: np.ndarray, jacobian: bool = False):
-        """Frame orientation, point position and (optionally) the point's tangent Jacobian.
+    def kinematics(self, xs: np.ndarray, jacobian: bool = False, orientation: bool = False):
+        """The point's world position and optionally the frame's orientation and the Jacobian.
 
         Args:
             xs: (n, nx) states.
-            jacobian: Also return the Jacobian.
+            jacobian: Also return the point's tangent Jacobian.
+            orientation: Also return R_WF as quaternions.
 
         Returns:
-            quaternions (n, 4) of R_WF (wxyz), positions (n, 3) of p_WP, and J (n, 6, nv) or None:
-            d [angle_W; p_WP] / d dq, angular rows first (world frame).
+            positions (n, 3) of p_WP, quaternions (n, 4) of R_WF (wxyz) or None, and J
+            (n, 6, nv) or None: d [angle_W; p_WP] / d dq, angular rows first (world frame).
         """
-        plant, frame, context = self._objects()
+        plant, frame, context, wrt = self._objects()
         world = plant.world_frame()
         space = self.dynamics.state_space
         nq, n = space.nq, xs.shape[0]
-        quats, points = np.empty((n, 4)), np.empty((n, 3))
-        J = np.empty((n, 6, nq)) if jacobian else None
+        poses = np.empty((n, 4, 4))
+        quats = np.empty((n, 4)) if orientation else None
+        J = np.empty((n, 6, nq if wrt == JacobianWrtVariable.kQDot else space.nv)) if (
+            jacobian) else None
         for k in range(n):
             plant.SetPositions(context, xs[k, :nq])
             X = plant.CalcRelativeTransform(context, world, frame)
-            quats[k] = X.rotation().ToQuaternion().wxyz()
-            points[k] = X.multiply(self.point)
+            poses[k] = X.GetAsMatrix4()  # measured ~15x cheaper than rotation().matrix()
+            if orientation:
+                quats[k] = X.rotation().ToQuaternion().wxyz()
             if jacobian:
-                # With respect to q-dot, then the tangent basis: exact for every joint type
-                # (for quaternion joints this equals Drake's Jacobian with respect to v).
-                J[k] = plant.CalcJacobianSpatialVelocity(
-                    context, JacobianWrtVariable.kQDot, frame, self.point, world, world)
-        if jacobian and not space.is_euclidean:
-            basis = np.stack([space.tangent_basis(x)[:nq, : space.nv] for x in xs])
-            J = J @ basis
-        return quats, points, J
+                J[k] = plant.CalcJacobianSpatialVelocity(context, wrt, frame, self.point, world,
+                                                         world)
+        if jacobian and wrt == JacobianWrtVariable.kQDot and not space.is_euclidean:
+            J = J @ np.stack([space.tangent_basis(x)[:nq, : space.nv] for x in xs])
+        points = poses[:, :3, :3] @ self.point + poses[:, :3, 3]
+        return points, quats, J
 
     def _batch(self, xs, knots):
         single = xs.ndim == 1
@@ -195,7 +209,7 @@ class FramePositionTerm(_FrameTerm):
         return self._residuals(xs2, knots2, False)[0]
 
     def _residuals(self, xs, knots, jacobian):
-        _, points, J = self.kinematics(xs, jacobian)
+        points, _, J = self.kinematics(xs, jacobian)
         target = self.target[knots] if self.target.ndim == 2 else self.target
         return points - target, (None if J is None else J[:, 3:])
 
@@ -246,7 +260,7 @@ class FrameOrientationTerm(_FrameTerm):
         return self._residuals(xs2, knots2, False)[0]
 
     def _residuals(self, xs, knots, jacobian):
-        quats, _, J = self.kinematics(xs, jacobian)
+        _, quats, J = self.kinematics(xs, jacobian, orientation=True)
         per_knot = self.target.ndim == 2
         target = self.target[knots] if per_knot else self.target
         r = quat_log(_quat_mul(_quat_conj(target), quats))
