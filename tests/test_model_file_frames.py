@@ -88,6 +88,15 @@ def test_a_spec_reaches_a_point_with_the_arm(tmp_path, capsys):
     assert problem.running_cost["tool_position"].weight == pytest.approx(0.05 * 10.0)
     saved = loaded.result
     assert problem.cost(saved.xs, saved.us) == pytest.approx(saved.cost, rel=1e-12)
+    # Playback follows the tool point: replayed on the planning step, it lands where planned.
+    code, stdout, _ = run_cli(capsys, "playback", str(out), "--controller", "ilqr",
+                              "--time-step", "0.05")
+    assert code == 0
+    played = json.loads(stdout.splitlines()[0])
+    assert played["final_discrepancy"] < 1e-9
+    target = problem.terminal_cost["tool_position"].target
+    assert np.linalg.norm(np.array(played["final_position"]) - target) == pytest.approx(
+        errors["tool_position"], abs=1e-9)
 
 
 def test_rotation_targets_are_rpy_or_quaternions_and_targets_may_be_per_knot(tmp_path):

@@ -370,6 +370,14 @@ class ModelFileExample(Example):
         return problem_from_spec(params["spec"], params["contact_approximation"],
                                  params["horizon"])[0]
 
+    def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray | None:
+        """The path of the first frame point the costs position (terminal cost first)."""
+        for cost in (problem.terminal_cost, problem.running_cost):
+            for term in getattr(cost, "terms", ()):
+                if isinstance(term, FramePositionTerm):
+                    return term.kinematics(xs)[0]
+        return None
+
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         return {**terminal_errors(problem.terminal_cost, xs[-1]),
                 "max_input_over_limit": float(np.max(np.abs(us) / problem.dynamics.u_upper))}
