@@ -131,6 +131,13 @@ def test_frame_residuals_are_world_positions_and_rotation_errors(kinova, rng):
     assert rotation.values(x, None, [0])[0] == pytest.approx(0.5 * 4.0 * 0.09)
 
 
+def test_frames_are_found_by_scoped_names(floating, rng):
+    xs = generic_states(floating, rng, 2)
+    plain = FramePositionTerm(floating, "arm", np.zeros(3))
+    scoped = FramePositionTerm(floating, "DefaultModelInstance::arm", np.zeros(3))
+    np.testing.assert_array_equal(scoped.residuals(xs), plain.residuals(xs))
+
+
 def test_terms_pickle_to_the_same_values(kinova, rng):
     xs = generic_states(kinova, rng, 4)
     for term in frame_terms(kinova, EE, rng):
@@ -144,7 +151,7 @@ def test_terms_pickle_to_the_same_values(kinova, rng):
 def test_bad_frame_terms_are_one_line_errors(kinova):
     with pytest.raises(InputError, match=r"unknown frame 'hand'.*end_effector_link") as info:
         FramePositionTerm(kinova, "hand", np.zeros(3))
-    assert "\n" not in str(info.value)
+    assert "\n" not in str(info.value) and "Actuator1_parent" not in str(info.value)
     with pytest.raises(InputError, match="weight must be finite and non-negative"):
         FramePositionTerm(kinova, EE, np.zeros(3), -1.0)
     with pytest.raises(InputError, match="target must have shape"):

@@ -33,11 +33,19 @@ from .state import _quat_conj, _quat_mul, quat_log, so3_left_jacobian_inverse
 
 
 def frame_names(plant) -> list[str]:
-    """Names of the plant's frames (scoped ``model::frame`` where a name is in several models)."""
+    """Names of the plant's body and model frames (scoped ``model::frame`` where a name is in
+    several models); the offset frames Drake adds for joints are left out, though accepted."""
+    joint_frames = set()
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        for f in (joint.frame_on_parent(), joint.frame_on_child()):
+            if not f.is_body_frame():
+                joint_frames.add(f.index())
     frames = [plant.get_frame(FrameIndex(i)) for i in range(plant.num_frames())]
+    frames = [f for f in frames if f.index() not in joint_frames and not f.name().startswith("__")]
     plain = [f.name() for f in frames]
     return sorted({f.name() if plain.count(f.name()) == 1 else f.scoped_name().get_full()
-                   for f in frames if not f.name().startswith("__")})
+                   for f in frames})
 
 
 def find_frame(plant, name: str):
