@@ -277,3 +277,35 @@ def test_a_fresh_process_rebuilds_the_plant_of_a_frame_cost(reach, rng):
         remote_ex = pool.executor.submit(problem.running_cost.expand, xs[:-1], us0).result()
     assert remote == problem.cost(xs, us0)
     np.testing.assert_array_equal(remote_ex.lxx, problem.running_cost.expand(xs[:-1], us0).lxx)
+
+
+def test_receding_horizon_windows_track_a_moving_frame_target(kinova):
+    """Every window reads the target line at its absolute knots (Problem.knot_offset); windows
+    that all read it from knot 0 fall ever further behind."""
+    from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
+
+    config = RecedingHorizonConfig(window=8, shift=2, resolves=6, max_iterations=4)
+    dt, space = kinova.time_step, kinova.state_space
+    x0 = np.concatenate([ARM_START, np.zeros(7)])
+    start = FramePositionTerm(kinova, EE, np.zeros(3)).residuals(x0[None])[0]
+    knots = config.shift * config.resolves + config.window + 1
+    line = start + np.outer(np.arange(knots) / knots, [0.0, 0.3, 0.0])  # 1.4 cm per knot along y
+    W = np.concatenate([np.zeros(7), 0.1 * np.ones(7)])
+    running = CostSum(QuadraticRunningCost(space, kinova.nu, dt * W, dt * 0.01, x0),
+                      FramePositionTerm(kinova, EE, line, dt * 100.0, name="track"))
+    # The terminal velocity weight keeps each window from ending in a swing the next inherits.
+    terminal = TerminalCostSum(QuadraticTerminalCost(space, 10 * W, x0),
+                               FramePositionTerm(kinova, EE, line, 100.0, name="track_end"))
+    us0 = np.tile(gravity_compensation_input(kinova.plant, x0), (config.window, 1))
+    final_errors = []
+    for absolute in (True, False):
+        def window(k0, x_start, absolute=absolute):
+            return Problem(kinova, x_start, config.window, running, terminal,
+                           knot_offset=k0 if absolute else 0)
+
+        result = RecedingHorizon(ILQR(SolverOptions(derivative_method="autodiff")), window,
+                                 config).run(x0, us0)
+        executed = np.arange(len(result.xs))
+        final_errors.append(np.linalg.norm(running["track"].residuals(result.xs, executed)[-1]))
+    # Measured 0.044 m vs 0.105 m after 12 knots (the target moved 0.17 m).
+    assert final_errors[0] < 0.06 and final_errors[1] > 0.09

@@ -402,7 +402,7 @@ class TerminalCostSum(_Sum, TerminalCost):
             total = total + term.values(x, None, self.knot)
         return float(total)
 
-    def expand(self, x, _=None):
+    def expand(self, x):
         parts = [term.expand(x, None, self.knot) for term in self.terms]
         lx, lxx = _accumulate(parts, "lx"), _accumulate(parts, "lxx")
         if lx is None:
