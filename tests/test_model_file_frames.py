@@ -150,6 +150,15 @@ def test_bad_frame_costs_are_one_line_errors(tmp_path, capsys, table, words):
     assert not out.exists()
 
 
+def test_describe_lists_the_frames(tmp_path, capsys):
+    code, stdout, _ = run_cli(capsys, "solve", "model", "--spec", str(kinova_spec(tmp_path, "")),
+                              "--describe")
+    assert code == 0
+    frames = json.loads(stdout)["frames"]
+    assert "end_effector_link" in frames and "base_link" in frames
+    assert not any(f.endswith("_parent") for f in frames)
+
+
 def test_two_entries_on_one_frame_need_names(tmp_path):
     entry = '[[cost.frame]]\nframe = "end_effector_link"\ntarget = [0, 0, 0]\nweight = 1.0\n'
     with pytest.raises(InputError, match="two cost terms are named 'end_effector_link_position'"):

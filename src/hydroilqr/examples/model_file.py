@@ -61,7 +61,7 @@ from ..costs import (
 )
 from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, as_array, as_vector, check_choice
-from ..frame_costs import FrameOrientationTerm, FramePositionTerm, rpy_quaternion
+from ..frame_costs import FrameOrientationTerm, FramePositionTerm, frame_names, rpy_quaternion
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..problem import Problem
 from ..statics import gravity_compensation_input
@@ -334,14 +334,16 @@ def _weight(value):
 
 
 def describe(dynamics: DrakeDynamics) -> dict:
-    """The layout a spec's arrays follow: sizes and names of positions, velocities, inputs."""
+    """The layout a spec's arrays follow: sizes and names of positions, velocities, inputs, and
+    the frames a ``[[cost.frame]]`` can name."""
     info = dynamics.describe()
     space = dynamics.state_space
     return {"nx": space.nx, "ndx": space.ndx, "nu": dynamics.nu,
             "x = [q; v], q": info["position_names"], "v": info["velocity_names"],
             "inputs": info["actuator_names"],
             "tangent dx": "q with each quaternion replaced by a rotation vector (3), then v",
-            "effort_limits": dynamics.u_upper.tolist()}
+            "effort_limits": dynamics.u_upper.tolist(),
+            "frames": frame_names(dynamics.plant)}  # for [[cost.frame]]
 
 
 class ModelFileExample(Example):
