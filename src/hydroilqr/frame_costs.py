@@ -120,7 +120,7 @@ class _FrameTerm(CostTerm):
         self.point = as_array("point", point, (3,))
         self.name = name
         self.ndx, self.nu = dynamics.ndx, dynamics.nu
-        self._drake = None  # (plant, frame, context), rebuilt on first use in every process
+        self._drake = None  # (plant, frame, context, wrt), rebuilt on first use in every process
 
     def __getstate__(self) -> dict:
         # Drake objects do not pickle; the dynamics pickles as its recipe.
@@ -212,7 +212,8 @@ class FramePositionTerm(_FrameTerm):
         self.weight = _weight("weight", weight, 3)
 
     def residuals(self, xs: np.ndarray, knots=None) -> np.ndarray:
-        """r = p_WP - p_target, (n, 3) for states (n, nx) at absolute ``knots``."""
+        """r = p_WP - p_target, (n, 3) for states (n, nx) at absolute ``knots`` ((1, 3) for one
+        state (nx,))."""
         _, xs2, knots2 = self._batch(xs, knots)
         return self._residuals(xs2, knots2, False)[0]
 
@@ -263,7 +264,8 @@ class FrameOrientationTerm(_FrameTerm):
         ).reshape(*self.target.shape[:-1], 3, 3)
 
     def residuals(self, xs: np.ndarray, knots=None) -> np.ndarray:
-        """r = log(R_target' R_WF) (n, 3), a rotation vector in the target's frame."""
+        """r = log(R_target' R_WF) (n, 3), a rotation vector in the target's frame ((1, 3) for
+        one state (nx,))."""
         _, xs2, knots2 = self._batch(xs, knots)
         return self._residuals(xs2, knots2, False)[0]
 
