@@ -1,11 +1,17 @@
 """hydroilqr: contact-implicit trajectory optimization with iLQR over hydroelastic contact."""
 
 from .costs import (
+    CostSum,
+    CostTerm,
+    InputTerm,
     QuadraticRunningCost,
     QuadraticTerminalCost,
     RunningCost,
     RunningExpansion,
+    StateTerm,
+    TermExpansion,
     TerminalCost,
+    TerminalCostSum,
     TerminalExpansion,
 )
 from .derivatives import (
@@ -17,6 +23,7 @@ from .derivatives import (
 )
 from .dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
 from .errors import DynamicsError, HydroIlqrError, InputError
+from .frame_costs import FrameOrientationTerm, FramePositionTerm
 from .io import LoadedResult, load_result, save_result
 from .problem import Problem
 from .result import IterationRecord, Policy, SolveResult, SolveStatus
@@ -29,13 +36,18 @@ __all__ = [
     "ILQR",
     "AutodiffJacobian",
     "CentralDifference",
+    "CostSum",
+    "CostTerm",
     "Differentiator",
     "DrakeDynamics",
     "DynamicsConfig",
     "DynamicsError",
     "ForwardDifference",
+    "FrameOrientationTerm",
+    "FramePositionTerm",
     "HydroIlqrError",
     "InputError",
+    "InputTerm",
     "IterationRecord",
     "LoadedResult",
     "Policy",
@@ -48,8 +60,11 @@ __all__ = [
     "SolveStatus",
     "SolverOptions",
     "StateSpace",
+    "StateTerm",
     "SystemBuilder",
+    "TermExpansion",
     "TerminalCost",
+    "TerminalCostSum",
     "TerminalExpansion",
     "load_result",
     "make_differentiator",
