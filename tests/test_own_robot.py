@@ -25,7 +25,7 @@ def test_the_pusher_pushes_the_box_against_the_wall(tmp_path, capsys):
                                 "--option", "max_iterations=8")
     assert code == 0, err
     line = json.loads(stdout.strip().splitlines()[-1])
-    assert line["cost"] < 0.2  # from 40 at the initial guess
+    assert line["cost"] < 0.2  # from 28.4 at the initial guess
     xs = np.load(out / "result.npz")["xs"]
     box_q, box_xyz = xs[-1, 2:6], xs[-1, 6:9]
     # The box was pushed 0.2 m, to rest against the wall's face (its centre 5 cm before it).
