@@ -206,3 +206,28 @@ def test_mesh_conversion_errors_name_the_fix(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "trimesh", None)  # as if not installed
     with pytest.raises(InputError, match="pip install trimesh"):
         convert_mesh(tmp_path / "meshes" / "cube.stl", tmp_path / "cache2")
+
+
+def test_sdf_mesh_uris_are_converted_too(tmp_path):
+    trimesh = pytest.importorskip("trimesh")
+    (tmp_path / "meshes").mkdir()
+    trimesh.creation.box((0.2, 0.2, 0.2)).export(tmp_path / "meshes" / "block.STL")
+    sdf = tmp_path / "block.sdf"
+    sdf.write_text("""<?xml version="1.0"?>
+<sdf version="1.7"><model name="block"><link name="block">
+  <inertial><mass>1</mass><inertia><ixx>0.01</ixx><iyy>0.01</iyy><izz>0.01</izz></inertia>
+  </inertial>
+  <collision name="c"><geometry><mesh><uri> meshes/block.STL </uri><scale>2 2 2</scale></mesh>
+  </geometry></collision>
+</link></model></sdf>
+""")
+    prepared = prepare_model_file(sdf, PackageMap.MakeEmpty(), tmp_path / "cache")
+    assert ".STL" not in open(prepared).read() and "<scale>2 2 2</scale>" in open(prepared).read()
+    from pydrake.multibody.parsing import Parser
+
+    plant, scene_graph = plant_and_scene_graph()
+    Parser(plant).AddModels(prepared)
+    add_hydroelastic_properties(plant, scene_graph, ContactProperties("rigid"))
+    inspector = scene_graph.model_inspector()
+    (geometry,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("block"))
+    assert inspector.GetShape(geometry).scale3().tolist() == [2.0, 2.0, 2.0]
