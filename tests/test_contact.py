@@ -219,10 +219,16 @@ def test_sdf_mesh_uris_are_converted_too(tmp_path):
   </inertial>
   <collision name="c"><geometry><mesh><uri> meshes/block.STL </uri><scale>2 2 2</scale></mesh>
   </geometry></collision>
-</link></model></sdf>
+</link><include><uri>parts/lid.sdf</uri></include></model></sdf>
 """)
+    (tmp_path / "parts").mkdir()
+    (tmp_path / "parts" / "lid.sdf").write_text(
+        '<?xml version="1.0"?><sdf version="1.7"><model name="lid"><link name="lid"/></model>'
+        "</sdf>")
     prepared = prepare_model_file(sdf, PackageMap.MakeEmpty(), tmp_path / "cache")
-    assert ".STL" not in open(prepared).read() and "<scale>2 2 2</scale>" in open(prepared).read()
+    text = open(prepared).read()
+    assert ".STL" not in text and "<scale>2 2 2</scale>" in text
+    assert f"<uri>{tmp_path / 'parts' / 'lid.sdf'}</uri>" in text  # still found from the cache
     from pydrake.multibody.parsing import Parser
 
     plant, scene_graph = plant_and_scene_graph()
@@ -231,3 +237,4 @@ def test_sdf_mesh_uris_are_converted_too(tmp_path):
     inspector = scene_graph.model_inspector()
     (geometry,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("block"))
     assert inspector.GetShape(geometry).scale3().tolist() == [2.0, 2.0, 2.0]
+    assert plant.HasBodyNamed("lid")  # the included file was found

@@ -4,8 +4,8 @@ Drake registers a collision mesh by its convex hull, which it computes from ``.o
 and ``.gltf`` files only; an STL or DAE mesh in a URDF or SDF fails while parsing. Before parsing,
 :func:`prepare_model_file` converts such meshes to ``.obj`` with trimesh (``pip install trimesh``;
 DAE also needs ``pycollada``) into a cache directory and writes a copy of the model file that
-refers to them; every other mesh reference of the copy is made absolute so the copy can live
-beside the converted meshes. Files without such meshes are used as they are.
+refers to them; every other mesh reference and relative path of the copy is made absolute so the
+copy can live beside the converted meshes. Files without such meshes are used as they are.
 """
 
 from __future__ import annotations
@@ -116,9 +116,13 @@ def prepare_model_file(path: str | Path, package_map: PackageMap,
     def replace(match: re.Match) -> str:
         groups = match.groups()
         before, uri, after = groups[0:3] if groups[1] is not None else groups[3:6]
+        uri = uri.strip()
         if not uri.lower().endswith(MESH_EXTENSIONS):
-            return match.group(0)
-        file = resolve_uri(uri.strip(), base, package_map)
+            # Other relative references (an SDF <include>) must still resolve from the copy.
+            if "://" in uri or Path(uri).is_absolute():
+                return match.group(0)
+            return f"{before}{(base / uri).resolve()}{after}"
+        file = resolve_uri(uri, base, package_map)
         if file.suffix.lower() in CONVERTED_EXTENSIONS:
             file = convert_mesh(file, directory)
         return f"{before}{file}{after}"
