@@ -275,6 +275,9 @@ def test_extra_bodies_welded_and_free(tmp_path):
         contact = { compliance = "compliant", modulus = 1e5 }
         [contact]
         compliance = "rigid"
+        [[contact.bodies]]
+        body = "wall"
+        dissipation = 4.0
         """)
     spec = read_spec(write_bare(tmp_path, rest=rest))
     from hydroilqr.examples.model_file import dynamics_from_spec
@@ -285,8 +288,9 @@ def test_extra_bodies_welded_and_free(tmp_path):
     assert names[-3:] == ["ball_x", "ball_y", "ball_z"]
     assert geometry_props(dynamics, "ball").GetProperty("hydroelastic",
                                                           "hydroelastic_modulus") == 1e5
-    assert not geometry_props(dynamics, "wall").HasProperty("hydroelastic",
-                                                             "hydroelastic_modulus")
+    wall = geometry_props(dynamics, "wall")
+    assert not wall.HasProperty("hydroelastic", "hydroelastic_modulus")  # [contact]: rigid
+    assert wall.GetProperty("material", "hunt_crossley_dissipation") == 4.0  # its override
     inertia = dynamics.plant.GetBodyByName("ball").default_spatial_inertia()
     assert inertia.get_mass() == 0.2
     x = dynamics.plant.GetPositions(dynamics.plant.CreateDefaultContext())
