@@ -44,8 +44,9 @@ def test_the_three_joint_arm_reaches_over_the_table(tmp_path, capsys):
     line = json.loads(stdout.strip().splitlines()[-1])
     assert line["status"] == "converged" and line["max_input_over_limit"] <= 1.0
     xs = np.load(out / "result.npz")["xs"]
-    target = np.array([-1.1659, 0.9578, 1.7790])
-    assert np.max(np.abs(xs[-1, :3] - target)) < 5e-3 and np.max(np.abs(xs[-1, 3:])) < 0.1
+    assert np.max(np.abs(xs[-1, 3:])) < 0.1  # the arm has come to rest
+    errors = line["final_frame_errors"]
+    assert errors["gripper_position"] < 3e-3 and errors["gripper_rotation"] < 1e-2
     # The end effector (URDF frame) ends 6 cm above the table top at x = 0.5 m, pointing down.
     plant = dynamics_from_spec(read_spec(EXAMPLES / "reach.toml")).plant
     context = plant.CreateDefaultContext()
