@@ -129,7 +129,9 @@ def test_html_draws_each_contact_knot_and_shows_it_only_on_its_frame(cart_pole, 
     assert sorted(tracks) == drawn
     for k in drawn:
         assert tracks[k] == [(0, False), (k, True), (k + 1, False)]
-    assert cmds[-1]["type"] == "set_animation"  # after every object it animates
+    types = [c["type"] for c in cmds]
+    # The animation comes after every object it animates (the camera may follow it).
+    assert types.index("set_animation") > max(i for i, t in enumerate(types) if t == "set_object")
 
 
 def test_html_still_scene_shows_the_last_knots_surface(cart_pole):

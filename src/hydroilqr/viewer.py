@@ -19,40 +19,56 @@ system from ``dynamics.builder`` and ``dynamics.config``, so the solver's diagra
 
 from __future__ import annotations
 
+import atexit
+import base64
 import html
 import io
 import logging
+import os
+import re
+import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import matplotlib
+import matplotlib.colorbar
 import matplotlib.colors
 import matplotlib.image
 import numpy as np
 from pydrake.geometry import (
+    Box,
     ClippingRange,
     ColorRenderCamera,
+    Cylinder,
+    GeometryInstance,
     HydroelasticContactRepresentation,
+    IllustrationProperties,
+    LightParameter,
     MakeRenderEngineVtk,
     Meshcat,
     MeshcatAnimation,
     MeshcatParams,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
+    PerceptionProperties,
     QueryObject,
     RenderCameraCore,
     RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+    Role,
     SceneGraph,
+    Sphere,
     kHasRenderEngineVtk,
 )
+from pydrake.geometry import Mesh as MeshShape
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import (
     ContactModel,
     MultibodyPlant,
 )
-from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 
@@ -69,6 +85,29 @@ CONTACT_RENDER_ORDER = 1000.0
 PRESSURE_COLORMAP = "viridis"
 #: Vertical field of view of the snapshot camera, rad.
 CAMERA_FOV_Y = np.deg2rad(45.0)
+#: Vertical field of view of Meshcat's default camera, rad.
+MESHCAT_FOV_Y = np.deg2rad(75.0)
+#: Aspect ratio the HTML camera frames for (a 1280 x 800 window; narrower ones crop the sides).
+HTML_ASPECT = 1.6
+#: Fraction of the image height/width the framed scene may fill.
+FRAME_FILL = 0.9
+#: Named views: (azimuth, elevation) in degrees, the eye's direction from the scene's centre
+#: (azimuth about +z from +x toward +y). ``side`` looks along +y at the x-z plane.
+CAMERA_VIEWS = {
+    "side": (-90.0, 8.0),
+    "front": (0.0, 12.0),
+    "top": (-90.0, 89.0),
+    "iso": (-45.0, 18.0),
+}
+#: Meshcat path of the task's target marker.
+TARGET_PATH = "target"
+TARGET_RGBA = (0.85, 0.05, 0.1, 1.0)
+#: Snapshot sky (the renderer's clear colour) and the wide ground drawn up to the horizon.
+SKY_RGB = (0.78, 0.86, 0.95)
+HORIZON_GROUND_RGBA = (0.62, 0.64, 0.58, 1.0)
+HORIZON_GROUND_SIZE = 400.0
+#: Colours of the three rings marking a free sphere (so rolling shows).
+RING_RGBA = ((0.1, 0.2, 0.75, 1.0), (0.75, 0.1, 0.1, 1.0), (0.15, 0.15, 0.15, 1.0))
 
 _RENDERER = "hydroilqr_vtk"
 # Meshcat created by play_live when none is given; kept so that the returned URL stays served.
@@ -96,6 +135,53 @@ class _Scene:
 
 
 @dataclass(frozen=True)
+class CameraView:
+    """A camera direction about the scene's centre and, optionally, a distance.
+
+    Attributes:
+        azimuth: Degrees; the eye's direction from the target in the ground plane, from +x
+            toward +y (-90: the eye on -y, looking along +y).
+        elevation: Degrees above the ground plane, in (-90, 90).
+        distance: Eye-target distance in m; None frames the scene's extent.
+    """
+
+    azimuth: float = CAMERA_VIEWS["iso"][0]
+    elevation: float = CAMERA_VIEWS["iso"][1]
+    distance: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.azimuth) and -90.0 < self.elevation < 90.0):
+            raise InputError(f"camera elevation must be in (-90, 90) degrees, got {self.elevation}")
+        if self.distance is not None and not (np.isfinite(self.distance) and self.distance > 0):
+            raise InputError(f"camera distance must be a positive number of m, got {self.distance}")
+
+    @classmethod
+    def parse(cls, spec: str | CameraView) -> CameraView:
+        """A view from a name (side, front, top, iso) or ``azimuth,elevation[,distance]``."""
+        if isinstance(spec, CameraView):
+            return spec
+        if not isinstance(spec, str):
+            raise InputError(f"camera must be a view name or 'azimuth,elevation[,distance]', "
+                             f"got {spec!r}")
+        text = spec.strip().lower()
+        if text in CAMERA_VIEWS:
+            return cls(*CAMERA_VIEWS[text])
+        try:
+            numbers = [float(t) for t in text.split(",")]
+        except ValueError:
+            numbers = []
+        if len(numbers) not in (2, 3) or not all(np.isfinite(numbers)):
+            raise InputError(f"camera must be one of {', '.join(CAMERA_VIEWS)} or "
+                             f"'azimuth,elevation[,distance]' (degrees, m), got {spec!r}")
+        return cls(*numbers)
+
+    def direction(self) -> np.ndarray:
+        """Unit vector from the target toward the eye."""
+        az, el = np.deg2rad(self.azimuth), np.deg2rad(self.elevation)
+        return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+
+
+@dataclass(frozen=True)
 class _ContactMesh:
     """All contact surfaces of one configuration merged into one world-frame triangle mesh."""
 
@@ -110,8 +196,13 @@ def _build_scene(
     meshcat: Meshcat | None = None,
     publish_period: float | None = None,
     render: bool = False,
+    horizon_z: float | None = None,
 ) -> _Scene:
-    """Rebuilds ``dynamics``'s plant in a new diagram, with a Meshcat visualizer or a renderer."""
+    """Rebuilds ``dynamics``'s plant in a new diagram, with a Meshcat visualizer or a renderer.
+
+    The copy is for viewing only: free spheres get rings (so rolling shows) and, with
+    ``horizon_z``, a wide ground at that height is drawn for the renderer.
+    """
     builder = DiagramBuilder()
 
     def add_renderer(plant, scene_graph) -> None:
@@ -119,12 +210,23 @@ def _build_scene(
             raise InputError("snapshots need Drake's VTK renderer, which this build lacks")
         try:
             # Before the builder runs, so every perception geometry reaches the renderer.
-            scene_graph.AddRenderer(_RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+            # A sun from above (grounds seen at a grazing angle would be dark under the
+            # default headlight alone) plus a weaker headlight.
+            lights = [LightParameter(type="directional", frame="world", direction=[0.3, 0.2, -1.0],
+                                     intensity=0.85),
+                      LightParameter(type="directional", frame="camera", direction=[0, 0, 1],
+                                     intensity=0.35)]
+            params = RenderEngineVtkParams(default_clear_color=list(SKY_RGB), lights=lights,
+                                           cast_shadows=True)
+            scene_graph.AddRenderer(_RENDERER, MakeRenderEngineVtk(params))
         except RuntimeError as exc:
             raise InputError(f"VTK rendering is unavailable here: {one_line(exc)}") from exc
 
     plant, scene_graph = build_plant(dynamics.builder, dynamics.config, builder,
                                      before_models=add_renderer if render else None)
+    _mark_free_spheres(plant, scene_graph)
+    if horizon_z is not None:
+        _add_horizon_ground(plant, scene_graph, horizon_z)
     visualizer = None
     if meshcat is not None:
         params = MeshcatVisualizerParams(prefix=BODIES_PATH)
@@ -143,6 +245,89 @@ def _build_scene(
         scene_graph.GetMyContextFromRoot(context),
         visualizer,
     )
+
+
+def _visual_roles(rgba: Sequence[float], illustration: bool = True):
+    """(role properties) giving a viewer-only geometry the colour ``rgba``."""
+    props = []
+    if illustration:
+        illustration_props = IllustrationProperties()
+        illustration_props.AddProperty("phong", "diffuse", Rgba(*rgba))
+        props.append(illustration_props)
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse", Rgba(*rgba))
+    perception.AddProperty("label", "id", RenderLabel.kDontCare)
+    props.append(perception)
+    return props
+
+
+def _register_visual(plant: MultibodyPlant, scene_graph: SceneGraph, frame_id, X_FG: RigidTransform,
+                     shape, name: str, rgba: Sequence[float], illustration: bool = True) -> None:
+    source = plant.get_source_id()
+    geometry = scene_graph.RegisterGeometry(source, frame_id, GeometryInstance(X_FG, shape, name))
+    for props in _visual_roles(rgba, illustration):
+        scene_graph.AssignRole(source, geometry, props)
+
+
+def _mark_free_spheres(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+    """Three orthogonal rings on every sphere of a floating body, so its rotation is visible."""
+    inspector = scene_graph.model_inspector()
+    for index in plant.GetFloatingBaseBodies():
+        body = plant.get_body(index)
+        frame = plant.GetBodyFrameIdOrThrow(index)
+        for geometry in plant.GetVisualGeometriesForBody(body):
+            shape = inspector.GetShape(geometry)
+            if not isinstance(shape, Sphere):
+                continue
+            X_BG = inspector.GetPoseInFrame(geometry)
+            ring = MeshShape(_ring_obj(), shape.radius())
+            turns = (RotationMatrix(), RotationMatrix.MakeXRotation(np.pi / 2),
+                     RotationMatrix.MakeYRotation(np.pi / 2))
+            for i, (turn, rgba) in enumerate(zip(turns, RING_RGBA, strict=True)):
+                _register_visual(plant, scene_graph, frame, X_BG @ RigidTransform(turn),
+                                 ring, f"{inspector.GetName(geometry)}_ring{i}", rgba)
+
+
+def _add_horizon_ground(plant: MultibodyPlant, scene_graph: SceneGraph, z: float) -> None:
+    """A wide, thin ground (renderer only) with its top at ``z``: it reaches the horizon."""
+    thickness = 0.01
+    _register_visual(plant, scene_graph, scene_graph.world_frame_id(),
+                     RigidTransform([0.0, 0.0, z - 0.5 * thickness]),
+                     Box(HORIZON_GROUND_SIZE, HORIZON_GROUND_SIZE, thickness), "horizon_ground",
+                     HORIZON_GROUND_RGBA, illustration=False)
+
+
+_RING_FILE: list[str] = []
+
+
+def _ring_obj() -> str:
+    """Path of a unit-radius torus (tube 3.5 % of the radius) about z as an OBJ file."""
+    if _RING_FILE and os.path.exists(_RING_FILE[0]):
+        return _RING_FILE[0]
+    major, minor, n, m = 1.0, 0.035, 64, 8
+    lines = []
+    for i in range(n):
+        a = 2 * np.pi * i / n
+        for j in range(m):
+            b = 2 * np.pi * j / m
+            r = major + minor * np.cos(b)
+            lines.append(f"v {r * np.cos(a):.6f} {r * np.sin(a):.6f} {minor * np.sin(b):.6f}")
+            lines.append(f"vn {np.cos(b) * np.cos(a):.6f} {np.cos(b) * np.sin(a):.6f} "
+                         f"{np.sin(b):.6f}")
+    for i in range(n):
+        for j in range(m):
+            v00 = i * m + j + 1
+            v10 = ((i + 1) % n) * m + j + 1
+            v01 = i * m + (j + 1) % m + 1
+            v11 = ((i + 1) % n) * m + (j + 1) % m + 1
+            lines.append(f"f {v00}//{v00} {v10}//{v10} {v11}//{v11}")
+            lines.append(f"f {v00}//{v00} {v11}//{v11} {v01}//{v01}")
+    handle, path = tempfile.mkstemp(prefix="hydroilqr_ring_", suffix=".obj")
+    with os.fdopen(handle, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    _RING_FILE[:] = [path]
+    atexit.register(lambda: os.path.exists(path) and os.remove(path))
+    return path
 
 
 # -- input checks -------------------------------------------------------------------------------
@@ -172,6 +357,19 @@ def _check_inputs(dynamics: DrakeDynamics, xs, time_step: float | None = None) -
         if np.any(norms < 1e-12):
             raise InputError(f"xs has a zero quaternion at knot {int(np.argmax(norms < 1e-12))}")
     arr = space.normalize(arr)
+    return arr
+
+
+def _check_point(name: str, point) -> np.ndarray | None:
+    """``point`` as a finite (3,) array, or None."""
+    if point is None:
+        return None
+    try:
+        arr = np.asarray(point, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be a 3-vector, got {point!r}") from exc
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be a finite 3-vector, got {point!r}")
     return arr
 
 
@@ -222,27 +420,74 @@ def _contact_meshes(scene: _Scene, xs: np.ndarray) -> list[_ContactMesh | None]:
     return meshes
 
 
+def pressure_peak(meshes: Sequence[_ContactMesh | None]) -> float:
+    """The colour scale's top: the highest vertex pressure over all knots, Pa (1 if none)."""
+    peak = max((float(np.max(m.pressure)) for m in meshes if m is not None), default=0.0)
+    return peak if peak > 0 else 1.0
+
+
+def pressure_colours(pressure: np.ndarray, peak: float) -> np.ndarray:
+    """(V, 3) sRGB colours in [0, 1] of the pressures (Pa) on the scale [0, ``peak``]."""
+    norm = matplotlib.colors.Normalize(vmin=0.0, vmax=peak, clip=True)
+    return matplotlib.colormaps[PRESSURE_COLORMAP](norm(pressure))[:, :3]
+
+
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
 def _draw_contact(meshcat: Meshcat, meshes: Sequence[_ContactMesh | None]) -> list[str | None]:
     """Uploads each knot's surface, hidden, under ``contact/k{index}``; returns the paths."""
     meshcat.Delete(CONTACT_PATH)
-    peak = max((float(np.max(m.pressure)) for m in meshes if m is not None), default=0.0)
-    norm = matplotlib.colors.Normalize(vmin=0.0, vmax=peak if peak > 0 else 1.0, clip=True)
-    cmap = matplotlib.colormaps[PRESSURE_COLORMAP]
+    peak = pressure_peak(meshes)
     paths: list[str | None] = []
     for k, mesh in enumerate(meshes):
         if mesh is None:
             paths.append(None)
             continue
         path = f"{CONTACT_PATH}/k{k}"
-        rgb = np.asfortranarray(cmap(norm(mesh.pressure))[:, :3].T, dtype=float)
-        meshcat.SetTriangleColorMesh(path, mesh.vertices, mesh.faces, rgb)
+        # three.js takes vertex colours as linear and encodes its output as sRGB.
+        rgb = _srgb_to_linear(pressure_colours(mesh.pressure, peak))
+        meshcat.SetTriangleColorMesh(path, mesh.vertices, mesh.faces,
+                                     np.asfortranarray(rgb.T, dtype=float))
         # A surface lies inside the bodies it joins (inside both when both are compliant), so
-        # opaque geometry such as a ground would hide it: draw it last, without depth testing.
+        # opaque geometry such as a ground would hide it: draw it without depth testing, and
+        # in the transparent pass after every (possibly translucent) body, which would tint it.
+        # Drake tints the vertex colours light grey; white leaves them as given (set first:
+        # Meshcat's colour property also resets the transparency).
+        meshcat.SetProperty(f"{path}/<object>", "color", [1.0, 1.0, 1.0, 1.0])
         meshcat.SetProperty(f"{path}/<object>", "renderOrder", CONTACT_RENDER_ORDER)
         meshcat.SetProperty(f"{path}/<object>", "material.depthTest", False)
+        meshcat.SetProperty(f"{path}/<object>", "material.transparent", True)
+        # Meshcat tone-maps (ACES filmic) what it draws, which shifts the colormap's hues.
+        meshcat.SetProperty(f"{path}/<object>", "material.toneMapped", False)
+        meshcat.SetProperty(f"{path}/<object>", "material.needsUpdate", True)
         meshcat.SetProperty(path, "visible", False)
         paths.append(path)
     return paths
+
+
+#: msgpack of the material type Drake gives triangle colour meshes, and of its unlit twin
+#: (the same length, so a command's bytes can be swapped in place).
+_LIT_MATERIAL = b"\xb1MeshPhongMaterial"
+_UNLIT_MATERIAL = b"\xb1MeshBasicMaterial"
+_COMMAND_BLOB = re.compile(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)")
+
+
+def _unlit_contact(page: str) -> str:
+    """The page with every contact surface's material unlit, so it shows the colormap's colours.
+
+    Drake's Meshcat draws triangle colour meshes with a Phong material, which lighting darkens
+    or brightens; three.js builds a MeshBasicMaterial from the same description unlit.
+    """
+    def swap(match: re.Match) -> str:
+        raw = base64.b64decode(match.group(1))
+        if f"/drake/{CONTACT_PATH}/".encode() not in raw or _LIT_MATERIAL not in raw:
+            return match.group(0)
+        raw = raw.replace(_LIT_MATERIAL, _UNLIT_MATERIAL)
+        return f"data:application/octet-binary;base64,{base64.b64encode(raw).decode()}"
+
+    return _COMMAND_BLOB.sub(swap, page)
 
 
 def _animate_contact(
@@ -276,6 +521,8 @@ def record_html(
     *,
     show_contact: bool = True,
     title: str = "",
+    camera: str | CameraView | None = None,
+    target: Sequence[float] | None = None,
 ) -> str:
     """A standalone HTML page that plays the trajectory; it opens offline.
 
@@ -283,13 +530,19 @@ def record_html(
         dynamics: The system that produced ``xs`` (only its builder and config are used).
         xs: (N+1, nx) states at a spacing of ``time_step``.
         time_step: Seconds between knots; the animation has one frame per knot.
-        show_contact: Draw each knot's hydroelastic contact surfaces, coloured by pressure.
-        title: Page title (default: Drake's).
+        show_contact: Draw each knot's hydroelastic contact surfaces, coloured by pressure
+            (unlit, on top of the bodies; the page shows the colour scale in Pa or kPa).
+        title: Page title and caption (default: Drake's title, no caption).
+        camera: View (a :class:`CameraView` or its text, e.g. ``side``); the camera frames
+            the moving bodies over the trajectory. Default ``iso``.
+        target: The task's target position (3,), m, marked by a red cross; None: no marker.
 
     Returns:
         The HTML text (a few MB: the viewer's JavaScript is embedded).
     """
     xs = _check_inputs(dynamics, xs, time_step)
+    view = CameraView.parse(camera or "iso")
+    target_point = _check_point("target", target)
     with _quiet_drake():
         # A private server on an ephemeral local port: it only exists to export the page.
         meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
@@ -304,16 +557,75 @@ def record_html(
         scene.diagram.ForcedPublish(scene.context)
         frames.append(animation.frame(t))
     scene.visualizer.StopRecording()
+    overlay = ""
     if show_contact:
-        paths = _draw_contact(meshcat, _contact_meshes(scene, xs))
+        meshes = _contact_meshes(scene, xs)
+        paths = _draw_contact(meshcat, meshes)
         _animate_contact(animation, meshcat, paths, frames)
+        if any(m is not None for m in meshes):
+            overlay += _colour_bar_html(pressure_peak(meshes))
+    if target_point is not None:
+        _draw_target(meshcat, target_point)
+    extra = [] if target_point is None else [target_point]
+    eye, look_at = _frame(_scene_spheres(scene, xs), view, MESHCAT_FOV_Y, HTML_ASPECT, extra)
+    meshcat.SetCameraPose(eye, look_at)
     scene.visualizer.PublishRecording()
-    page = meshcat.StaticHtml()
+    page = _unlit_contact(meshcat.StaticHtml())
     if title:
         page = page.replace(
             "<title>Drake MeshCat</title>", f"<title>{html.escape(title)}</title>", 1
         )
+        overlay += (f'<div id="hydroilqr-title" style="{_OVERLAY_STYLE} top: 8px; left: 8px;">'
+                    f"{html.escape(title)}</div>")
+    if overlay:
+        page = page.replace("</body>", overlay + "\n</body>", 1)
     return page
+
+
+_OVERLAY_STYLE = ("position: fixed; z-index: 10; font: 13px sans-serif; color: #222; "
+                  "background: rgba(255, 255, 255, 0.8); padding: 4px 6px; border-radius: 3px;")
+
+
+def pressure_unit(peak: float) -> tuple[str, float]:
+    """(unit, Pa per unit) that labels pressures up to ``peak`` Pa readably."""
+    return ("MPa", 1e6) if peak >= 1e6 else ("kPa", 1e3) if peak >= 1e3 else ("Pa", 1.0)
+
+
+def _colour_bar_html(peak: float) -> str:
+    """A fixed vertical colour bar (0 at the bottom, ``peak`` Pa at the top) for the page."""
+    unit, scale = pressure_unit(peak)
+    stops = ", ".join(
+        "rgb({}, {}, {}) {:.0f}%".format(*np.round(255 * c).astype(int), 100 * f)
+        for f, c in zip(np.linspace(0, 1, 11),
+                        pressure_colours(np.linspace(0, peak, 11), peak), strict=True)
+    )
+    labels = "".join(
+        f'<div style="position: absolute; right: 0; bottom: {100 * f:.0f}%; '
+        f'transform: translateY(50%);">{peak * f / scale:.3g}</div>'
+        for f in (0.0, 0.25, 0.5, 0.75, 1.0)
+    )
+    return (
+        f'<div id="hydroilqr-colorbar" style="{_OVERLAY_STYLE} bottom: 16px; left: 8px; '
+        f'width: 92px;">contact pressure<br>[{unit}]'
+        f'<div style="position: relative; height: 180px; margin-top: 6px;">'
+        f'<div style="position: absolute; left: 0; top: 0; bottom: 0; width: 18px; '
+        f'background: linear-gradient(to top, {stops});"></div>'
+        f'<div style="position: absolute; left: 24px; right: 0; top: 0; bottom: 0;">{labels}'
+        f"</div></div></div>"
+    )
+
+
+def _draw_target(meshcat: Meshcat, point: np.ndarray) -> None:
+    """A red ball with a three-axis cross through it at ``point``."""
+    meshcat.Delete(TARGET_PATH)
+    rgba = Rgba(*TARGET_RGBA)
+    meshcat.SetObject(f"{TARGET_PATH}/centre", Sphere(0.012), rgba)
+    arm = Cylinder(0.003, 0.12)
+    for name, turn in (("z", RotationMatrix()), ("x", RotationMatrix.MakeYRotation(np.pi / 2)),
+                       ("y", RotationMatrix.MakeXRotation(np.pi / 2))):
+        meshcat.SetObject(f"{TARGET_PATH}/{name}", arm, rgba)
+        meshcat.SetTransform(f"{TARGET_PATH}/{name}", RigidTransform(turn))
+    meshcat.SetTransform(TARGET_PATH, RigidTransform(point))
 
 
 def play_live(
@@ -387,18 +699,28 @@ def snapshot_pngs(
     *,
     width: int = 640,
     height: int = 480,
-    camera: tuple[Sequence[float], Sequence[float]] | None = None,
+    camera: str | CameraView | tuple[Sequence[float], Sequence[float]] | None = None,
+    time_step: float | None = None,
+    show_contact: bool = True,
+    target: Sequence[float] | None = None,
 ) -> list[bytes]:
     """PNG images of chosen knots, rendered offscreen with Drake's VTK renderer.
+
+    Each image shows the bodies on a ground that reaches a sky-coloured horizon, the knot's
+    hydroelastic contact surfaces drawn on top coloured by pressure (with the colour scale),
+    the target marker and the time.
 
     Args:
         dynamics: The system that produced ``xs``.
         xs: (N+1, nx) states.
         knots: Knot indices in [0, N] to render, in the order wanted.
         width, height: Image size in pixels.
-        camera: ``(eye_xyz, target_xyz)`` in world coordinates, z up. By default an oblique
-            view from the front-right (+x, -y) and above, framing where the moving bodies go
-            over the whole trajectory (the same view for every knot).
+        camera: A view (:class:`CameraView` or its text, e.g. ``side``; default ``iso``) that
+            frames where the moving bodies go over the whole trajectory (the same view for every
+            knot), or ``(eye_xyz, target_xyz)`` in world coordinates, z up.
+        time_step: Seconds between knots; labels each image with its time (else its knot).
+        show_contact: Draw the knots' contact surfaces.
+        target: The task's target position (3,), m, marked by a red cross; None: no marker.
 
     Returns:
         One PNG file's bytes per knot.
@@ -406,7 +728,30 @@ def snapshot_pngs(
     Raises:
         InputError: On bad input, or if VTK rendering is unavailable on this machine.
     """
-    xs = _check_inputs(dynamics, xs)
+    images = snapshot_images(dynamics, xs, knots, width=width, height=height, camera=camera,
+                             time_step=time_step, show_contact=show_contact, target=target)
+    pngs = []
+    for image in images:
+        buffer = io.BytesIO()
+        matplotlib.image.imsave(buffer, image, format="png")
+        pngs.append(buffer.getvalue())
+    return pngs
+
+
+def snapshot_images(
+    dynamics: DrakeDynamics,
+    xs,
+    knots: Sequence[int],
+    *,
+    width: int = 640,
+    height: int = 480,
+    camera: str | CameraView | tuple[Sequence[float], Sequence[float]] | None = None,
+    time_step: float | None = None,
+    show_contact: bool = True,
+    target: Sequence[float] | None = None,
+) -> list[np.ndarray]:
+    """The images of :func:`snapshot_pngs` as (height, width, 3) uint8 arrays."""
+    xs = _check_inputs(dynamics, xs, time_step)
     width = _check_positive_int("width", width)
     height = _check_positive_int("height", height)
     if isinstance(knots, int | np.integer):
@@ -417,33 +762,104 @@ def snapshot_pngs(
             raise InputError(f"knot indices must be integers, got {k!r}")
         if not 0 <= k < len(xs):
             raise InputError(f"knot {k} is out of range [0, {len(xs) - 1}]")
-    if camera is not None:
-        eye, target = _check_camera(camera)
-    scene = _build_scene(dynamics, render=True)
-    if camera is None:
-        eye, target = _default_camera(scene, xs, width / height)
-    distance = float(np.linalg.norm(target - eye))
+    target_point = _check_point("target", target)
+    fixed = camera is not None and not isinstance(camera, str | CameraView)
+    if fixed:
+        eye, look_at = _check_camera(camera)
+    else:
+        view = CameraView.parse(camera or "iso")
+    if not kHasRenderEngineVtk:
+        raise InputError("snapshots need Drake's VTK renderer, which this build lacks")
+    # A plain copy finds the extent and the surfaces; the rendering copy adds a ground at the
+    # lowest point reached (below any ground of the system's own), out to the horizon.
+    plain = _build_scene(dynamics)
+    spheres = _scene_spheres(plain, xs)
+    meshes = _contact_meshes(plain, xs) if show_contact else [None] * len(xs)
+    peak = pressure_peak(meshes)
+    if not fixed:
+        extra = [] if target_point is None else [target_point]
+        eye, look_at = _frame(spheres, view, CAMERA_FOV_Y, width / height, extra)
+    horizon_z = min(0.0, float(spheres[:, 2].min())) - 1e-3
+    scene = _build_scene(dynamics, render=True, horizon_z=horizon_z)
+    distance = float(np.linalg.norm(look_at - eye))
     core = RenderCameraCore(
         _RENDERER,
         CameraInfo(width, height, CAMERA_FOV_Y),
-        # The far plane reaches past large grounds behind the target.
-        ClippingRange(min(0.01, 0.1 * distance), max(100.0, 10.0 * distance)),
+        # The far plane reaches the horizon ground's edge.
+        ClippingRange(min(0.01, 0.1 * distance), max(HORIZON_GROUND_SIZE, 10.0 * distance)),
         RigidTransform(),
     )
     color_camera = ColorRenderCamera(core, False)
-    X_WC = _look_at(eye, target)
+    X_WC = _look_at(eye, look_at)
     world = scene.scene_graph.world_frame_id()
-    pngs = []
+    images = []
     for k in knot_list:
         scene.set_state(xs[k])
         try:
             image = scene.query().RenderColorImage(color_camera, world, X_WC)
         except RuntimeError as exc:
             raise InputError(f"VTK rendering is unavailable here: {one_line(exc)}") from exc
-        buffer = io.BytesIO()
-        matplotlib.image.imsave(buffer, np.ascontiguousarray(image.data[:, :, :3]), format="png")
-        pngs.append(buffer.getvalue())
-    return pngs
+        label = f"t = {k * time_step:.2f} s" if time_step is not None else f"knot {k}"
+        images.append(_annotate(np.ascontiguousarray(image.data[:, :, :3]), X_WC,
+                                meshes[k], peak if any(m is not None for m in meshes) else None,
+                                target_point, label))
+    return images
+
+
+def _project(X_WC: RigidTransform, points_W: np.ndarray, width: int, height: int):
+    """Pixel coordinates (n, 2) and depths (n,) of world points (3, n) in a snapshot camera."""
+    p_C = X_WC.inverse().multiply(points_W)
+    focal = 0.5 * height / np.tan(0.5 * CAMERA_FOV_Y)
+    depth = p_C[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.column_stack([0.5 * width + focal * p_C[0] / depth,
+                              0.5 * height + focal * p_C[1] / depth])
+    return uv, depth
+
+
+def _annotate(image: np.ndarray, X_WC: RigidTransform, mesh: _ContactMesh | None,
+              peak: float | None, target: np.ndarray | None, label: str) -> np.ndarray:
+    """The rendered image with the contact surface (on top), colour bar, target and label."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    height, width = image.shape[:2]
+    fig = Figure(figsize=(width / 100, height / 100), dpi=100)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.imshow(image, interpolation="nearest")
+    ax.set_xlim(-0.5, width - 0.5)
+    ax.set_ylim(height - 0.5, -0.5)
+    ax.set_axis_off()
+    if mesh is not None:
+        uv, depth = _project(X_WC, mesh.vertices, width, height)
+        faces = mesh.faces.T
+        front = np.all(depth[faces] > 1e-3, axis=1)
+        colours = pressure_colours(mesh.pressure[faces].mean(axis=1), peak)
+        ax.add_collection(PolyCollection(uv[faces[front]], facecolors=colours[front],
+                                         edgecolors=colours[front], linewidths=0.3))
+    if target is not None:
+        uv, depth = _project(X_WC, target.reshape(3, 1), width, height)
+        if depth[0] > 0:
+            ax.plot(*uv[0], marker="o", ms=9, mfc="none", mec=TARGET_RGBA[:3], mew=2)
+            ax.plot(*uv[0], marker="+", ms=15, color=TARGET_RGBA[:3], mew=2)
+    ax.text(8, 8, label, va="top", ha="left", fontsize=11,
+            bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})
+    if peak is not None:
+        unit, scale = pressure_unit(peak)
+        cax = fig.add_axes((0.93, 0.08, 0.025, 0.4))
+        bar = matplotlib.colorbar.ColorbarBase(
+            cax, cmap=matplotlib.colormaps[PRESSURE_COLORMAP],
+            norm=matplotlib.colors.Normalize(0.0, peak / scale))
+        bar.ax.tick_params(labelsize=8)
+        cax.yaxis.set_ticks_position("left")
+        cax.set_title(unit, fontsize=8)
+    canvas = fig.canvas
+    if canvas is None or not hasattr(canvas, "buffer_rgba"):
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 
 
 # -- camera -------------------------------------------------------------------------------------
@@ -461,33 +877,62 @@ def _check_camera(camera) -> tuple[np.ndarray, np.ndarray]:
     return eye, target
 
 
-def _default_camera(scene: _Scene, xs: np.ndarray, aspect: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eye and target framing the origins and mass centres of the moving bodies over ``xs``."""
-    plant, context = scene.plant, scene.plant_context
-    welded = {body.index() for body in plant.GetBodiesWeldedTo(plant.world_body())}
-    moving = [
-        plant.get_body(BodyIndex(i))
-        for i in range(plant.num_bodies())
-        if BodyIndex(i) not in welded
-    ]
-    points = []
-    for x in xs:
-        scene.set_state(x)
-        for body in moving:
-            X_WB = plant.EvalBodyPoseInWorld(context, body)
-            points.append(X_WB.translation())
-            points.append(X_WB @ body.CalcCenterOfMassInBodyFrame(context))
-    if not points:
-        points = [np.zeros(3)]
-    points = np.array(points)
-    lower, upper = points.min(axis=0), points.max(axis=0)
-    target = 0.5 * (lower + upper)
-    # Body origins and mass centres sit inside the bodies; the margin covers their extent.
-    radius = 0.5 * float(np.linalg.norm(upper - lower)) + 0.15
-    half_fov = min(0.5 * CAMERA_FOV_Y, np.arctan(aspect * np.tan(0.5 * CAMERA_FOV_Y)))
-    direction = np.array([1.0, -1.0, 0.8])
-    eye = target + radius / np.sin(half_fov) * direction / np.linalg.norm(direction)
-    return eye, target
+def _scene_spheres(scene: _Scene, xs: np.ndarray, max_knots: int = 60) -> np.ndarray:
+    """(n, 4) bounding spheres (centre xyz, radius) of the moving geometry over ``xs``.
+
+    The corners (radius 0) of the oriented bounding boxes of every drawn geometry not fixed
+    to the world frame (bodies welded to the world, such as an
+    arm's base, count: they are part of the robot) at up to ``max_knots`` knots spread over xs.
+    """
+    query = scene.query()
+    inspector = query.inspector()
+    world = scene.scene_graph.world_frame_id()
+    geometries = []
+    for geometry in inspector.GetAllGeometryIds(Role.kIllustration):
+        if inspector.GetFrameId(geometry) == world:
+            continue
+        obb = inspector.GetObbInGeometryFrame(geometry)
+        if obb is not None:
+            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+            corners = obb.pose().multiply((signs * obb.half_width()).T)  # (3, 8) in G
+            geometries.append((geometry, corners))
+    knots = np.unique(np.linspace(0, len(xs) - 1, min(len(xs), max_knots)).round().astype(int))
+    spheres = []
+    for k in knots:
+        scene.set_state(xs[k])
+        query = scene.query()
+        for geometry, corners in geometries:
+            spheres.extend(query.GetPoseInWorld(geometry).multiply(corners).T)
+    spheres = np.array(spheres) if spheres else np.zeros((1, 3))
+    return np.column_stack([spheres, np.zeros(len(spheres))])
+
+
+def _frame(spheres: np.ndarray, view: CameraView, fov_y: float, aspect: float,
+           extra_points: Sequence[Sequence[float]] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """Eye and target looking from ``view`` so that every sphere fits in the image.
+
+    The target is the centre of the spheres' bounding box; the eye is as close as possible with
+    each sphere inside the frustum shrunk to ``FRAME_FILL`` of the image height and width.
+    """
+    if len(extra_points):
+        points = np.asarray(extra_points, dtype=float).reshape(-1, 3)
+        spheres = np.vstack([spheres, np.column_stack([points, np.full(len(points), 0.02)])])
+    centres, radii = spheres[:, :3], spheres[:, 3]
+    target = 0.5 * ((centres - radii[:, None]).min(axis=0) + (centres + radii[:, None]).max(axis=0))
+    back = view.direction()
+    if view.distance is not None:
+        return target + view.distance * back, target
+    R = _look_at(target + back, target).rotation().matrix()  # columns: right, down, forward
+    rel = (centres - target) @ R  # camera-frame offsets at unit distance along -back
+    distance = 0.0
+    for half_angle, axis in ((0.5 * fov_y, 1),
+                             (np.arctan(aspect * np.tan(0.5 * fov_y)), 0)):
+        tan = FRAME_FILL * np.tan(half_angle)
+        # |offset| + r / cos(half angle) <= tan * depth, depth = distance + forward offset.
+        need = (np.abs(rel[:, axis]) + radii / np.cos(half_angle)) / tan - rel[:, 2]
+        distance = max(distance, float(need.max()))
+    distance = max(distance, float((radii - rel[:, 2]).max()) + 0.05)
+    return target + distance * back, target
 
 
 def _look_at(eye: np.ndarray, target: np.ndarray) -> RigidTransform:

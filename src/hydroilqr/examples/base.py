@@ -40,6 +40,9 @@ class Example(ABC):
 
     name: str = ""
     description: str = ""
+    #: Default camera of ``view`` (a viewer.CameraView text: side, front, top, iso or
+    #: "azimuth,elevation[,distance]").
+    view_camera: str = "iso"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Adds the example's own CLI options (the common ones are added by the CLI)."""
@@ -69,6 +72,11 @@ class Example(ABC):
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         """Task metrics of a trajectory, stored in the result metadata."""
         return {}
+
+    def target(self, problem: Problem) -> np.ndarray | None:
+        """(3,) world position the task aims for, marked in views; None if it has none."""
+        del problem
+        return None
 
     def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray | None:
         """(len(xs), 3) path of the point that matters (ball, base) for plots; None if none."""

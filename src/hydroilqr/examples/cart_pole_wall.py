@@ -163,6 +163,8 @@ class CartPoleWallExample(Example):
     """CLI adapter: ``hydroilqr solve cart-pole-wall``."""
 
     name = "cart-pole-wall"
+    # Planar: seen side-on, from far enough that the wall's near edge does not loom.
+    view_camera = "-90,3,2.4"
     description = "cart-pole that pushes off a compliant-tipped wall contact to stand upright"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:

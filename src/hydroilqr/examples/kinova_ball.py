@@ -349,6 +349,9 @@ class KinovaBallExample(Example):
     def rebuild(self, params: dict) -> Problem:
         return make_problem(params_from_dict(params))
 
+    def target(self, problem: Problem) -> np.ndarray:
+        return np.asarray(problem.metadata["target"], dtype=float)
+
     def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray:
         return ball_positions(problem, xs)
 
