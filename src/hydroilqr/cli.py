@@ -29,6 +29,8 @@ from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
 
 # Results are identical for any worker count, so the command uses the cores it has.
 DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
+#: Figure file formats (plots.FORMATS; not imported here, so --help needs no matplotlib).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -284,14 +286,31 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also play it in a live Meshcat server (prints the URL)")
     view_p.add_argument("--loops", type=_positive_int, default=1, help="live repetitions (1)")
     view_p.add_argument("--snapshots", type=str, default=None,
-                        help="comma-separated knots to render as PNG (e.g. 0,25,49)")
+                        help="comma-separated knots to render as PNG (e.g. 0,25,49): bodies, "
+                        "contact surfaces by pressure, target, time")
+    view_p.add_argument("--camera", type=str, default=None,
+                        help="view: side, front, top, iso or AZIMUTH,ELEVATION[,DISTANCE] "
+                        "(degrees, m; framed on the scene when no distance; default: the "
+                        "example's, e.g. side-on for the cart-pole)")
+    view_p.add_argument("--filmstrip", type=_positive_int, default=None, metavar="K",
+                        help="also write RESULT/filmstrip.png: K knots side by side (the "
+                        "--snapshots knots if given)")
+    view_p.add_argument("--video", type=Path, default=None,
+                        help="also write a video of every knot: .gif (Pillow) or .mp4 "
+                        "(needs the 'video' extra: imageio with its ffmpeg)")
+    view_p.add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                        help="filmstrip file format (png at 150 dpi, or vector svg/pdf)")
 
     fig_p = sub.add_parser("figure", help="paper figures from saved results",
                            description="iteration-times: box plot of seconds per iteration "
                            "(Fig. 9); base-velocity: forward velocity vs desired (Fig. 4).")
     fig_p.add_argument("kind", choices=("iteration-times", "base-velocity"))
     fig_p.add_argument("results", type=Path, nargs="+", help="result directories")
-    fig_p.add_argument("--output", "-o", type=Path, required=True, help="PNG file to write")
+    fig_p.add_argument("--output", "-o", type=Path, required=True,
+                       help="figure file to write (its format: --format)")
+    fig_p.add_argument("--format", choices=FIGURE_FORMATS, default=None,
+                       help="png (150 dpi), svg or pdf (default: from the output's suffix, "
+                       "else png)")
 
     bench_p = sub.add_parser("benchmark", help="default solver vs the paper's algorithm, timed",
                              description="Every example: the paper's algorithm (serial "
@@ -338,6 +357,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="model mismatch, e.g. mass=0.1,friction=-0.2,modulus=0.5 (+10 %% ...)")
     play_p.add_argument("--output", "-o", type=Path, default=None,
                         help="output directory (default RESULT/playback)")
+    play_p.add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                        help="format of the playback figure: png (150 dpi), svg or pdf")
+    play_p.add_argument("--shared-scale", action="store_true",
+                        help="one metres-per-height scale on the x/y/z panels (an 8 mm drift "
+                        "then looks smaller than an 11 cm push)")
     return parser
 
 
@@ -410,12 +434,18 @@ def _cmd_playback(args: argparse.Namespace) -> int:
                                                 else plan_points[-1].tolist()})}
     if plan_points is not None:
         target = meta.get("summary", {}).get("ball_target")
-        files[out / "playback.png"] = tracked_paths_png(
+        # A command is saturated when any joint's is clipped at its effort limit.
+        saturation = {label: (run.times[:-1], np.any((run.us >= system.u_upper) |
+                                                     (run.us <= system.u_lower), axis=1))
+                      for label, _, run in played
+                      if np.any(np.isfinite(system.u_upper) | np.isfinite(system.u_lower))}
+        files[out / f"playback.{args.format}"] = tracked_paths_png(
             np.arange(len(plan_points)) * plan.time_step, plan_points,
             {k: v for k, v in runs.items() if v[1] is not None}, target,
-            title=f"{example.name}: planned vs executed")
+            title=f"{_task_title(example, meta)}: planned vs executed",
+            saturation=saturation or None, shared_scale=args.shared_scale, fmt=args.format)
     write_files_atomically(files)
-    print(json.dumps({"output": str(out)}))
+    print(json.dumps({"output": str(out), "files": [str(path) for path in files]}))
     return 0
 
 
@@ -590,23 +620,56 @@ def _load_trajectory(directory: Path):
     return example, problem, plan.xs, plan.time_step, meta
 
 
+def _task_title(example, meta: dict) -> str:
+    """The example's name with its scenario, if any (e.g. 'kinova-ball forward')."""
+    params = meta.get("params") or meta.get("problem", {}).get("metadata", {}).get("params", {})
+    scenario = meta.get("summary", {}).get("scenario") or params.get("scenario")
+    return f"{example.name} {scenario}" if scenario else example.name
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from .io import write_files_atomically
-    from .viewer import play_live, record_html, snapshot_pngs
+    from .plots import filmstrip, video_bytes
+    from .viewer import CameraView, play_live, record_html, snapshot_images, snapshot_pngs
 
-    example, problem, xs, dt, _ = _load_trajectory(args.result)
-    files = {}
-    html_path = args.html or args.result / "view.html"
-    files[html_path] = record_html(problem.dynamics, xs, dt, title=example.name).encode()
+    example, problem, xs, dt, meta = _load_trajectory(args.result)
+    camera = CameraView.parse(args.camera or example.view_camera)
+    target = example.target(problem)
+    title = _task_title(example, meta)
+    if args.video is not None and args.video.suffix.lower() not in (".gif", ".mp4"):
+        raise InputError(f"--video must end in .gif or .mp4, got {args.video}")
+    knots = None
     if args.snapshots:
         try:
             knots = [int(k) for k in args.snapshots.split(",") if k.strip()]
         except ValueError as exc:
             raise InputError(f"--snapshots must be comma-separated knot numbers: {exc}") from exc
-        for k, png in zip(knots, snapshot_pngs(problem.dynamics, xs, knots), strict=True):
-            files[args.result / f"snapshot_{k:04d}.png"] = png
+    files = {}
+    html_path = args.html or args.result / "view.html"
+    files[html_path] = record_html(problem.dynamics, xs, dt, title=title, camera=camera,
+                                   target=target).encode()
+    snapshots = []
+    common = {"camera": camera, "time_step": dt, "target": target}
+    if knots:
+        for k, png in zip(knots, snapshot_pngs(problem.dynamics, xs, knots, **common),
+                          strict=True):
+            path = args.result / f"snapshot_{k:04d}.png"
+            files[path] = png
+            snapshots.append(str(path))
+    filmstrip_path = None
+    if args.filmstrip:
+        strip = knots or np.linspace(0, len(xs) - 1, args.filmstrip).round().astype(int).tolist()
+        images = snapshot_images(problem.dynamics, xs, strip, width=480, height=360, **common)
+        filmstrip_path = args.result / f"filmstrip.{args.format}"
+        # Each snapshot is labelled with its time already.
+        files[filmstrip_path] = filmstrip(images, title=title, fmt=args.format)
+    if args.video is not None:
+        frames = snapshot_images(problem.dynamics, xs, range(len(xs)), **common)
+        files[args.video] = video_bytes(frames, fps=min(30.0, 1.0 / dt), suffix=args.video.suffix)
     write_files_atomically(files)
-    print(json.dumps({"html": str(html_path), "snapshots": len(files) - 1}))
+    print(json.dumps({"html": str(html_path), "snapshots": snapshots,
+                      **({"filmstrip": str(filmstrip_path)} if filmstrip_path else {}),
+                      **({"video": str(args.video)} if args.video is not None else {})}))
     if args.live:
         url = play_live(problem.dynamics, xs, dt, loops=args.loops)
         print(json.dumps({"live": url}))
@@ -642,9 +705,11 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     from .io import write_files_atomically
     from .plots import base_velocity_png, iteration_time_boxplot_png
 
+    fmt = args.format or (args.output.suffix.lower().lstrip(".")
+                          if args.output.suffix.lower().lstrip(".") in FIGURE_FORMATS else "png")
     if args.kind == "iteration-times":
         samples = _iteration_samples(args.results)
-        png = iteration_time_boxplot_png(samples, title="seconds per iteration")
+        png = iteration_time_boxplot_png(samples, title="seconds per iteration", fmt=fmt)
     else:
         runs = {}
         for directory in args.results:
@@ -652,7 +717,7 @@ def _cmd_figure(args: argparse.Namespace) -> int:
             nq = problem.dynamics.state_space.nq
             v_des = meta.get("params", {}).get("v_des", 0.0)
             runs[f"v_des {v_des:g}"] = (np.arange(len(xs)) * dt, xs[:, nq + 3], v_des)
-        png = base_velocity_png(runs, title="forward base velocity")
+        png = base_velocity_png(runs, title="forward base velocity", fmt=fmt)
     write_files_atomically({args.output: png})
     print(json.dumps({"figure": str(args.output)}))
     return 0
