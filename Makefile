@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench sweep kinova gaits clean
+.PHONY: demo test lint chromium bench sweep kinova gaits clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -16,10 +16,19 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/hydroilqr solve cart-pole-wall --verbose --output results/cart-pole-wall
 
-## test: lint and the whole test suite
-test: $(STAMP)
+## test: lint and the whole test suite (with headless Chromium for the browser test)
+test: $(STAMP) chromium
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+
+## chromium: Debian's chromium for the browser test, apt-installed when missing and apt is
+## usable (as root); otherwise that one test skips
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+		if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+			(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+				chromium >/dev/null) || echo "chromium: apt install failed; the browser test skips"; \
+		else echo "chromium: missing and apt unusable here; the browser test skips"; fi; }
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -284,3 +284,202 @@ def test_bad_playback_arguments_are_input_errors(cart_pole):
         viewer.play_live(dynamics, xs, dynamics.time_step, realtime_rate=-1.0)
     with pytest.raises(InputError, match="loops"):
         viewer.play_live(dynamics, xs, dynamics.time_step, loops=0)
+
+
+# -- true colours, colour bar, target, camera (issue 14) ------------------------------------------
+def contact_properties(cmds: list[dict], key: int) -> dict[str, object]:
+    return {c["property"]: c["value"] for c in cmds
+            if c["type"] == "set_property" and c["path"] == f"/drake/contact/k{key}/<object>"}
+
+
+def test_html_contact_is_unlit_in_the_colormaps_colours(cart_pole, touching_html):
+    dynamics, xs, _ = cart_pole
+    cmds = commands(touching_html)
+    objects = contact_objects(cmds)
+    k = min(objects)
+    (material,) = objects[k]["object"]["materials"]
+    # Unlit and not tone-mapped: the screen shows the colours given, not lit or remapped ones.
+    assert material["type"] == "MeshBasicMaterial" and material["vertexColors"]
+    props = contact_properties(cmds, k)
+    assert props["color"] == [1.0, 1.0, 1.0, 1.0]  # Drake's grey tint removed
+    assert props["material.toneMapped"] is False and props["material.depthTest"] is False
+    # Drawn in the transparent pass after the (translucent) bodies.
+    assert props["material.transparent"] is True and props["renderOrder"] > 0
+    # The vertex colours are the colormap's at the vertex pressures (linear, as three.js reads
+    # them), on a scale whose top is the trajectory's peak.
+    scene = viewer._build_scene(dynamics)
+    meshes = viewer._contact_meshes(scene, xs)
+    peak = viewer.pressure_peak(meshes)
+    attrs = objects[k]["object"]["geometries"][0]["data"]["attributes"]
+    colours = np.frombuffer(attrs["color"]["array"], dtype=np.float32).reshape(-1, 3)
+    fine = viewer.refine_for_colour(meshes[k], peak)
+    expected = viewer._srgb_to_linear(viewer.pressure_colours(fine.pressure, peak))
+    np.testing.assert_allclose(colours, expected, atol=1e-6)
+
+
+def triangle_areas(mesh) -> np.ndarray:
+    a, b, c = (mesh.vertices.T[mesh.faces.T][:, i] for i in range(3))
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def test_contact_meshes_are_refined_until_colours_lie_on_the_colormap(cart_pole):
+    dynamics, xs, us = cart_pole
+    meshes = viewer._contact_meshes(viewer._build_scene(dynamics), xs)
+    peak = viewer.pressure_peak(meshes)
+    mesh = meshes[max(plant_contact_knots(dynamics, xs, us))]
+    fine = viewer.refine_for_colour(mesh, peak)
+    assert fine.faces.shape[1] > 4 * mesh.faces.shape[1]  # it needed splitting
+    # The same surface (area) and pressure range, with small steps across every edge.
+    assert triangle_areas(fine).sum() == pytest.approx(triangle_areas(mesh).sum(), rel=1e-9)
+    assert fine.pressure.min() >= mesh.pressure.min() - 1e-9
+    assert fine.pressure.max() <= mesh.pressure.max() + 1e-9
+    p = fine.pressure[fine.faces.T]
+    assert np.max(np.abs(p - np.roll(p, 1, axis=1))) <= viewer.PRESSURE_STEP * peak * 1.001
+    # A flat field needs no splitting.
+    flat = viewer._ContactMesh(mesh.vertices, mesh.faces, np.full_like(mesh.pressure, 5.0))
+    assert viewer.refine_for_colour(flat, peak) is flat
+
+
+def test_html_shows_a_pressure_colour_bar_and_the_target(cart_pole):
+    dynamics, xs, _ = cart_pole
+    page = viewer.record_html(dynamics, xs, dynamics.time_step, target=(-0.4, 0.0, 0.3))
+    assert 'id="hydroilqr-colorbar"' in page and "[kPa]" in page
+    cmds = commands(page)
+    marker = [c for c in cmds
+              if c["type"] == "set_object" and c["path"].startswith("/drake/target")]
+    assert len(marker) == 4  # a ball and a three-axis cross
+    (pose,) = [c for c in cmds if c["type"] == "set_transform" and c["path"] == "/drake/target"]
+    assert np.allclose(pose["matrix"][12:15], (-0.4, 0.0, 0.3))
+    # No contact, no colour bar; no target, no marker.
+    first = plant_contact_knots(*cart_pole)[0]
+    free = viewer.record_html(dynamics, xs[:first], dynamics.time_step)
+    assert "hydroilqr-colorbar" not in free
+    assert not any(c["path"].startswith("/drake/target") for c in commands(free)
+                   if c["type"] == "set_object")
+
+
+def camera_pose(page: str) -> tuple[np.ndarray, np.ndarray]:
+    """(eye, target) in Drake's world frame from the page's camera commands."""
+    cmds = commands(page)
+    (position,) = [c["value"] for c in cmds if c["type"] == "set_property"
+                   and c["path"] == "/Cameras/default/rotated/<object>"
+                   and c["property"] == "position"]
+    (target,) = [c["value"] for c in cmds if c["type"] == "set_target"]
+    # three.js is y-up: (x, y, z)_three = (x, z, -y)_world.
+    return (np.array([position[0], -position[2], position[1]]),
+            np.array([target[0], -target[2], target[1]]))
+
+
+def test_html_camera_frames_the_scene_from_the_chosen_side(cart_pole):
+    dynamics, xs, _ = cart_pole
+    side = viewer.record_html(dynamics, xs, dynamics.time_step, camera="side")
+    eye, target = camera_pose(side)
+    direction = (eye - target) / np.linalg.norm(eye - target)
+    np.testing.assert_allclose(direction, viewer.CameraView.parse("side").direction(), atol=1e-6)
+    # Framed: every corner of the moving geometry lies inside the (shrunk) field of view.
+    scene = viewer._build_scene(dynamics)
+    corners = viewer._scene_spheres(scene, xs)[:, :3]
+    R = viewer._look_at(eye, target).rotation().matrix()
+    p_C = (corners - eye) @ R
+    assert np.all(p_C[:, 2] > 0)
+    tan_y = np.tan(0.5 * viewer.MESHCAT_FOV_Y)
+    assert np.max(np.abs(p_C[:, 1] / p_C[:, 2])) <= viewer.FRAME_FILL * tan_y + 1e-9
+    assert np.max(np.abs(p_C[:, 0] / p_C[:, 2])) <= viewer.FRAME_FILL * tan_y * viewer.HTML_ASPECT
+    # ... and tightly: some corner reaches the frame's edge.
+    extent = max(np.max(np.abs(p_C[:, 1] / p_C[:, 2])) / tan_y,
+                 np.max(np.abs(p_C[:, 0] / p_C[:, 2])) / (tan_y * viewer.HTML_ASPECT))
+    assert extent > 0.8 * viewer.FRAME_FILL
+    top = viewer.record_html(dynamics, xs, dynamics.time_step, camera="0,60,5")
+    eye, target = camera_pose(top)
+    assert np.linalg.norm(eye - target) == pytest.approx(5.0)
+    assert (eye - target)[2] == pytest.approx(5.0 * np.sin(np.deg2rad(60.0)))
+
+
+@pytest.mark.parametrize("spec", ["diagonal", "10", "1,2,3,4", "0,90", "0,10,-1", "a,b"])
+def test_bad_camera_views_are_input_errors(spec):
+    with pytest.raises(InputError, match="camera"):
+        viewer.CameraView.parse(spec)
+
+
+def test_free_spheres_carry_rings(kinova_still):
+    dynamics, xs = kinova_still
+    cmds = commands(viewer.record_html(dynamics, xs, dynamics.time_step))
+    rings = [c["path"] for c in cmds if c["type"] == "set_object" and "_ring" in c["path"]]
+    assert len(rings) == 3 and all("/ball/" in path for path in rings)
+
+
+@pytest.fixture(scope="module")
+def kinova_still():
+    """The Kinova forward scene held at one state for a few knots: (dynamics, xs)."""
+    from hydroilqr.examples.kinova_ball import PUSH_POSE, state_of
+    from hydroilqr.examples.kinova_ball import make_problem as make_kinova
+
+    problem = make_kinova()
+    # The ball pressed 1 cm into the ground: a ball-ground contact patch a few cm across.
+    x = state_of(problem.dynamics, PUSH_POSE, (0.6, 0.0, 0.09))
+    return problem.dynamics, np.repeat(x[None], 5, axis=0)
+
+
+# -- snapshots: contact, target, time, horizon -----------------------------------------------------
+def colormap_pixels(image: np.ndarray, tolerance: float = 4.0) -> np.ndarray:
+    lut = (matplotlib.colormaps[viewer.PRESSURE_COLORMAP](np.linspace(0, 1, 256))[:, :3] * 255)
+    d = np.linalg.norm(image.reshape(-1, 1, 3).astype(float) - lut[None], axis=2).min(axis=1)
+    return (d < tolerance).reshape(image.shape[:2])
+
+
+@pytest.mark.skipif(not kHasRenderEngineVtk, reason="Drake built without VTK")
+def test_snapshots_show_contact_target_time_and_horizon(cart_pole):
+    dynamics, xs, us = cart_pole
+    touching = plant_contact_knots(dynamics, xs, us)[2]
+    # Obliquely: seen side-on, the surface on the wall's face would be an edge.
+    images = viewer.snapshot_images(dynamics, xs, [0, touching], width=480, height=360,
+                                    camera="-60,15", time_step=dynamics.time_step,
+                                    target=(-0.3, 0.0, 0.45))
+    free, contact = images
+    bar = np.s_[:, :420]  # leave out the colour bar on the right
+    assert colormap_pixels(contact[bar]).sum() > colormap_pixels(free[bar]).sum() + 10
+    red = (free[..., 0] > 180) & (free[..., 1] < 60) & (free[..., 2] < 60)
+    assert red.sum() > 20  # the target marker
+    sky = np.all(np.abs(free[40:50, 300:380].astype(int) - np.array(viewer.SKY_RGB) * 255) < 8,
+                 axis=-1)
+    assert sky.mean() > 0.9  # a sky above the horizon at the top ...
+    assert not np.all(np.abs(free[-10:].astype(int) - np.array(viewer.SKY_RGB) * 255) < 8)
+    assert np.abs(free[:24, :70].astype(int) - contact[:24, :70]).max() > 50  # time labels differ
+
+
+@pytest.mark.skipif(not kHasRenderEngineVtk, reason="Drake built without VTK")
+def test_filmstrip_and_gif(cart_pole):
+    from PIL import Image
+
+    from hydroilqr.plots import filmstrip, video_bytes
+
+    dynamics, xs, _ = cart_pole
+    images = viewer.snapshot_images(dynamics, xs, [0, 10, 20], width=160, height=120,
+                                    camera="side", time_step=dynamics.time_step)
+    strip = matplotlib.image.imread(io.BytesIO(filmstrip(images, title="cart-pole")))
+    assert strip.shape[1] > 2.5 * strip.shape[0]  # three panels side by side
+    gif = video_bytes(images, fps=10.0, suffix=".gif")
+    with Image.open(io.BytesIO(gif)) as video:
+        assert video.format == "GIF" and video.n_frames == 3 and video.size == (160, 120)
+    with pytest.raises(InputError, match=r"gif or \.mp4"):
+        video_bytes(images, fps=10.0, suffix=".avi")
+
+
+# -- the page in a real browser ---------------------------------------------------------------
+def test_view_html_in_headless_chromium(kinova_still, tmp_path):
+    """view.html is drawn and framed: the arm and ball fill a good part of the window, and
+    the ball-ground contact patch shows the colormap's colours (not tinted by the ball)."""
+    import browser
+
+    if browser.chromium() is None:
+        pytest.skip("headless Chromium is not installed (make test apt-installs Debian's "
+                    "chromium where apt is usable)")
+    dynamics, xs = kinova_still
+    page = viewer.record_html(dynamics, xs, dynamics.time_step, title="kinova-ball forward",
+                              target=(0.8, 0.0, 0.1))
+    seen = browser.measure(page, tmp_path)
+    assert seen["distinct_colours"] > 500  # a rendered scene, not a blank page
+    assert seen["robot_bbox_height_fraction"] > 0.5
+    assert seen["robot_fraction"] > 0.05
+    assert seen["contact_pixels"] > 100
+    assert seen["contact_colormap_error_median"] < 8.0

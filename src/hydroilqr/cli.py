@@ -769,7 +769,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if stage_records:
         summary["warm_start_stages"] = stage_records
     out = args.output or Path("results") / example.name
-    png = convergence_png({args.solver: result}, title=example.name)
+    png = convergence_png({args.solver: result}, title=_task_title(example, {"summary": summary}))
     save_result(
         out,
         result,

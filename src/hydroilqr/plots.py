@@ -43,10 +43,18 @@ def _save(fig, fmt: str = "png") -> bytes:
 
 
 def readable_log_axis(axis) -> None:
-    """Labels a log axis at 1, 2 and 5 per decade, so a range inside one decade has labels."""
-    axis.set_major_locator(matplotlib.ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-    axis.set_major_formatter(matplotlib.ticker.LogFormatterSciNotation(labelOnlyBase=False))
-    axis.set_minor_locator(matplotlib.ticker.LogLocator(base=10, subs=np.arange(1, 10)))
+    """Labels a log axis (after its data are drawn) with round numbers inside the range used.
+
+    Matplotlib labels only powers of ten, so a range within one decade gets no label; here
+    1-9 per decade label ranges under 1.5 decades, 1, 2 and 5 ranges under 4.
+    """
+    lo, hi = sorted(axis.get_view_interval())
+    decades = np.log10(hi / lo) if lo > 0 and hi > 0 else np.inf
+    subs = (np.arange(1.0, 10.0) if decades < 1.5 else (1.0, 2.0, 5.0) if decades < 4
+            else (1.0,))
+    axis.set_major_locator(matplotlib.ticker.LogLocator(base=10, subs=subs))
+    axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_locator(matplotlib.ticker.LogLocator(base=10, subs=np.arange(1.0, 10.0)))
     axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 

@@ -432,6 +432,43 @@ def pressure_colours(pressure: np.ndarray, peak: float) -> np.ndarray:
     return matplotlib.colormaps[PRESSURE_COLORMAP](norm(pressure))[:, :3]
 
 
+#: Largest pressure change, as a fraction of the scale, across one drawn triangle's edge.
+PRESSURE_STEP = 1.0 / 16.0
+_MAX_SUBDIVISION = 8
+
+
+def refine_for_colour(mesh: _ContactMesh, peak: float) -> _ContactMesh:
+    """``mesh`` with its triangles split evenly so the pressure changes little across each.
+
+    The pressure is linear over each triangle, but colours blended between two vertices are
+    not on the colormap (purple to yellow passes through grey); split finely enough, every
+    drawn colour is the colormap's at the pressure there.
+    """
+    faces = mesh.faces.T
+    p = mesh.pressure[faces]  # (F, 3)
+    jump = float(np.max(np.abs(p - np.roll(p, 1, axis=1)))) if len(p) else 0.0
+    n = int(np.clip(np.ceil(jump / (PRESSURE_STEP * peak)), 1, _MAX_SUBDIVISION))
+    if n == 1:
+        return mesh
+    # Barycentric grid of level n, and the n^2 small triangles on it.
+    grid = [(i, j) for i in range(n + 1) for j in range(n + 1 - i)]
+    index = {ij: k for k, ij in enumerate(grid)}
+    small = [(index[i, j], index[i + 1, j], index[i, j + 1])
+             for i in range(n) for j in range(n - i)]
+    small += [(index[i + 1, j], index[i + 1, j + 1], index[i, j + 1])
+              for i in range(n) for j in range(n - i - 1)]
+    ij = np.array(grid, dtype=float) / n
+    bary = np.column_stack([1.0 - ij.sum(axis=1), ij[:, 0], ij[:, 1]])  # (G, 3)
+    corners = mesh.vertices.T[faces]  # (F, 3, 3)
+    vertices = np.einsum("gc,fcx->fgx", bary, corners).reshape(-1, 3)
+    pressure = (p @ bary.T).reshape(-1)
+    offsets = (np.arange(len(faces)) * len(grid))[:, None, None]
+    new_faces = (offsets + np.array(small)[None]).reshape(-1, 3)
+    return _ContactMesh(np.asfortranarray(vertices.T), np.asfortranarray(new_faces.T,
+                                                                         dtype=np.int32),
+                        pressure)
+
+
 def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
@@ -446,6 +483,7 @@ def _draw_contact(meshcat: Meshcat, meshes: Sequence[_ContactMesh | None]) -> li
             paths.append(None)
             continue
         path = f"{CONTACT_PATH}/k{k}"
+        mesh = refine_for_colour(mesh, peak)
         # three.js takes vertex colours as linear and encodes its output as sRGB.
         rgb = _srgb_to_linear(pressure_colours(mesh.pressure, peak))
         meshcat.SetTriangleColorMesh(path, mesh.vertices, mesh.faces,
@@ -831,6 +869,7 @@ def _annotate(image: np.ndarray, X_WC: RigidTransform, mesh: _ContactMesh | None
     ax.set_ylim(height - 0.5, -0.5)
     ax.set_axis_off()
     if mesh is not None:
+        mesh = refine_for_colour(mesh, peak)
         uv, depth = _project(X_WC, mesh.vertices, width, height)
         faces = mesh.faces.T
         front = np.all(depth[faces] > 1e-3, axis=1)
