@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import io
+import os
 import re
 import struct
 
@@ -483,3 +484,87 @@ def test_view_html_in_headless_chromium(kinova_still, tmp_path):
     assert seen["robot_fraction"] > 0.05
     assert seen["contact_pixels"] > 100
     assert seen["contact_colormap_error_median"] < 8.0
+
+
+# -- figures ----------------------------------------------------------------------------------
+def test_figures_are_150_dpi_png_or_vector(monkeypatch):
+    from hydroilqr import plots
+
+    samples = {"a": [0.2, 0.3, 0.25], "b": [0.4, 0.5, 0.45]}
+    png = plots.iteration_time_boxplot_png(samples)
+    width, _ = png_size(png)
+    assert width == pytest.approx(max(4.0, 1.4 * 2) * plots.DPI, abs=2)
+    assert plots.iteration_time_boxplot_png(samples, fmt="svg").lstrip().startswith(b"<?xml")
+    assert plots.iteration_time_boxplot_png(samples, fmt="pdf")[:5] == b"%PDF-"
+    with pytest.raises(InputError, match="format"):
+        plots.iteration_time_boxplot_png(samples, fmt="bmp")
+    # A range inside one decade still has labelled ticks inside it.
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda fig, fmt="png": figures.append(fig) or b"")
+    plots.iteration_time_boxplot_png(samples)
+    (ax,) = figures[0].axes
+    lo, hi = ax.get_ylim()
+    inside = [t for t in ax.get_yticks() if lo <= t <= hi]
+    assert len(inside) >= 2
+    figures[0].canvas.draw()
+    labels = [t.get_text() for t in ax.get_yticklabels() if lo <= t.get_position()[1] <= hi]
+    assert all(labels) and len(labels) >= 2
+    assert figures[0].get_layout_engine() is not None  # constrained layout
+
+
+def test_playback_figure_shares_scale_and_shows_saturation(monkeypatch):
+    from hydroilqr import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda fig, fmt="png": figures.append(fig) or b"")
+    t = np.linspace(0.0, 1.0, 11)
+    plan = np.column_stack([0.6 + 0.2 * t, 0.01 * t, np.full_like(t, 0.1)])
+    run = (t, plan + 0.001)
+    saturated = (t[:-1], np.arange(10) < 7)
+    plots.tracked_paths_png(t, plan, {"pd": run}, title="kinova-ball forward",
+                            saturation={"pd": saturated}, shared_scale=True)
+    fig = figures[0]
+    assert len(fig.axes) == 4 and fig._suptitle.get_text() == "kinova-ball forward"
+    spans = [np.ptp(ax.get_ylim()) for ax in fig.axes[:3]]
+    assert spans == pytest.approx([spans[0]] * 3)
+    assert "saturated 70 %" in fig.axes[0].get_legend_handles_labels()[1][1]
+    plots.tracked_paths_png(t, plan, {"pd": run})
+    assert len(figures[1].axes) == 3
+    spans = [np.ptp(ax.get_ylim()) for ax in figures[1].axes]
+    assert max(spans) > 5 * min(spans)  # each panel on its own scale by default
+
+
+# -- the view command ---------------------------------------------------------------------------
+def run_cli(capsys, *argv):
+    from hydroilqr.cli import main
+
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.skipif(not kHasRenderEngineVtk, reason="Drake built without VTK")
+def test_view_command_prints_every_path_it_wrote(tmp_path, capsys):
+    import json
+
+    result = tmp_path / "cp"
+    code, _, _ = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "20",
+                         "--max-iterations", "1", "-o", str(result))
+    assert code == 0
+    code, _, err = run_cli(capsys, "view", str(result), "--camera", "sideways")
+    assert code == 2 and "camera" in err and len(err.strip().splitlines()) == 1
+    assert not (result / "view.html").exists()
+    video = tmp_path / "cp.gif"
+    code, out, _ = run_cli(capsys, "view", str(result), "--snapshots", "0,5", "--camera", "iso",
+                           "--filmstrip", "3", "--format", "svg", "--video", str(video))
+    assert code == 0
+    line = json.loads(out.strip().splitlines()[-1])
+    written = [line["html"], *line["snapshots"], line["filmstrip"], line["video"]]
+    assert line["snapshots"] == [str(result / "snapshot_0000.png"),
+                                 str(result / "snapshot_0005.png")]
+    assert line["filmstrip"].endswith("filmstrip.svg") and line["video"] == str(video)
+    assert all(os.path.isfile(p) for p in written)
+    assert "<title>cart-pole-wall</title>" in (result / "view.html").read_text()
