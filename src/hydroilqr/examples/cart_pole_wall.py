@@ -163,8 +163,8 @@ class CartPoleWallExample(Example):
     """CLI adapter: ``hydroilqr solve cart-pole-wall``."""
 
     name = "cart-pole-wall"
-    # Planar: seen side-on, from far enough that the wall's near edge does not loom.
-    view_camera = "-90,3,2.4"
+    # Planar: seen side-on (along the pole's axis of rotation).
+    view_camera = "side"
     description = "cart-pole that pushes off a compliant-tipped wall contact to stand upright"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
