@@ -466,6 +466,23 @@ def test_filmstrip_and_gif(cart_pole):
         video_bytes(images, fps=10.0, suffix=".avi")
 
 
+def test_mp4_without_imageio_names_the_extra(monkeypatch):
+    import builtins
+
+    from hydroilqr.plots import video_bytes
+
+    real_import = builtins.__import__
+
+    def no_imageio(name, *args, **kwargs):
+        if name.startswith("imageio"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_imageio)
+    with pytest.raises(InputError, match=r"hydroilqr\[video\]"):
+        video_bytes([np.zeros((8, 8, 3), np.uint8)], fps=10.0, suffix=".mp4")
+
+
 # -- the page in a real browser ---------------------------------------------------------------
 def test_view_html_in_headless_chromium(kinova_still, tmp_path):
     """view.html is drawn and framed: the arm and ball fill a good part of the window, and

@@ -9,12 +9,19 @@ system from ``dynamics.builder`` and ``dynamics.config``, so the solver's diagra
   knot's configuration (SceneGraph's triangle representation, as for the plant's strict or
   fallback hydroelastic model; none under point contact) are drawn coloured by pressure,
   on top of the bodies that would hide them, and only the current knot's surface is visible.
+  The surfaces are unlit and not tone-mapped, and split finely, so the screen shows the
+  colormap's own colours; the page has a colour bar in Pa/kPa/MPa, the task's target as a red
+  cross, and a camera framed on the moving geometry (:class:`CameraView`).
   Offline guarantee: the page inlines the three.js/Meshcat viewer, and every scene command is
   fetched from a ``data:`` URI; there is no ``<script src>`` or ``<link href>``, so it plays
   from a local file with no network. (Only the viewer's WebXR mode would fetch controller
   models from a CDN; normal viewing never enters it.)
-* :func:`play_live` plays the trajectory in real time in a running Meshcat server.
-* :func:`snapshot_pngs` renders chosen knots offscreen with Drake's VTK renderer to PNG bytes.
+* :func:`play_live` plays the trajectory in real time in a running Meshcat server (there the
+  surfaces keep Drake's lit material: their colours are shaded).
+* :func:`snapshot_pngs` renders chosen knots offscreen with Drake's VTK renderer to PNG bytes,
+  with the contact surfaces, colour bar, target and time drawn over the rendering.
+
+The viewers' copy of the system marks free spheres with three rings, so rolling shows.
 """
 
 from __future__ import annotations
