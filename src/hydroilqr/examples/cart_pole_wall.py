@@ -152,6 +152,8 @@ class CartPoleWallExample(Example):
     """CLI adapter: ``hydroilqr solve cart-pole-wall``."""
 
     name = "cart-pole-wall"
+    # Planar: seen side-on (along the pole's axis of rotation).
+    view_camera = "side"
     description = "cart-pole that pushes off a compliant-tipped wall contact to stand upright"
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
