@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,10 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, SpatialInertia
+
+from hydroilqr.derivatives import Differentiator
+from hydroilqr.errors import DynamicsError
+from hydroilqr.state import StateSpace
 
 
 @dataclass(frozen=True)
@@ -87,3 +92,74 @@ class NonHydroelasticPair:
         joint = plant.AddJoint(PrismaticJoint("lift", plant.world_frame(), ball.body_frame(),
                                               [0.0, 0.0, 1.0]))
         plant.AddJointActuator("lift", joint)
+
+
+class FakeDynamics:
+    """A cheap system with the interface the solver uses (no Drake), for control-flow tests.
+
+    x_{k+1} = A x_k + B u_k + dt * c * [0, sin(x_k[0])] (per position/velocity pair): linear for
+    c = 0, mildly nonlinear otherwise, so Newton steps are exact or nearly so. ``step`` raises
+    :class:`DynamicsError` like Drake's contact solver would whenever |u| exceeds
+    ``fail_above``. Picklable, so line-search trials can run on a pool.
+    """
+
+    def __init__(self, pairs: int = 1, dt: float = 0.1, mass: float = 2.0, c: float = 0.0,
+                 fail_above: float = np.inf, u_lower=-np.inf, u_upper=np.inf) -> None:
+        A1, B1 = linear_matrices(mass, dt)
+        self.A = np.kron(np.eye(pairs), A1)
+        self.B = np.kron(np.eye(pairs), B1)
+        self.state_space = StateSpace(pairs, pairs)
+        self.nx = self.ndx = 2 * pairs
+        self.nu = pairs
+        self.time_step = dt
+        self.c = c
+        self.fail_above = fail_above
+        self.u_lower = np.full(pairs, u_lower, dtype=float)
+        self.u_upper = np.full(pairs, u_upper, dtype=float)
+        self.recipe = pickle.dumps(("FakeDynamics", pairs, dt, mass, c, fail_above))
+
+    def _drift(self, x: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.nx)
+        out[1::2] = self.time_step * self.c * np.sin(x[0::2])
+        return out
+
+    def step(self, x, u) -> np.ndarray:
+        if np.max(np.abs(u)) > self.fail_above:
+            raise DynamicsError("solver failed to converge (fake)")
+        return self.A @ x + self.B @ u + self._drift(x)
+
+    def rollout(self, x0, us) -> np.ndarray:
+        xs = np.empty((len(us) + 1, self.nx))
+        xs[0] = x0
+        for k, u in enumerate(us):
+            xs[k + 1] = self.step(xs[k], u)
+        return xs
+
+    def jacobians_at(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Exact (A_k, B_k) at state x."""
+        A = self.A.copy()
+        for i in range(self.nu):
+            A[2 * i + 1, 2 * i] += self.time_step * self.c * np.cos(x[2 * i])
+        return A, self.B.copy()
+
+
+class FakeJacobian(Differentiator):
+    """Exact Jacobians of a :class:`FakeDynamics`, with B multiplied by ``scale``.
+
+    1: exact; 0.4: the model underrates the inputs, so full steps overshoot; -1: every model
+    step goes uphill; 0: Q_uu = R, singular when R = 0.
+    """
+
+    name = "exact"
+
+    def __init__(self, scale: float = 1.0) -> None:
+        self.scale = scale
+        self.calls = 0
+
+    def knot(self, dynamics, x, u, x_next):
+        A, B = dynamics.jacobians_at(x)
+        return A, self.scale * B
+
+    def jacobians(self, dynamics, xs, us, knots=None):
+        self.calls += 1
+        return super().jacobians(dynamics, xs, us, knots)

@@ -14,6 +14,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from .errors import InputError, as_vector
 from .state import StateSpace
 
 
@@ -91,12 +92,24 @@ class Policy:
     time_step: float
 
     def __call__(self, k: int, x: np.ndarray) -> np.ndarray:
-        """Input at knot ``k`` (0 <= k < N) for state ``x``."""
+        """Input at knot ``k`` (0 <= k < N) for state ``x`` (nx,).
+
+        Raises:
+            InputError: ``k`` outside [0, N) or not an integer; ``x`` of the wrong size or not
+                finite.
+        """
         return np.clip(self.command(k, x), self.u_lower, self.u_upper)
 
     def command(self, k: int, x: np.ndarray) -> np.ndarray:
         """u_bar - K diff(x, x_bar) at knot ``k`` before the bounds (to count saturation)."""
-        dx = self.state_space.diff(np.asarray(x, dtype=float), self.xs[k])
+        horizon = self.us.shape[0]
+        # A negative index would silently read the plan from its end.
+        if isinstance(k, bool | np.bool_) or not isinstance(k, int | np.integer) or not (
+            0 <= k < horizon
+        ):
+            raise InputError(f"policy knot must be an integer in [0, {horizon}), got {k!r}")
+        x = as_vector("policy state x", x, self.xs.shape[1])
+        dx = self.state_space.diff(x, self.xs[k])
         return self.us[k] - self.gains[k] @ dx
 
     def at_time(self, t: float, x: np.ndarray) -> np.ndarray:

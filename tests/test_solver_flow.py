@@ -1,0 +1,346 @@
+"""The solver's control flow on a cheap fake system (no Drake): every branch in milliseconds.
+
+Each test drives one branch of ``ILQR.step`` / ``StopRule`` and checks the bookkeeping that
+branch must leave (statuses, mu schedule, counters, the returned policy).
+"""
+
+import itertools
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from systems import FakeDynamics, FakeJacobian
+
+from hydroilqr import (
+    ILQR,
+    InputError,
+    Problem,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    SolverOptions,
+    SolveStatus,
+)
+from hydroilqr.parallel import WorkerPool, _jacobian_chunk, register_system
+from hydroilqr.solver import StepOutcome, _Trial, backward_pass
+
+N = 20
+Q, R, QF = np.diag([1.0, 0.1]), np.array([[0.01]]), np.diag([50.0, 5.0])
+X0, XNOM = np.array([1.0, -0.5]), np.array([0.3, 0.0])
+
+
+def fake_problem(dynamics: FakeDynamics | None = None, R=R) -> Problem:
+    dyn = dynamics or FakeDynamics()
+    running = QuadraticRunningCost(dyn.state_space, dyn.nu, Q, R, XNOM)
+    terminal = QuadraticTerminalCost(dyn.state_space, QF, XNOM)
+    return Problem(dyn, X0, N, running, terminal)
+
+
+def solve(problem, options, scale=1.0, **kwargs):
+    jac = FakeJacobian(scale)
+    result = ILQR(options, differentiator=jac).solve(problem, **kwargs)
+    return result, jac
+
+
+def fresh_gains(problem, xs, us, mu, regularization="control"):
+    """The backward pass at (xs, us), computed from scratch."""
+    A, B = FakeJacobian().jacobians(problem.dynamics, xs, us)
+    running = problem.running_cost.expand(xs[:-1], us)
+    terminal = problem.terminal_cost.expand(xs[-1])
+    bp = backward_pass(A, B, running, terminal, mu, state_regularization=regularization == "state")
+    return -bp.K, -bp.k
+
+
+NONLINEAR = FakeDynamics(c=3.0)
+FAILS_ABOVE_2 = FakeDynamics(fail_above=2.0)  # a Drake-like failure for |u| > 2
+
+
+def test_exact_model_full_step_then_expected_reduction_stop():
+    result, jac = solve(fake_problem(), SolverOptions(regularization="none"))
+    first, second = result.history
+    assert first.accepted and first.step_size == 1.0 and first.line_search_trials == 1
+    assert first.actual_reduction == pytest.approx(first.expected_reduction, rel=1e-9)
+    # The exact model expects nothing more: no line search, a distinct status.
+    assert result.status is SolveStatus.CONVERGED_EXPECTED
+    assert not second.accepted and second.line_search_trials == 0
+    assert jac.calls == 2 + 0  # one linearization per trajectory; the policy is already current
+    assert result.policy_time == 0.0
+
+
+def test_full_step_with_negligible_relative_progress_converges():
+    options = SolverOptions(regularization="none", expected_reduction_tolerance=0.0)
+    result, _ = solve(fake_problem(NONLINEAR), options)
+    last = result.history[-1]
+    assert result.status is SolveStatus.CONVERGED
+    assert last.accepted and last.step_size == 1.0
+    previous_cost = result.history[-2].cost
+    assert last.actual_reduction / previous_cost < options.rel_cost_tolerance
+    for r in result.history[:-1]:  # earlier full steps made real progress
+        assert r.actual_reduction / (r.cost + r.actual_reduction) >= options.rel_cost_tolerance
+
+
+def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
+    result, _ = solve(fake_problem(FAILS_ABOVE_2), SolverOptions(regularization="none",
+                                                                  max_iterations=3))
+    first = result.history[0]
+    assert first.accepted and first.step_size == 0.5 and first.line_search_trials == 2
+    assert np.all(np.abs(result.us) <= 2.0)
+    assert result.status is SolveStatus.MAX_ITERATIONS and result.iterations == 3
+
+
+def test_trial_returns_infinite_cost_when_the_rollout_fails():
+    problem = fake_problem(FAILS_ABOVE_2)
+    state = ILQR(SolverOptions(), differentiator=FakeJacobian()).start(problem)
+    bp = type("BP", (), {"k": np.full((N, 1), 10.0), "K": np.zeros((N, 1, 2))})()
+    xs, us, cost = _Trial(problem, state.xs, state.us, bp)(1.0)
+    assert xs is None and us is None and cost == np.inf
+
+
+def test_rejected_line_search_raises_mu_until_the_limit():
+    options = SolverOptions(mu_init=20.0, mu_max=1e3)
+    result, jac = solve(fake_problem(), options, scale=-1.0)  # every model step goes uphill
+    assert result.status is SolveStatus.REGULARIZATION_LIMIT
+    assert not any(r.accepted for r in result.history)
+    mus = [r.regularization for r in result.history]
+    assert mus == [20.0, 40.0, 160.0]  # Tassa: delta = 2, 4, 8 (x mu_factor each time)
+    assert result.final_regularization == 160.0 * 8.0 > options.mu_max
+    assert jac.calls == 1  # a rejected step keeps the trajectory and its Jacobians
+    assert result.cost == result.initial_cost
+    assert all(r.line_search_trials == 11 for r in result.history)  # 1 .. 1/1024
+
+
+def test_vanilla_stops_when_the_line_search_fails():
+    result, _ = solve(fake_problem(), SolverOptions.vanilla(max_iterations=10), scale=-1.0)
+    assert result.status is SolveStatus.LINE_SEARCH_FAILED
+    assert not result.history[-1].accepted
+    assert all(r.regularization == 0.0 for r in result.history)
+
+
+def test_mu_schedule_decreases_after_long_steps_and_increases_after_short_ones():
+    options = SolverOptions(mu_init=1e-3, max_iterations=6)
+    result, _ = solve(fake_problem(FAILS_ABOVE_2), options)
+    eps = [r.step_size for r in result.history]
+    mus = [r.regularization for r in result.history]
+    assert all(r.accepted for r in result.history)
+    assert any(e < options.damping_step for e in eps[:-1])
+    assert any(e >= options.damping_step for e in eps[:-1])
+    delta = 1.0
+    for (e, mu), next_mu in zip(zip(eps, mus, strict=True), [*mus[1:], None], strict=True):
+        if e < options.damping_step:
+            delta = max(2.0, 2.0 * delta)
+            expected = max(options.mu_min, mu * delta)
+        else:
+            delta = min(0.5, delta / 2.0)
+            expected = mu * delta if mu * delta >= options.mu_min else 0.0
+        if next_mu is not None:
+            assert next_mu == pytest.approx(expected, rel=1e-12)
+    assert result.final_regularization == pytest.approx(expected, rel=1e-12)
+
+
+def test_mu_falls_to_zero_below_mu_min():
+    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(mu_init=1e-3, mu_min=2e-4))
+    mus = [r.regularization for r in result.history]
+    assert mus == [1e-3, 5e-4, 0.0]  # 1e-3 / 2 / 4 < mu_min
+
+
+def test_stall_rule_stops_after_several_short_steps():
+    options = SolverOptions(regularization="none", rel_cost_tolerance=0.2, stall_iterations=2)
+    result, _ = solve(fake_problem(FAILS_ABOVE_2), options)
+    assert result.status is SolveStatus.CONVERGED
+    history = result.history
+    assert all(r.accepted and r.step_size < 1.0 for r in history)  # never the full-step rule
+    relative = [r.actual_reduction / (r.cost + r.actual_reduction) for r in history]
+    assert sum(relative[-2:]) < 0.2
+    for window in itertools.pairwise(relative[:-1]):
+        assert sum(window) >= 0.2
+
+
+def test_absolute_tolerance_stops_at_the_first_small_reduction():
+    options = SolverOptions(regularization="none", abs_cost_tolerance=1.0, rel_cost_tolerance=0.0)
+    result, _ = solve(fake_problem(FAILS_ABOVE_2), options)
+    assert result.status is SolveStatus.CONVERGED
+    reductions = [r.actual_reduction for r in result.history]
+    assert reductions[-1] < 1.0 and all(r >= 1.0 for r in reductions[:-1])
+
+
+def test_backward_pass_failure_without_regularization_is_reported_to_the_callback():
+    seen = []
+    # B = 0 and R = 0: Q_uu = 0 is not positive definite.
+    result, _ = solve(fake_problem(R=np.zeros((1, 1))), SolverOptions(regularization="none"),
+                      scale=0.0, callback=seen.append)
+    assert result.status is SolveStatus.BACKWARD_PASS_FAILED
+    assert result.iterations == 1 and seen == list(result.history)
+    assert np.all(result.gains == 0.0)
+
+
+@pytest.mark.parametrize("regularization", ["control", "state"])
+def test_backward_pass_failure_at_every_mu_is_the_regularization_limit(regularization):
+    seen = []
+    options = SolverOptions(regularization=regularization, mu_max=1.0)
+    result, _ = solve(fake_problem(R=np.zeros((1, 1))), options, scale=0.0, mu0=1e-3,
+                      callback=seen.append)
+    assert result.status is SolveStatus.REGULARIZATION_LIMIT
+    assert result.iterations == 1 and seen == list(result.history)
+    record = result.history[0]
+    assert record.line_search_trials == 0 and record.regularization > options.mu_max
+    assert result.final_regularization == record.regularization
+
+
+def test_iteration_cap_and_solve_override():
+    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(), max_iterations=2)
+    assert result.status is SolveStatus.MAX_ITERATIONS and result.iterations == 2
+
+
+def test_callback_returning_true_stops_the_solve():
+    def stop_at_two(record):
+        return record.iteration == 2
+
+    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(), callback=stop_at_two)
+    assert result.status is SolveStatus.STOPPED_BY_CALLBACK and result.iterations == 2
+    assert not result.converged
+    # Only True stops: any other return value (e.g. a truthy record) is ignored.
+    full, _ = solve(fake_problem(NONLINEAR), SolverOptions(), callback=lambda r: r)
+    assert full.status is SolveStatus.CONVERGED and full.iterations > 2
+
+
+def test_stop_rule_wins_over_the_callback():
+    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(max_iterations=3),
+                      callback=lambda r: True if r.iteration == 3 else None)
+    assert result.status is SolveStatus.MAX_ITERATIONS
+
+
+def test_final_policy_is_the_backward_pass_at_the_returned_trajectory():
+    problem = fake_problem(NONLINEAR)
+    options = SolverOptions(max_iterations=4)
+    result, jac = solve(problem, options)
+    assert result.history[-1].accepted  # the last iteration moved the trajectory
+    gains, feedforward = fresh_gains(problem, result.xs, result.us, result.final_regularization)
+    assert np.array_equal(result.gains, gains)
+    assert np.array_equal(result.feedforward, feedforward)
+    assert result.iterations == 4 and jac.calls == 5  # one more linearization, no iteration
+    assert result.policy_time > 0.0
+    # Without it the gains are those of the previous trajectory (what solves used to return).
+    stale, _ = solve(problem, options, final_policy=False)
+    previous, _ = solve(problem, SolverOptions(max_iterations=3, final_policy=False))
+    mu = stale.history[-1].regularization
+    old_gains, _ = fresh_gains(problem, previous.xs, previous.us, mu)
+    assert np.array_equal(stale.xs, result.xs) and stale.cost == result.cost
+    assert np.array_equal(stale.gains, old_gains)
+    assert not np.allclose(stale.gains, result.gains)
+    assert stale.policy_time == 0.0
+
+
+def test_policy_rejects_bad_knots_and_states():
+    result, _ = solve(fake_problem(NONLINEAR), SolverOptions())
+    policy = result.policy()
+    assert policy(N - 1, result.xs[N - 1]) == pytest.approx(result.us[N - 1])
+    for k in (-1, N, 1.5, True, "0"):
+        with pytest.raises(InputError, match="policy knot"):
+            policy(k, result.xs[0])
+    for x in (np.array([np.nan, 0.0]), np.zeros(3)):
+        with pytest.raises(InputError, match="policy state"):
+            policy(0, x)
+
+
+def test_step_api_matches_solve_and_refuses_to_go_past_a_stop():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    state = solver.start(problem)
+    outcomes = []
+    while solver.iterate(state) is None:
+        outcomes.append(state.outcome)
+    stepped = solver.finish(state)
+    reference, _ = solve(problem, SolverOptions())
+    assert np.array_equal(stepped.xs, reference.xs) and stepped.cost == reference.cost
+    assert stepped.status is reference.status and np.array_equal(stepped.gains, reference.gains)
+    assert set(outcomes) == {StepOutcome.ACCEPTED}
+    with pytest.raises(Exception, match="already stopped"):
+        solver.step(state)
+
+
+class _CountingExecutor(ThreadPoolExecutor):
+    """Threads (the fake system needs no processes) that count what is submitted."""
+
+    def __init__(self, workers):
+        super().__init__(workers)
+        self.trials = 0
+        self.chunks = 0
+
+    def submit(self, fn, *args, **kwargs):
+        if isinstance(fn, _Trial):
+            self.trials += 1
+        elif fn is _jacobian_chunk:
+            self.chunks += 1
+        return super().submit(fn, *args, **kwargs)
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_a_solve_uses_only_the_workers_it_is_given(workers):
+    problem = fake_problem(FAILS_ABOVE_2)
+    register_system(problem.dynamics.recipe, problem.dynamics)
+    options = SolverOptions(mu_init=1e-3, max_iterations=6)
+    serial, _ = solve(problem, options)
+    with _CountingExecutor(3) as executor:
+        solver = ILQR(options, differentiator=FakeJacobian(), pool=WorkerPool(3, executor))
+        state = solver.start(problem, workers=workers)
+        while solver.iterate(state) is None:
+            pass
+        result = solver.finish(state)
+    assert np.array_equal(result.xs, serial.xs) and result.cost == serial.cost
+    assert np.array_equal(result.gains, serial.gains)
+    strip = [r.__dict__ | {"time_derivatives": 0, "time_backward": 0, "time_forward": 0}
+             for r in (*result.history, *serial.history)]
+    assert strip[: len(serial.history)] == strip[len(serial.history) :]
+    linearizations = result.accepted_iterations + 1  # + the final policy's
+    # The first call splits into 2 chunks per worker, later ones by measured cost into at most
+    # 1 per worker.
+    assert linearizations + 1 <= executor.chunks <= 2 * workers + (linearizations - 1) * workers
+    if workers == 1:
+        assert executor.chunks == linearizations + 1
+    if workers == 1:
+        assert executor.trials == 0
+    else:
+        assert executor.trials > 0
+
+
+def test_start_validates_its_arguments():
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    problem = fake_problem()
+    for bad in (np.nan, -1.0, np.inf, "abc", True):
+        with pytest.raises(InputError, match="mu0"):
+            solver.solve(problem, mu0=bad)
+    for bad in (-5, 0, 2.5, True, "3"):
+        with pytest.raises(InputError, match="max_iterations"):
+            solver.solve(problem, max_iterations=bad)
+    with pytest.raises(InputError, match="workers"):
+        solver.start(problem, workers=2)  # no pool: one worker at most
+    assert solver.solve(problem, mu0=0, max_iterations=np.int64(1)).iterations == 1
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("workers", True),
+        ("max_iterations", True),
+        ("stall_iterations", 2.0),
+        ("keypoint_interval", "5"),
+        ("mu_init", "abc"),
+        ("armijo", None),
+        ("mu_factor", [2.0]),
+        ("mu_factor", np.inf),
+        ("min_step", True),
+        ("keypoint_tolerance", "0.1"),
+        ("regularization", 3),
+        ("derivative_method", None),
+        ("final_policy", "yes"),
+        ("final_policy", 1),
+    ],
+)
+def test_options_reject_wrong_types_with_an_input_error(field, value):
+    with pytest.raises(InputError, match=field.replace("_", "[_ ]")):
+        SolverOptions(**{field: value})
+
+
+def test_options_accept_numpy_numbers():
+    options = SolverOptions(workers=np.int64(2), mu_init=np.float32(1.0), final_policy=np.True_)
+    assert type(options.workers) is int and options.workers == 2
+    assert options.final_policy is True
