@@ -299,8 +299,19 @@ def build_parser() -> argparse.ArgumentParser:
                              "times, worker scaling; JSON lines and a Fig. 9 box plot.")
     bench_p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
                          help="worker processes of the default solver (default: all cores)")
-    bench_p.add_argument("--cases", default=",".join(EXAMPLE_CASES),
-                         help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)})")
+    bench_p.add_argument("--cases", default=None,
+                         help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)}); "
+                         "with --suite: globs on case names, e.g. 'cart-pole-*,pusher-*'")
+    bench_p.add_argument("--suite", choices=("robustness",), default=None,
+                         help="robustness: the fixed grid of untuned problems, default vs "
+                         "vanilla on the same workers (see hydroilqr.robustness)")
+    bench_p.add_argument("--quick", action="store_true",
+                         help="with --suite: a two-case smoke subset at short horizons")
+    bench_p.add_argument("--solver-options", type=Path, default=None, metavar="JSON",
+                         help="with --suite: SolverOptions fields of the candidate (a JSON "
+                         "object, e.g. a result.json's 'options'); --option applies last")
+    bench_p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+                         help="with --suite: set a SolverOptions field of the candidate")
     bench_p.add_argument("--resolves", type=_positive_int, default=10,
                          help="receding-horizon windows of the mini-cheetah case (10)")
     bench_p.add_argument("--no-scaling", action="store_true", help="skip the worker scaling")
@@ -458,7 +469,12 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     from .plots import iteration_time_boxplot_png
     from .progress import comparison_table
 
-    cases = tuple(c.strip() for c in args.cases.split(",") if c.strip())
+    if args.suite == "robustness":
+        return _cmd_robustness(args)
+    if args.quick or args.solver_options or args.option:
+        raise InputError("--quick, --solver-options and --option need --suite robustness")
+    cases = tuple(c.strip() for c in (args.cases or ",".join(EXAMPLE_CASES)).split(",")
+                  if c.strip())
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
     records = run_all(args.workers, cases, args.resolves, scaling=not args.no_scaling,
@@ -471,6 +487,52 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         args.output / "benchmark.jsonl": lines,
         args.output / "iteration_times.png": iteration_time_boxplot_png(
             samples, title="seconds per iteration (vanilla = paper's algorithm)"),
+    })
+    return 0
+
+
+def _suite_options(args: argparse.Namespace) -> SolverOptions:
+    """The candidate's options: SolverOptions() with --solver-options, then --option."""
+    changes = {}
+    if args.solver_options is not None:
+        try:
+            changes = json.loads(args.solver_options.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InputError(f"--solver-options {args.solver_options}: {exc}") from None
+        if not isinstance(changes, dict):
+            raise InputError(f"--solver-options {args.solver_options}: not a JSON object")
+        if isinstance(changes.get("options"), dict):  # a result.json
+            changes = changes["options"]
+        for name in changes:
+            check_choice("solver option", name, [f.name for f in fields(SolverOptions)])
+    changes.update(_option_overrides(args.option))
+    try:
+        return SolverOptions(**changes)
+    except TypeError as exc:
+        raise InputError(f"solver options: {exc}") from None
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from .io import write_files_atomically
+    from .plots import ratio_scatter_png
+    from .robustness import QUICK_HORIZON, run_suite, select_cases, summarize, summary_table
+
+    options = _suite_options(args)
+    patterns = [c.strip() for c in args.cases.split(",") if c.strip()] if args.cases else None
+    cases = select_cases(patterns, quick=args.quick)
+    output = (args.output if args.output != Path("results/benchmark")
+              else Path("results/robustness"))
+    records = run_suite(cases, options, args.workers, QUICK_HORIZON if args.quick else None,
+                        emit=lambda r: print(_json_line(r), flush=True))
+    summary = summarize(records)
+    print(_json_line(summary), flush=True)
+    summary_table(records)
+    lines = "".join(_json_line(r) + "\n" for r in [*records, summary]).encode()
+    comparisons = [r for r in records if r["kind"] == "comparison"]
+    write_files_atomically({
+        output / "robustness.jsonl": lines,
+        output / "ratios.png": ratio_scatter_png(
+            comparisons, title=f"robustness suite, {len(comparisons)} cases"),
     })
     return 0
 

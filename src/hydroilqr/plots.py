@@ -169,3 +169,25 @@ def gait_diagram_png(times: np.ndarray, contacts: np.ndarray, labels: Sequence[s
     if title:
         ax.set_title(title)
     return _png(fig)
+
+
+def ratio_scatter_png(comparisons: Sequence[Mapping], title: str = "") -> bytes:
+    """Cost ratio vs time ratio (default / vanilla, log axes), one point per case, coloured by
+    ``system``; the lines at 1 split better/worse and faster/slower."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    systems = sorted({c["system"] for c in comparisons})
+    for system in systems:
+        points = [c for c in comparisons if c["system"] == system]
+        ax.scatter([c["time_ratio"] for c in points], [c["cost_ratio"] for c in points],
+                   label=f"{system} ({len(points)})", alpha=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axhline(1.0, color="0.5", lw=0.8)
+    ax.axvline(1.0, color="0.5", lw=0.8)
+    ax.set_xlabel("time ratio (default / vanilla)")
+    ax.set_ylabel("cost ratio (default / vanilla)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
+    return _png(fig)

@@ -1,0 +1,104 @@
+"""The robustness suite's machinery on two tiny cases: records, ratios, summary, CLI files."""
+
+import json
+
+import numpy as np
+import pytest
+from test_io_cli import run_cli
+
+from hydroilqr.errors import InputError
+from hydroilqr.robustness import (
+    CART_POLE_RANGES,
+    latin_hypercube,
+    run_suite,
+    select_cases,
+    suite_cases,
+    summarize,
+)
+
+
+def test_the_grid_is_fixed_and_large_enough():
+    cases = suite_cases()
+    names = [c.name for c in cases]
+    assert len(names) == len(set(names)) >= 30
+    assert {c.system for c in cases} == {"cart-pole", "kinova", "pusher"}
+    assert sum(c.system == "kinova" for c in cases) >= 6
+    # Same seed, same sample: the grid does not move between runs.
+    assert [c.params for c in suite_cases()] == [c.params for c in cases]
+    for case in (c for c in cases if c.system == "cart-pole"):
+        for name, low, high in CART_POLE_RANGES:
+            assert low <= case.params[name] <= high
+
+
+def test_latin_hypercube_fills_every_stratum():
+    points = latin_hypercube(7, 3, seed=1)
+    assert points.shape == (7, 3)
+    for column in points.T:  # one point in each seventh of [0, 1), per dimension
+        assert sorted(np.floor(column * 7).astype(int)) == list(range(7))
+
+
+def test_case_globs_and_unknown_pattern():
+    assert [c.name for c in select_cases(["kinova-right*"])] == ["kinova-right",
+                                                               "kinova-right-unlimited"]
+    with pytest.raises(InputError, match="no robustness case"):
+        select_cases(["nothing-*"])
+
+
+def test_suite_records_and_ratio_arithmetic():
+    cases = select_cases(["cart-pole-01", "pusher-ahead-y+0.06"])
+    emitted = []
+    records = run_suite(cases, workers=1, horizon=8, emit=emitted.append)
+    assert records == emitted and len(records) == 6
+    solves = [r for r in records if r["kind"] == "solve"]
+    comparisons = [r for r in records if r["kind"] == "comparison"]
+    assert [c["case"] for c in comparisons] == ["cart-pole-01", "pusher-ahead-y+0.06"]
+    for r in solves:
+        assert r["solver"] in ("default", "vanilla")
+        for key in ("cost", "initial_cost", "iterations", "status", "time_s", "metric"):
+            assert key in r
+        assert r["cost"] <= r["initial_cost"] and np.isfinite(r[r["metric"]])
+    for c in comparisons:
+        d, v = (next(r for r in solves if r["case"] == c["case"] and r["solver"] == s)
+                for s in ("default", "vanilla"))
+        assert c["cost_ratio"] == d["cost"] / v["cost"]
+        assert c["time_ratio"] == d["time_s"] / v["time_s"]
+        assert c[f"{c['metric']}_default"] == d[d["metric"]]
+    s = summarize(records)
+    ratios = [c["cost_ratio"] for c in comparisons]
+    assert s["worst_cost_ratio"] == max(ratios) and s["median_cost_ratio"] == np.median(ratios)
+    assert s["time_default_s"] == pytest.approx(sum(d["time_s"] for d in solves
+                                                    if d["solver"] == "default"))
+    assert s["total_time_ratio"] == s["time_default_s"] / s["time_vanilla_s"]
+
+
+def test_summary_of_known_ratios():
+    records = [{"kind": "comparison", "case": n, "cost_ratio": r, "time_default_s": td,
+                "time_vanilla_s": tv}
+               for n, r, td, tv in (("a", 0.5, 1.0, 2.0), ("b", 1.2, 3.0, 1.0),
+                                    ("c", 0.9, 1.0, 1.0))]
+    s = summarize(records)
+    assert (s["worst_case"], s["worst_cost_ratio"], s["median_cost_ratio"]) == ("b", 1.2, 0.9)
+    assert s["cases_worse_than_1.01"] == 1 and s["total_time_ratio"] == 5.0 / 4.0
+
+
+def test_cli_suite_writes_lines_and_figure(tmp_path, capsys):
+    out = tmp_path / "suite"
+    code, stdout, stderr = run_cli(capsys, "benchmark", "--suite", "robustness", "--quick",
+                                   "--cases", "cart-pole-*", "--workers", "1",
+                                   "--option", "mu_init=1", "-o", str(out))
+    assert code == 0
+    lines = [json.loads(line) for line in stdout.splitlines()]
+    assert [r["kind"] for r in lines] == ["solve", "solve", "comparison", "summary"]
+    assert (out / "ratios.png").stat().st_size > 0
+    assert len((out / "robustness.jsonl").read_text().splitlines()) == 4
+    assert "worst cost ratio" in stderr
+
+
+def test_cli_suite_bad_options(tmp_path, capsys):
+    bad = tmp_path / "opts.json"
+    bad.write_text('{"mu_inti": 1}')
+    code, _, stderr = run_cli(capsys, "benchmark", "--suite", "robustness", "--quick",
+                              "--solver-options", str(bad), "-o", str(tmp_path / "x"))
+    assert code == 2 and "mu_inti" in stderr and not (tmp_path / "x").exists()
+    code, _, stderr = run_cli(capsys, "benchmark", "--quick", "-o", str(tmp_path / "y"))
+    assert code == 2 and "--suite" in stderr
