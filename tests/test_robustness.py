@@ -102,3 +102,23 @@ def test_cli_suite_bad_options(tmp_path, capsys):
     assert code == 2 and "mu_inti" in stderr and not (tmp_path / "x").exists()
     code, _, stderr = run_cli(capsys, "benchmark", "--quick", "-o", str(tmp_path / "y"))
     assert code == 2 and "--suite" in stderr
+
+
+def test_a_diverged_state_is_an_error_not_an_abort():
+    # Found by the suite: an undamped line-search trial overflowed the cart-pole's state, and
+    # Drake aborted the whole process on the next step. Run apart so an abort fails this test.
+    import subprocess
+    import sys
+
+    code = ("import numpy as np\n"
+            "from hydroilqr.errors import DynamicsError\n"
+            "from hydroilqr.examples.cart_pole_wall import make_problem\n"
+            "dyn = make_problem().dynamics\n"
+            "try:\n"
+            "    dyn.step(np.array([0.0, np.nan, 0.0, 0.0]), np.zeros(1))\n"
+            "except DynamicsError as exc:\n"
+            "    print('DynamicsError:', exc)\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert "DynamicsError: the state is not finite" in run.stdout

@@ -218,6 +218,8 @@ class DrakeDynamics:
         """Writes x and u into the internal plant context."""
         # One call for the whole state: writing q and v separately (to keep q-only cache
         # entries such as contact geometry) measured slower, since the contact solve dominates.
+        if not np.isfinite(x).all():  # Drake would abort the process (DRAKE_DEMAND), not raise
+            raise DynamicsError("the state is not finite (the trajectory diverged)")
         self.plant.SetPositionsAndVelocities(self._plant_context, x)
         self._input.GetMutableData().set_value(u)
 
