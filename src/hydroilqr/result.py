@@ -135,6 +135,9 @@ class SolveResult:
         policy_time: Seconds of the linearization and backward pass after the last iteration
             that made ``gains``/``feedforward`` those of ``xs``/``us`` (0 if none was needed or
             asked for; not part of ``history``).
+        member: With ``strategy="portfolio"``: the member whose result this is.
+        members: With ``strategy="portfolio"``: per member a dict of name, cost, iterations,
+            status (or ``cancelled``), seconds and whether it was chosen.
     """
 
     xs: np.ndarray
@@ -153,6 +156,8 @@ class SolveResult:
     derivative_method: str = ""
     final_regularization: float = 0.0
     policy_time: float = 0.0
+    member: str = ""
+    members: tuple[dict, ...] = ()
 
     @property
     def iterations(self) -> int:

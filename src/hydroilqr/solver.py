@@ -53,6 +53,8 @@ from .result import IterationRecord, SolveResult, SolveStatus
 
 Regularization = Literal["control", "state", "none"]
 Keypoints = Literal["off", "interval", "adaptive"]
+Strategy = Literal["single", "portfolio"]
+STRATEGIES: tuple[str, ...] = get_args(Strategy)
 KEYPOINT_MODES: tuple[str, ...] = get_args(Keypoints)
 REGULARIZATIONS: tuple[str, ...] = get_args(Regularization)
 
@@ -94,6 +96,9 @@ class SolverOptions:
             belong to the returned trajectory (not an iteration; its seconds are
             ``SolveResult.policy_time``). Off only where nobody executes the policy (e.g. a
             warm-start stage).
+        strategy: ``single`` (these options) or ``portfolio``: these options and the paper's
+            undamped algorithm side by side on the same pool, the lower final cost wins (see
+            ``portfolio.py``); a warm-started solve (``mu0`` given) runs ``single``.
     """
 
     max_iterations: int = 100
@@ -118,6 +123,7 @@ class SolverOptions:
     keypoint_interval: int = 5
     keypoint_tolerance: float = 0.1
     final_policy: bool = True
+    strategy: Strategy = "single"
 
     def __post_init__(self) -> None:
         # Types first, so that every later comparison is between numbers (bool is an int in
@@ -138,6 +144,7 @@ class SolverOptions:
         check_choice("derivative method", self.derivative_method, DERIVATIVE_METHODS)
         check_choice("regularization", self.regularization, REGULARIZATIONS)
         check_choice("keypoint mode", self.keypoints, KEYPOINT_MODES)
+        check_choice("strategy", self.strategy, STRATEGIES)
         if self.keypoint_interval < 1:
             raise InputError(f"keypoint_interval must be >= 1, got {self.keypoint_interval!r}")
         if not (np.isfinite(self.keypoint_tolerance) and self.keypoint_tolerance > 0):
@@ -517,6 +524,18 @@ class ILQR:
         self.differentiator = inner
         self.stop_rule = StopRule(self.options)
 
+    def with_options(self, options: SolverOptions) -> ILQR:
+        """A solver with other options sharing this one's pool and differentiator (which it
+        does not close). ``options`` must keep the derivative settings."""
+        other = ILQR.__new__(ILQR)
+        other.options = options
+        other._owns_pool = False
+        other.pool = self.pool
+        other._parallel = self._parallel
+        other.differentiator = self.differentiator
+        other.stop_rule = StopRule(options)
+        return other
+
     def close(self) -> None:
         """Stops the worker processes this solver started."""
         if self._owns_pool and self.pool is not None:
@@ -760,6 +779,11 @@ class ILQR:
             InputError: Bad initial guess, mu0 or max_iterations. HydroIlqrError: the initial
                 guess cannot be simulated.
         """
+        if self.options.strategy == "portfolio" and mu0 is None:
+            from .portfolio import Portfolio
+
+            return Portfolio(self).solve(problem, us0, callback, max_iterations=max_iterations,
+                                         final_policy=final_policy)
         state = self.start(problem, us0, mu0=mu0, max_iterations=max_iterations)
         while self.iterate(state, callback) is None:
             pass

@@ -1,0 +1,120 @@
+"""The portfolio strategy on the fake system: the best member wins, bookkeeping, cancellation."""
+
+import multiprocessing
+
+import numpy as np
+import pytest
+from systems import FakeDynamics, FakeJacobian
+from test_solver_flow import NONLINEAR, fake_problem
+
+from hydroilqr import ILQR, InputError, SolverOptions, SolveStatus
+from hydroilqr.portfolio import DEFAULT_MEMBERS, PAPER_CHANGES, Member, Portfolio
+
+FAST = Member("fast", {"regularization": "none"})  # exact Newton steps on the fake system
+SLOW = Member("slow", {"mu_init": 1e6, "rel_cost_tolerance": 0.0, "max_iterations": 60})  # crawls
+
+
+def solve_single(problem, options):
+    return ILQR(options, differentiator=FakeJacobian()).solve(problem)
+
+
+def test_the_cheapest_member_is_returned_as_its_single_solve_would_be():
+    problem = fake_problem(NONLINEAR)
+    options = SolverOptions(max_iterations=3)
+    members = (Member("damped"), Member("undamped", {"mu_init": 0.0}), FAST)
+    solver = ILQR(options, differentiator=FakeJacobian())
+    result = Portfolio(solver, members, prune_progress=0.0).solve(problem)
+    singles = {m.name: solve_single(problem, SolverOptions(max_iterations=3, **m.changes))
+               for m in members}
+    best = min(singles, key=lambda name: singles[name].cost)
+    assert result.member == best
+    reference = singles[best]
+    assert np.array_equal(result.xs, reference.xs) and result.cost == reference.cost
+    assert np.array_equal(result.gains, reference.gains)  # the winner's final policy
+    untimed = [(r.iteration, r.cost, r.step_size, r.regularization, r.accepted)
+               for r in (*result.history, *reference.history)]
+    assert untimed[: reference.iterations] == untimed[reference.iterations :]  # winner's own
+    summary = {m["name"]: m for m in result.members}
+    assert [m["name"] for m in result.members] == [m.name for m in members]
+    assert sum(m["chosen"] for m in result.members) == 1 and summary[best]["chosen"]
+    for name, single in singles.items():
+        assert summary[name]["cost"] == single.cost
+        assert summary[name]["iterations"] == single.iterations
+        assert summary[name]["status"] == single.status.value
+
+
+def test_a_stalled_member_worse_than_a_finished_one_is_cancelled():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    result = Portfolio(solver, (SLOW, FAST)).solve(problem)
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "fast" and summary["fast"]["status"] == "converged"
+    assert summary["slow"]["status"] == "cancelled"
+    alone = solve_single(problem, SolverOptions(**SLOW.changes))
+    assert summary["slow"]["iterations"] < alone.iterations
+    assert summary["slow"]["cost"] > result.cost
+    # Without pruning it runs to its own end.
+    full = Portfolio(solver, (SLOW, FAST), prune_progress=0.0).solve(problem)
+    assert {m["name"]: m["iterations"] for m in full.members}["slow"] == alone.iterations
+
+
+def test_a_member_still_descending_is_not_cancelled():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    # Damped: worse than FAST after FAST stops, but each iteration still gains > 1 %.
+    result = Portfolio(solver, (Member("damped"), FAST)).solve(problem)
+    damped = result.members[0]
+    assert damped["status"] != "cancelled"
+    assert damped["iterations"] == solve_single(problem, SolverOptions()).iterations
+
+
+def test_callback_true_stops_every_member():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    seen = []
+
+    def stop_at_third(record):
+        seen.append(record)
+        return len(seen) == 3
+
+    result = Portfolio(solver, (Member("damped"), FAST)).solve(problem, callback=stop_at_third)
+    assert len(seen) == 3  # damped 1, fast 1, damped 2
+    assert result.status is SolveStatus.STOPPED_BY_CALLBACK
+    assert {m["status"] for m in result.members} == {"stopped_by_callback"}
+
+
+def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(strategy="portfolio"), differentiator=FakeJacobian())
+    result = solver.solve(problem)
+    assert [m["name"] for m in result.members] == [m.name for m in DEFAULT_MEMBERS]
+    paper = solve_single(problem, SolverOptions(**PAPER_CHANGES))
+    damped = solve_single(problem, SolverOptions())
+    assert result.cost == min(paper.cost, damped.cost)
+    warm = solver.solve(problem, mu0=1e-3)
+    assert warm.members == () and warm.member == ""
+    single = ILQR(SolverOptions(), differentiator=FakeJacobian()).solve(problem, mu0=1e-3)
+    assert warm.cost == single.cost and warm.iterations == single.iterations
+
+
+def test_members_on_a_pool_leave_no_processes_behind():
+    problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
+    with ILQR(SolverOptions(strategy="portfolio", workers=2, derivative_method="forward")) as s:
+        s.differentiator.inner = FakeJacobian()  # the fake system has no Drake recipe
+        from hydroilqr.parallel import register_system
+
+        register_system(problem.dynamics.recipe, problem.dynamics)
+        result = s.solve(problem)
+        assert len(multiprocessing.active_children()) == 2
+    assert result.member in ("damped", "paper")
+    assert multiprocessing.active_children() == []
+
+
+def test_portfolio_arguments_are_checked():
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    with pytest.raises(InputError, match="at least one"):
+        Portfolio(solver, ())
+    with pytest.raises(InputError, match="distinct"):
+        Portfolio(solver, (FAST, FAST))
+    with pytest.raises(InputError, match="strategy"):
+        SolverOptions(strategy="best")
