@@ -69,6 +69,20 @@ class _Running:
         return self.state.status is None and not self.cancelled
 
 
+_DERIVATIVE_FIELDS = ("derivative_method", "keypoints", "keypoint_interval", "keypoint_tolerance")
+
+
+def _member_solver(solver, member: Member):
+    """The member's solver: the portfolio's differentiator unless the member changes the
+    derivative settings (then its own, on the same pool)."""
+    from .solver import ILQR
+
+    options = replace(solver.options, strategy="single", **member.changes)
+    if any(getattr(options, f) != getattr(solver.options, f) for f in _DERIVATIVE_FIELDS):
+        return ILQR(options, pool=solver.pool)
+    return solver.with_options(options)
+
+
 class Portfolio:
     """Runs the members of a portfolio on one solver's pool and differentiator.
 
@@ -98,8 +112,7 @@ class Portfolio:
         self.members = members
         self.prune_progress = prune_progress
         self.prune_window = prune_window
-        self._solvers = [solver.with_options(replace(solver.options, strategy="single",
-                                                     **m.changes)) for m in members]
+        self._solvers = [_member_solver(solver, m) for m in members]
 
     def solve(
         self,
