@@ -1,6 +1,7 @@
 """The portfolio strategy on the fake system: the best member wins, bookkeeping, cancellation."""
 
 import multiprocessing
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -85,7 +86,9 @@ def test_callback_true_stops_every_member():
 
 def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single():
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(strategy="portfolio"), differentiator=FakeJacobian())
+    # With the paper's derivative method, every member shares the fake differentiator.
+    options = SolverOptions(strategy="portfolio", derivative_method="autodiff")
+    solver = ILQR(options, differentiator=FakeJacobian())
     result = solver.solve(problem)
     assert [m["name"] for m in result.members] == [m.name for m in DEFAULT_MEMBERS]
     paper = solve_single(problem, SolverOptions(**PAPER_CHANGES))
@@ -99,7 +102,8 @@ def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single()
 
 def test_members_on_a_pool_leave_no_processes_behind():
     problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
-    with ILQR(SolverOptions(strategy="portfolio", workers=2, derivative_method="forward")) as s:
+    options = SolverOptions(strategy="portfolio", workers=2, derivative_method="autodiff")
+    with ILQR(options) as s:
         s.differentiator.inner = FakeJacobian()  # the fake system has no Drake recipe
         from hydroilqr.parallel import register_system
 
@@ -118,3 +122,22 @@ def test_portfolio_arguments_are_checked():
         Portfolio(solver, (FAST, FAST))
     with pytest.raises(InputError, match="strategy"):
         SolverOptions(strategy="best")
+
+
+def test_the_paper_member_is_the_vanilla_baseline():
+    assert replace(SolverOptions(), **PAPER_CHANGES) == SolverOptions.vanilla()
+
+
+def test_a_stalled_leader_stops_once_another_member_has():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})  # one tiny step
+    crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0})
+    result = Portfolio(solver, (capped, crawl)).solve(problem)
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "crawl" and summary["crawl"]["status"] == "stalled"
+    assert result.status is SolveStatus.CONVERGED
+    assert summary["crawl"]["iterations"] == 3  # the prune window
+    assert summary["crawl"]["cost"] < summary["capped"]["cost"]
+    alone = solve_single(problem, SolverOptions(**crawl.changes))
+    assert alone.iterations > 3 and alone.cost < result.cost  # it would have gone on

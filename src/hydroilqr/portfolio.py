@@ -9,9 +9,11 @@ below it on 3). A :class:`Portfolio` runs several members round-robin, one
 uses the whole pool; the members take turns), and returns the member with the lowest final cost,
 with the feedback policy of its trajectory.
 
-A running member is cancelled once it is *dominated*: some stopped member already holds a lower
-cost and the running one has stalled (its last ``prune_window`` iterations together lowered its
-cost by less than ``prune_progress`` of it). Costs only decrease, so a member far above a
+Once some member has stopped, a running member that has *stalled* (its last ``prune_window``
+iterations together lowered its cost by less than ``prune_progress`` of it) stops too: it is
+cancelled when a stopped member holds a lower cost (dominated), and otherwise ends as converged
+(the lowest cost so far, polished no further: on the suite the damped member otherwise creeps to
+its iteration cap at well under 1 % per iteration). Costs only decrease, so a member far above a
 finished one that still moves fast is left to run: contact can open a new descent at any
 iteration.
 """
@@ -26,9 +28,12 @@ from .errors import InputError
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
 
-#: The paper's algorithm as a member: its line search, stop test and no regularization, but
-#: this solver's derivative method, workers and keypoints (see ``SolverOptions.vanilla``).
+#: The paper's algorithm as a member, exactly ``SolverOptions.vanilla()`` (autodiff, plain
+#: backtracking, no regularization, 1000 iterations) except for the workers: on the suite's
+#: undamped first steps it is the member that leaves the initial guess's basin.
 PAPER_CHANGES: dict = {
+    "max_iterations": 1000,
+    "derivative_method": "autodiff",
     "armijo": 0.0,
     "step_decrease": 0.5,
     "min_step": 1e-8,
@@ -37,6 +42,7 @@ PAPER_CHANGES: dict = {
     "rel_cost_tolerance": 0.0,
     "abs_cost_tolerance": 1e-2,
     "expected_reduction_tolerance": 0.0,
+    "keypoints": "off",
 }
 
 
@@ -63,6 +69,7 @@ class _Running:
     solver: object  # ILQR
     state: object  # SolverState
     cancelled: bool = False
+    stalled: bool = False  # stopped by the portfolio while best: see the module docstring
 
     @property
     def running(self) -> bool:
@@ -92,7 +99,7 @@ class Portfolio:
         members: The configurations (default :data:`DEFAULT_MEMBERS`), at least one, with
             distinct names.
         prune_progress: Relative cost reduction over the last ``prune_window`` iterations below
-            which a member worse than a stopped one is cancelled (0 never cancels).
+            which a running member stops once another has (0: members run to their own end).
         prune_window: Iterations (>= 1) that ``prune_progress`` is measured over.
     """
 
@@ -127,8 +134,8 @@ class Portfolio:
 
         ``callback`` sees every member's records as they complete; returning ``True`` stops all
         members (status ``stopped_by_callback``). ``max_iterations`` caps each member.
-        ``SolveResult.members`` lists each member's outcome; ``solve_time`` is the whole
-        portfolio's.
+        ``SolveResult.members`` lists each member's outcome (its status, ``cancelled`` or
+        ``stalled``); ``solve_time`` is the whole portfolio's.
         """
         started = time.perf_counter()
         runs = [
@@ -157,7 +164,8 @@ class Portfolio:
                 "name": r.member.name,
                 "cost": float(r.state.cost),
                 "iterations": r.state.iteration,
-                "status": "cancelled" if r.cancelled else r.state.status.value,
+                "status": "cancelled" if r.cancelled else (
+                    "stalled" if r.stalled else r.state.status.value),
                 "time_s": sum(rec.time_total for rec in r.state.history) + r.state.policy_time,
                 "chosen": r is best,
             }
@@ -172,8 +180,12 @@ class Portfolio:
             return
         best_done = min(done)
         for run in runs:
-            if run.running and run.state.cost > best_done and self._stalled(run.state):
-                run.cancelled = True
+            if run.running and self._stalled(run.state):
+                if run.state.cost > best_done:
+                    run.cancelled = True
+                else:
+                    run.state.status = SolveStatus.CONVERGED
+                    run.stalled = True
 
     def _stalled(self, state) -> bool:
         history = state.history
