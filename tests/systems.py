@@ -116,7 +116,8 @@ class FakeDynamics:
         self.fail_above = fail_above
         self.u_lower = np.full(pairs, u_lower, dtype=float)
         self.u_upper = np.full(pairs, u_upper, dtype=float)
-        self.recipe = pickle.dumps(("FakeDynamics", pairs, dt, mass, c, fail_above))
+        # What parallel.system_from_recipe rebuilds in a worker: cls(builder, config).
+        self.recipe = pickle.dumps((_rebuild_fake, (pairs, dt, mass, c, fail_above), None))
 
     def _drift(self, x: np.ndarray) -> np.ndarray:
         out = np.zeros(self.nx)
@@ -141,6 +142,11 @@ class FakeDynamics:
         for i in range(self.nu):
             A[2 * i + 1, 2 * i] += self.time_step * self.c * np.cos(x[2 * i])
         return A, self.B.copy()
+
+
+def _rebuild_fake(args: tuple, config: None) -> FakeDynamics:
+    del config
+    return FakeDynamics(*args)
 
 
 class FakeJacobian(Differentiator):

@@ -1,6 +1,8 @@
 """The portfolio strategy on the fake system: the best member wins, bookkeeping, cancellation."""
 
 import multiprocessing
+import os
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -100,17 +102,27 @@ def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single()
     assert warm.cost == single.cost and warm.iterations == single.iterations
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def test_members_on_a_pool_leave_no_processes_behind():
     problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
     options = SolverOptions(strategy="portfolio", workers=2, derivative_method="autodiff")
     with ILQR(options) as s:
-        s.differentiator.inner = FakeJacobian()  # the fake system has no Drake recipe
-        from hydroilqr.parallel import register_system
-
-        register_system(problem.dynamics.recipe, problem.dynamics)
+        s.differentiator.inner = FakeJacobian()  # workers rebuild the fake from its recipe
         result = s.solve(problem)
-        assert len(multiprocessing.active_children()) == 2
-    assert result.member in ("damped", "paper")
+        pids = {f.result() for f in [s.pool.executor.submit(os.getpid) for _ in range(4)]}
+    assert result.member in ("damped", "paper") and len(result.members) == 2
+    assert pids and os.getpid() not in pids
+    deadline = time.monotonic() + 10.0
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in pids)
     assert multiprocessing.active_children() == []
 
 
