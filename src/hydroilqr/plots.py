@@ -302,3 +302,25 @@ def video_bytes(frames: Sequence[np.ndarray], fps: float, suffix: str = ".gif") 
             with open(path, "rb") as f:
                 return f.read()
     raise InputError(f"video must be .gif or .mp4, got {suffix!r}")
+
+
+def ratio_scatter_png(comparisons: Sequence[Mapping], title: str = "") -> bytes:
+    """Cost ratio vs time ratio (default / vanilla, log axes), one point per case, coloured by
+    ``system``; the lines at 1 split better/worse and faster/slower."""
+    fig, ax = _figure(figsize=(6.4, 4.8))
+    systems = sorted({c["system"] for c in comparisons})
+    for system in systems:
+        points = [c for c in comparisons if c["system"] == system]
+        ax.scatter([c["time_ratio"] for c in points], [c["cost_ratio"] for c in points],
+                   label=f"{system} ({len(points)})", alpha=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axhline(1.0, color="0.5", lw=0.8)
+    ax.axvline(1.0, color="0.5", lw=0.8)
+    ax.set_xlabel("time ratio (default / vanilla)")
+    ax.set_ylabel("cost ratio (default / vanilla)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
+    return _save(fig, "png")
