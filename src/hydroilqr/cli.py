@@ -201,6 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
             help="warm start from the inputs of a saved result (same horizon and inputs)",
         )
         ex_p.add_argument(
+            "--seek-contact", action="append", default=[], metavar="BODY_A,BODY_B",
+            help="first solve a stage that also prices the gap between these bodies until they "
+            "touch (repeatable; 'world' for geometry welded to the world)",
+        )
+        ex_p.add_argument(
             "--output",
             "-o",
             type=Path,
@@ -740,6 +745,17 @@ def _initial_inputs(directory: Path, problem) -> np.ndarray:
     return us
 
 
+def _body_pairs(items: list[str]) -> list[tuple[str, str]]:
+    """``--seek-contact A,B`` values as (A, B) pairs."""
+    pairs = []
+    for item in items:
+        names = [n.strip() for n in item.split(",")]
+        if len(names) != 2 or not all(names):
+            raise InputError(f"--seek-contact needs BODY_A,BODY_B, got {item!r}")
+        pairs.append((names[0], names[1]))
+    return pairs
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
     from .io import save_result
     from .plots import convergence_png
@@ -751,6 +767,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     stages = [] if args.init is not None else example.warm_start_stages(problem)
     if args.init is not None:
         us0 = _initial_inputs(args.init, problem)
+    if args.seek_contact:
+        from .diagnostics import contact_seeking_problem
+
+        stages.append(contact_seeking_problem(problem, _body_pairs(args.seek_contact)))
     callback = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
     stage_records = []
     with ILQR(options) as solver:
@@ -785,6 +805,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                 "iterations": result.iterations,
                 "solve_time_s": round(result.solve_time, 3),
                 "output": str(out),
+                **({"hint": result.hint} if result.hint else {}),
                 **({"warm_start_iterations": sum(r["iterations"] for r in stage_records),
                     "warm_start_time_s": round(sum(r["solve_time"] for r in stage_records), 3)}
                    if stage_records else {}),
@@ -792,6 +813,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             }
         )
     )
+    if result.hint:
+        print(f"hydroilqr: {result.status.value}: {result.hint}", file=sys.stderr)
     return 0
 
 

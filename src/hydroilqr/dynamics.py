@@ -31,6 +31,23 @@ CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
 CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
 
 
+@dataclass(frozen=True)
+class PairDistance:
+    """Signed distance between two collision geometries at one state.
+
+    Attributes:
+        body_a, body_b: Names of the bodies the geometries belong to; geometry on the world
+            body is named ``world/<geometry name>`` (e.g. ``world/wall``).
+        distance: Signed distance in m (negative: the geometries overlap).
+        gradient: (ndx,) d distance / d dx, zero in the velocity part (None unless asked for).
+    """
+
+    body_a: str
+    body_b: str
+    distance: float
+    gradient: np.ndarray | None = None
+
+
 class SystemBuilder(Protocol):
     """Adds models to a plant. Must be picklable (a module-level function or dataclass)."""
 
@@ -316,6 +333,53 @@ class DrakeDynamics:
             ]
             force = np.array(info.F_Ac_W().translational())
             out.append((names[0], names[1], surface.num_faces(), force))
+        return out
+
+    # -- distances -----------------------------------------------------------------------------
+    def _geometry_body_name(self, inspector, geometry_id) -> str:
+        body = self.plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
+        if body.index() == self.plant.world_body().index():
+            return f"world/{inspector.GetName(geometry_id)}"
+        return body.name()
+
+    def signed_distances(self, x: np.ndarray, gradients: bool = False) -> list[PairDistance]:
+        """Signed distance of every geometry pair that can collide, at state ``x`` (nx,).
+
+        Pairs whose distance Drake cannot compute (e.g. half space vs box) are left out.
+        ``gradients`` adds d distance / d dx from the closest points' translational Jacobians
+        along the contact normal (tangent coordinates: world-frame rotations, as Drake's v).
+        """
+        from pydrake.multibody.tree import JacobianWrtVariable
+
+        x = as_vector("x", x, self.nx)
+        if not np.isfinite(x).all():
+            raise DynamicsError("the state is not finite (the trajectory diverged)")
+        self.plant.SetPositionsAndVelocities(self._plant_context, x)
+        sg_context = self.scene_graph.GetMyContextFromRoot(self._context)
+        query = self.scene_graph.get_query_output_port().Eval(sg_context)
+        inspector = query.inspector()
+        world = self.plant.world_frame()
+        out = []
+        for a, b in inspector.GetCollisionCandidates():
+            try:
+                pair = query.ComputeSignedDistancePairClosestPoints(a, b)
+            except RuntimeError:
+                continue  # a pair Drake has no distance for
+            gradient = None
+            if gradients:
+                jacobians = []
+                for gid, p_GC in ((a, pair.p_ACa), (b, pair.p_BCb)):
+                    frame = self.plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).body_frame()
+                    p_FC = inspector.GetPoseInFrame(gid) @ p_GC
+                    jacobians.append(self.plant.CalcJacobianTranslationalVelocity(
+                        self._plant_context, JacobianWrtVariable.kV, frame, p_FC, world, world))
+                # nhat_BA_W points from B to A: moving A's point along it grows the distance.
+                gradient = np.zeros(self.ndx)
+                gradient[: self.plant.num_velocities()] = pair.nhat_BA_W @ (
+                    jacobians[0] - jacobians[1])
+            out.append(PairDistance(self._geometry_body_name(inspector, a),
+                                    self._geometry_body_name(inspector, b),
+                                    float(pair.distance), gradient))
         return out
 
     def describe(self) -> dict:

@@ -127,6 +127,7 @@ def result_metadata(
         "format": FORMAT,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "status": result.status.value,
+        **({"hint": result.hint} if result.hint else {}),
         "converged": result.converged,
         "cost": result.cost,
         "initial_cost": result.initial_cost,
@@ -225,6 +226,7 @@ def load_result(directory: str | Path) -> LoadedResult:
         if meta.get("initial_cost") is not None
         else np.nan,
         derivative_method=meta.get("derivative_method", ""),
+        hint=meta.get("hint", ""),
     )
     return LoadedResult(result, meta, directory)
 

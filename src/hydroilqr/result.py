@@ -26,6 +26,9 @@ class SolveStatus(StrEnum):
     LINE_SEARCH_FAILED = "line_search_failed"  # no step decreased the cost (vanilla stops here)
     REGULARIZATION_LIMIT = "regularization_limit"  # mu grew past its maximum
     BACKWARD_PASS_FAILED = "backward_pass_failed"  # Quu not positive definite, no regularization
+    # Cost unchanged, the model predicted no decrease, and no geometry pair ever touched:
+    # hydroelastic contact gives no gradient before contact (SolveResult.hint names the pairs).
+    NO_CONTACT_GRADIENT = "no_contact_gradient"
 
     @property
     def converged(self) -> bool:
@@ -118,6 +121,8 @@ class SolveResult:
         initial_cost: Cost of the initial guess.
         derivative_method: The Jacobian method used (what ``auto`` chose, if it was asked for).
         final_regularization: mu when the solver stopped (to warm-start the next solve).
+        hint: One line on what to do next, or "" (e.g. the pairs that never touch for
+            ``NO_CONTACT_GRADIENT``).
     """
 
     xs: np.ndarray
@@ -135,6 +140,7 @@ class SolveResult:
     initial_cost: float
     derivative_method: str = ""
     final_regularization: float = 0.0
+    hint: str = ""
 
     @property
     def iterations(self) -> int:

@@ -40,6 +40,7 @@ from .derivatives import (
     make_differentiator,
     method_name,
 )
+from .diagnostics import diagnose
 from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
 from .parallel import ParallelDifferentiator, WorkerPool
 from .problem import Problem
@@ -503,7 +504,7 @@ class ILQR:
             ):
                 status = SolveStatus.CONVERGED
                 break
-        return SolveResult(
+        result = SolveResult(
             xs=xs,
             us=us,
             gains=gains,
@@ -520,6 +521,7 @@ class ILQR:
             derivative_method=method_name(self.differentiator),
             final_regularization=float(mu),
         )
+        return diagnose(problem, result)  # a plateau before contact gets its own status
 
 
 def _line_search(
