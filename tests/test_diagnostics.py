@@ -33,7 +33,7 @@ def test_no_contact_gets_its_status_and_hint(options):
     result = ILQR(options).solve(problem, us0)
     assert result.cost == result.initial_cost
     assert result.status is SolveStatus.NO_CONTACT_GRADIENT and not result.converged
-    assert "pusher-box 0.5 mm (knot 0)" in result.hint and "\n" not in result.hint
+    assert "never touch: pusher-box 0.5 mm (knot 0)" in result.hint and "\n" not in result.hint
     assert "--seek-contact pusher,box" in result.hint
 
 

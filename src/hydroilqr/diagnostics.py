@@ -4,7 +4,8 @@ Hydroelastic contact exerts no force, and so gives the cost no gradient, until t
 overlap. A trajectory on which no geometry pair ever touches, started from a guess whose cost the
 model cannot lower, is stuck on that plateau: the solver ends with the cost unchanged under some
 generic status. :func:`diagnose` recognizes that ending and gives the result the status
-``NO_CONTACT_GRADIENT`` and a one-line hint naming the closest pairs and their distance.
+``NO_CONTACT_GRADIENT`` and a one-line hint naming the closest pairs that never touch and their
+distance.
 
 The way off the plateau is a first stage whose cost does see the gap:
 :func:`contact_seeking_problem` adds to the user's cost, per named body pair,
@@ -48,7 +49,9 @@ def no_contact_hint(problem: Problem, result: SolveResult) -> str | None:
     """The hint for a solve stuck before contact, or None if it is not one.
 
     A solve is stuck when its cost fell by less than ``NO_GRADIENT_TOLERANCE`` of the initial
-    cost, the model never predicted more, and no geometry pair touches at any knot.
+    cost and the model never predicted more, while some geometry pair never touches (other
+    pairs may, e.g. an object resting on the ground the arm has yet to reach); the hint names
+    the closest of the pairs that never touch.
     """
     scale = max(abs(result.initial_cost), 1e-12)
     if not np.isfinite(result.initial_cost):
@@ -58,15 +61,19 @@ def no_contact_hint(problem: Problem, result: SolveResult) -> str | None:
     expected = max((max(r.expected_reduction, 0.0) for r in result.history), default=0.0)
     if expected > NO_GRADIENT_TOLERANCE * scale:
         return None
-    pairs = closest_approach(problem.dynamics, result.xs)
-    if not pairs or pairs[0][2] <= 0.0:
-        return None  # nothing that could touch, or contact was made: not this plateau
-    named = ", ".join(f"{a}-{b} {1e3 * d:.3g} mm (knot {k})" for a, b, d, k in pairs[:HINT_PAIRS])
-    more = f" and {len(pairs) - HINT_PAIRS} more pairs" if len(pairs) > HINT_PAIRS else ""
+    pairs = [p for p in closest_approach(problem.dynamics, result.xs) if p[2] > 0.0]
+    if not pairs:
+        return None  # every pair that could touch did: not this plateau
+    named = ", ".join(f"{a}-{b} {_length(d)} (knot {k})" for a, b, d, k in pairs[:HINT_PAIRS])
+    more = f" and {len(pairs) - HINT_PAIRS} more" if len(pairs) > HINT_PAIRS else ""
     first = f"{pairs[0][0]},{pairs[0][1]}"
-    return (f"no contact anywhere on the trajectory, so the cost has no gradient towards it; "
-            f"closest: {named}{more}; start the bodies in contact or solve a contact-seeking "
-            f"stage first (solve --seek-contact {first})")
+    return (f"the cost has no gradient: hydroelastic contact gives none before contact, and "
+            f"these pairs never touch: {named}{more}; start them in contact or solve a "
+            f"contact-seeking stage first (solve --seek-contact {first})")
+
+
+def _length(metres: float) -> str:
+    return f"{1e3 * metres:.3g} mm" if metres < 0.1 else f"{metres:.3g} m"
 
 
 def diagnose(problem: Problem, result: SolveResult) -> SolveResult:

@@ -26,7 +26,7 @@ class SolveStatus(StrEnum):
     LINE_SEARCH_FAILED = "line_search_failed"  # no step decreased the cost (vanilla stops here)
     REGULARIZATION_LIMIT = "regularization_limit"  # mu grew past its maximum
     BACKWARD_PASS_FAILED = "backward_pass_failed"  # Quu not positive definite, no regularization
-    # Cost unchanged, the model predicted no decrease, and no geometry pair ever touched:
+    # Cost unchanged, the model predicted no decrease, and some geometry pair never touched:
     # hydroelastic contact gives no gradient before contact (SolveResult.hint names the pairs).
     NO_CONTACT_GRADIENT = "no_contact_gradient"
 
