@@ -302,8 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
                              description="Every example: the paper's algorithm (serial "
                              "autodiff) and the default solver in the same run, per-phase "
                              "times, worker scaling; JSON lines and a Fig. 9 box plot.")
-    bench_p.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1,
-                         help="worker processes of the default solver (default: all cores)")
+    bench_p.add_argument("--workers", type=_positive_int, default=None,
+                         help="worker processes of the default solver (default: all cores; "
+                         "--suite: 2, for both solvers)")
     bench_p.add_argument("--cases", default=None,
                          help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)}); "
                          "with --suite: globs on case names, e.g. 'cart-pole-*,pusher-*'")
@@ -482,8 +483,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                   if c.strip())
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
-    records = run_all(args.workers, cases, args.resolves, scaling=not args.no_scaling,
-                      emit=lambda r: print(_json_line(r), flush=True))
+    records = run_all(args.workers or os.cpu_count() or 1, cases, args.resolves,
+                      scaling=not args.no_scaling, emit=lambda r: print(_json_line(r), flush=True))
     samples = {f"{r['case']} {r['solver']}": r["iteration_times_s"] for r in records
                if r.get("iteration_times_s")}
     lines = "".join(_json_line(r) + "\n" for r in records).encode()
@@ -527,7 +528,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     cases = select_cases(patterns, quick=args.quick)
     output = (args.output if args.output != Path("results/benchmark")
               else Path("results/robustness"))
-    records = run_suite(cases, options, args.workers, QUICK_HORIZON if args.quick else None,
+    records = run_suite(cases, options, args.workers or 2, QUICK_HORIZON if args.quick else None,
                         emit=lambda r: print(_json_line(r), flush=True))
     summary = summarize(records)
     print(_json_line(summary), flush=True)
