@@ -308,7 +308,11 @@ def summary_table(records: Sequence[dict], console=None) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    console = console or Console(stderr=True)
+    if console is None:
+        import sys
+
+        # Piped stderr would default to 80 columns and truncate the case names.
+        console = Console(stderr=True, width=None if sys.stderr.isatty() else 110)
     table = Table(title="robustness suite: D = default, V = vanilla")
     table.add_column("case", no_wrap=True)
     for column in ("cost V", "cost D", "cost D/V", "time V [s]", "time D [s]", "time D/V"):
