@@ -63,6 +63,7 @@ def test_suite_records_and_ratio_arithmetic():
         assert c["cost_ratio"] == d["cost"] / v["cost"]
         assert c["time_ratio"] == d["time_s"] / v["time_s"]
         assert c[f"{c['metric']}_default"] == d[d["metric"]]
+        assert c["params"] == next(x.params for x in cases if x.name == c["case"])
     s = summarize(records)
     ratios = [c["cost_ratio"] for c in comparisons]
     assert s["worst_cost_ratio"] == max(ratios) and s["median_cost_ratio"] == np.median(ratios)

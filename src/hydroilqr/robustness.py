@@ -281,7 +281,8 @@ def run_suite(cases: Iterable[SuiteCase], options: SolverOptions | None = None,
                 solved[label] = _solve(case, label, problem, us0, opts, pool)
                 records.append(solved[label])
                 emit(solved[label])
-            records.append(compare(solved["default"], solved["vanilla"]))
+            records.append({**compare(solved["default"], solved["vanilla"]),
+                            "params": case.params})
             emit(records[-1])
     return records
 
