@@ -123,3 +123,18 @@ def test_cli_seek_contact(tmp_path, capsys):
     code, _, stderr = run_cli(capsys, "solve", "model", "--spec", str(spec), "--seek-contact",
                               "pusher", "-o", str(tmp_path / "bad"))
     assert code == 2 and "BODY_A,BODY_B" in stderr and not (tmp_path / "bad").exists()
+
+
+def test_nothing_to_touch_keeps_the_solver_status():
+    from systems import DoubleIntegrator
+
+    from hydroilqr import DrakeDynamics, DynamicsConfig, Problem
+    from hydroilqr.costs import QuadraticRunningCost, QuadraticTerminalCost
+
+    dyn = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.1))
+    x = np.array([0.3, 0.0])  # at its target, so the cost cannot fall; no geometry at all
+    problem = Problem(dyn, x, 5, QuadraticRunningCost(dyn.state_space, 1, np.eye(2), 1.0, x),
+                      QuadraticTerminalCost(dyn.state_space, np.eye(2), x))
+    result = ILQR(SolverOptions(max_iterations=5)).solve(problem)
+    assert result.cost == result.initial_cost == 0.0
+    assert result.status is not SolveStatus.NO_CONTACT_GRADIENT and result.hint == ""

@@ -54,8 +54,8 @@ def no_contact_hint(problem: Problem, result: SolveResult) -> str | None:
     the closest of the pairs that never touch.
     """
     scale = max(abs(result.initial_cost), 1e-12)
-    if not np.isfinite(result.initial_cost):
-        return None
+    if not np.isfinite(result.initial_cost) or not hasattr(problem.dynamics, "signed_distances"):
+        return None  # (a system without geometry queries, e.g. a test double)
     if result.initial_cost - result.cost > NO_GRADIENT_TOLERANCE * scale:
         return None
     expected = max((max(r.expected_reduction, 0.0) for r in result.history), default=0.0)
