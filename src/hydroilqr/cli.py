@@ -219,6 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
             help="warm start from the inputs of a saved result (same horizon and inputs)",
         )
         ex_p.add_argument(
+            "--seek-contact", action="append", default=[], metavar="BODY_A,BODY_B",
+            help="first solve a stage that also prices the gap between these bodies until they "
+            "touch (repeatable; 'world' for geometry welded to the world)",
+        )
+        ex_p.add_argument(
             "--output",
             "-o",
             type=Path,
@@ -333,8 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
                              description="Every example: the paper's algorithm (serial "
                              "autodiff) and the default solver in the same run, per-phase "
                              "times, worker scaling; JSON lines and a Fig. 9 box plot.")
-    bench_p.add_argument("--workers", type=_workers, default=os.cpu_count() or 1,
-                         help="worker processes of the default solver (default: all cores)")
+    bench_p.add_argument("--workers", type=_workers, default=None,
+                         help="worker processes of the default solver (default: all cores; "
+                         "--suite: 2, for both solvers)")
     bench_p.add_argument("--cases", default=None,
                          help=f"comma-separated cases (default {','.join(EXAMPLE_CASES)}); "
                          "with --suite: globs on case names, e.g. 'cart-pole-*,pusher-*'")
@@ -537,8 +543,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
                   if c.strip())
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
-    records = run_all(args.workers, cases, args.resolves, scaling=not args.no_scaling,
-                      emit=lambda r: print(_json_line(r), flush=True))
+    records = run_all(args.workers or os.cpu_count() or 1, cases, args.resolves,
+                      scaling=not args.no_scaling, emit=lambda r: print(_json_line(r), flush=True))
     samples = {f"{r['case']} {r['solver']}": r["iteration_times_s"] for r in records
                if r.get("iteration_times_s")}
     lines = "".join(_json_line(r) + "\n" for r in records).encode()
@@ -583,7 +589,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     output = (args.output if args.output != Path("results/benchmark")
               else Path("results/robustness"))
     check_output_dir(output)
-    records = run_suite(cases, options, args.workers, QUICK_HORIZON if args.quick else None,
+    records = run_suite(cases, options, args.workers or 2, QUICK_HORIZON if args.quick else None,
                         emit=lambda r: print(_json_line(r), flush=True))
     summary = summarize(records)
     print(_json_line(summary), flush=True)
@@ -810,6 +816,17 @@ def _initial_inputs(directory: Path, problem) -> np.ndarray:
     return initial_inputs(directory, problem)
 
 
+def _body_pairs(items: list[str]) -> list[tuple[str, str]]:
+    """``--seek-contact A,B`` values as (A, B) pairs."""
+    pairs = []
+    for item in items:
+        names = [n.strip() for n in item.split(",")]
+        if len(names) != 2 or not all(names):
+            raise InputError(f"--seek-contact needs BODY_A,BODY_B, got {item!r}")
+        pairs.append((names[0], names[1]))
+    return pairs
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
     from .io import check_output_dir, save_result
     from .plots import convergence_png
@@ -822,6 +839,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     stages = [] if args.init is not None else example.warm_start_stages(problem)
     if args.init is not None:
         us0 = _initial_inputs(args.init, problem)
+    if args.seek_contact:
+        from .diagnostics import contact_seeking_problem
+
+        stages.append(contact_seeking_problem(problem, _body_pairs(args.seek_contact)))
     callback = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
     stage_records = []
     with ILQR(options) as solver:
@@ -855,6 +876,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                 "iterations": result.iterations,
                 "solve_time_s": round(result.solve_time, 3),
                 "output": str(out),
+                **({"hint": result.hint} if result.hint else {}),
                 **({"warm_start_iterations": sum(r["iterations"] for r in stage_records),
                     "warm_start_time_s": round(sum(r["solve_time"] for r in stage_records), 3)}
                    if stage_records else {}),
@@ -862,6 +884,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             }
         )
     )
+    if result.hint:
+        print(f"hydroilqr: {result.status.value}: {result.hint}", file=sys.stderr)
     return 0
 
 

@@ -359,6 +359,7 @@ def result_metadata(
         "format": FORMAT,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "status": result.status.value,
+        **({"hint": result.hint} if result.hint else {}),
         "converged": result.converged,
         "cost": result.cost,
         "initial_cost": result.initial_cost,
@@ -501,6 +502,7 @@ def load_result(directory: str | Path) -> LoadedResult:
             derivative_method=meta.get("derivative_method", ""),
             # Files written before it was saved: the field's default.
             final_regularization=float(meta.get("final_regularization") or 0.0),
+            hint=meta.get("hint", ""),
         )
         _check_trajectory(result, meta.get("problem", {}).get("horizon"))
     except InputError as exc:

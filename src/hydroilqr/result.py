@@ -28,6 +28,9 @@ class SolveStatus(StrEnum):
     REGULARIZATION_LIMIT = "regularization_limit"  # mu grew past its maximum
     BACKWARD_PASS_FAILED = "backward_pass_failed"  # Quu not positive definite, no regularization
     STOPPED_BY_CALLBACK = "stopped_by_callback"  # the iteration callback returned True
+    # Cost unchanged, the model predicted no decrease, and some geometry pair never touched:
+    # hydroelastic contact gives no gradient before contact (SolveResult.hint names the pairs).
+    NO_CONTACT_GRADIENT = "no_contact_gradient"
 
     @property
     def converged(self) -> bool:
@@ -138,6 +141,8 @@ class SolveResult:
         member: With ``strategy="portfolio"``: the member whose result this is.
         members: With ``strategy="portfolio"``: per member a dict of name, cost, iterations,
             status (or ``cancelled``), seconds and whether it was chosen.
+        hint: One line on what to do next, or "" (e.g. the pairs that never touch for
+            ``NO_CONTACT_GRADIENT``).
     """
 
     xs: np.ndarray
@@ -158,6 +163,7 @@ class SolveResult:
     policy_time: float = 0.0
     member: str = ""
     members: tuple[dict, ...] = ()
+    hint: str = ""
 
     @property
     def iterations(self) -> int:

@@ -46,6 +46,7 @@ from .derivatives import (
     make_differentiator,
     method_name,
 )
+from .diagnostics import diagnose
 from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
 from .parallel import WorkerPool, parallelize
 from .problem import Problem
@@ -733,7 +734,7 @@ class ILQR:
             state.policy_time += time.perf_counter() - started
         problem = state.problem
         dyn = problem.dynamics
-        return SolveResult(
+        result = SolveResult(
             xs=state.xs,
             us=state.us,
             gains=state.gains,
@@ -751,6 +752,7 @@ class ILQR:
             final_regularization=float(state.mu),
             policy_time=state.policy_time,
         )
+        return diagnose(problem, result)  # a plateau before contact gets its own status
 
     def solve(
         self,
