@@ -54,7 +54,8 @@ def test_suite_records_and_ratio_arithmetic():
     assert [c["case"] for c in comparisons] == ["cart-pole-01", "pusher-ahead-y+0.06"]
     for r in solves:
         assert r["solver"] in ("default", "vanilla")
-        for key in ("cost", "initial_cost", "iterations", "status", "time_s", "metric"):
+        for key in ("cost", "initial_cost", "iterations", "status", "time_s", "metric",
+                    "derivative_method"):
             assert key in r
         assert r["cost"] <= r["initial_cost"] and np.isfinite(r[r["metric"]])
     for c in comparisons:

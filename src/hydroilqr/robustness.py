@@ -236,6 +236,8 @@ def _solve(case: SuiteCase, label: str, problem: Problem, us0: np.ndarray,
             case.metric_name: case.metric(problem, result.xs, result.us),
             "metric": case.metric_name, "iterations": result.iterations,
             "status": result.status.value, "time_s": wall,
+            # ``auto`` picks its method by timing, so under load it can pick (and end) otherwise.
+            "derivative_method": result.derivative_method,
             "workers": pool.size if pool is not None else 1}
 
 
