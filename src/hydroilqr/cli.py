@@ -12,7 +12,9 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -797,10 +799,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _terminated(signum, frame) -> None:
+    # SIGTERM becomes an exception so that `with` blocks shut worker pools down and no file is
+    # half written; the exit status stays the conventional 128 + signal number.
+    raise SystemExit(128 + signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     commands = {
         "solve": _cmd_solve, "sweep-modulus": _cmd_sweep, "sweep-kinova": _cmd_sweep_kinova,
         "mpc": _cmd_mpc, "playback": _cmd_playback, "view": _cmd_view,

@@ -10,16 +10,30 @@ The pool is any ``concurrent.futures.Executor``: a local process pool by default
 ``dask.distributed`` client's ``get_executor()``. Work is split into contiguous chunks of knots and
 each chunk runs the same code as the serial path, so results are identical bit for bit whatever
 the number of workers.
+
+Local workers are started with ``forkserver`` (``spawn`` where that is unavailable), never by
+forking this process: it runs threads (numpy's BLAS pool, pydrake's, a progress bar), and a fork
+copies their locks in whatever state they are. Each worker dies with its parent however the
+parent ends (SIGKILL included): on Linux through ``PR_SET_PDEATHSIG``, elsewhere (and as a
+backstop) through a thread that notices the worker has been re-parented. As with any non-fork
+pool, a script that starts workers needs the ``if __name__ == "__main__":`` guard.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
 import itertools
 import multiprocessing
 import os
 import pickle
+import signal
+import sys
+import threading
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -54,6 +68,120 @@ def _warm(recipe: bytes) -> int:
     return os.getpid()
 
 
+#: Start methods a local pool may use, safest first; ``fork`` only when asked for by name.
+SAFE_START_METHODS = ("forkserver", "spawn")
+_PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+_WATCH_PERIOD = 0.25  # seconds between the fallback watcher's checks of the parent
+
+
+def default_start_method() -> str:
+    """``forkserver`` where the platform has it, else ``spawn``."""
+    available = multiprocessing.get_all_start_methods()
+    return next(m for m in SAFE_START_METHODS if m in available)
+
+
+def _set_parent_death_signal() -> bool:
+    """Asks Linux to SIGKILL this process when its parent exits; False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _owner_gone(owner: int) -> bool:
+    try:
+        os.kill(owner, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    try:  # a killed owner nobody has reaped yet is a zombie: dead, though its pid exists
+        return Path(f"/proc/{owner}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def _watch_parent(parent: int, owner: int) -> None:
+    # Re-parenting (to init or a subreaper) is how a process sees its parent die; the owner is
+    # checked as well because under forkserver the direct parent is the fork server.
+    while True:
+        time.sleep(_WATCH_PERIOD)
+        if os.getppid() != parent or _owner_gone(owner):
+            os._exit(1)
+
+
+def _release_fork_server() -> None:
+    # The fork server exits when the last holder of its "alive" pipe closes it, but it hands
+    # that pipe to every worker it forks; let go of it so that the server, and with it (by
+    # the death signal) this worker, end when the owner ends.
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    fd = getattr(server, "_forkserver_alive_fd", None)
+    if fd is not None:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+        server._forkserver_alive_fd = None
+
+
+def _init_worker(owner: int, start_method: str) -> None:
+    """Worker initializer: die with the parent; leave Ctrl-C to the parent, which shuts down."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    # The death signal follows the *thread* that forked this worker; only the fork server's
+    # (single, permanent) thread is safe to bind to. spawn and fork workers may have been
+    # started from any thread of the owner, so they rely on the watcher alone.
+    if start_method == "forkserver":
+        _release_fork_server()
+        _set_parent_death_signal()
+    if parent == 1 or (start_method != "forkserver" and parent != owner):
+        os._exit(1)  # the parent died before the death signal was armed
+    threading.Thread(target=_watch_parent, args=(parent, owner), daemon=True,
+                     name="hydroilqr-parent-watch").start()
+
+
+def process_executor(workers: int, start_method: str | None = None) -> ProcessPoolExecutor:
+    """A local process pool whose workers never fork this process and die with it.
+
+    Args:
+        workers: Number of processes (>= 1).
+        start_method: ``forkserver`` (default where available), ``spawn`` or ``fork``.
+
+    Raises:
+        InputError: Unknown start method.
+    """
+    method = start_method or default_start_method()
+    if method not in multiprocessing.get_all_start_methods():
+        raise InputError(f"unknown start method {method!r}; choose one of: "
+                         f"{', '.join(multiprocessing.get_all_start_methods())}")
+    context = multiprocessing.get_context(method)
+    if method == "forkserver":
+        # By default the fork server imports the main script, and with it numpy and pydrake,
+        # which start threads: it would fork a threaded process after all, and take seconds to
+        # exit when its owner dies. Preloading nothing keeps it a bare, single-threaded Python.
+        # (Only takes effect if this process has not started its fork server yet.)
+        context.set_forkserver_preload([])
+    return ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                               initargs=(os.getpid(), method))
+
+
+def _stop_now(executor: ProcessPoolExecutor) -> None:
+    """Cancels queued work and terminates the workers without waiting for running tasks."""
+    executor.shutdown(wait=False, cancel_futures=True)
+    terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+
+
 class WorkerPool:
     """A pool of processes for derivatives and line-search trials, started once and reused.
 
@@ -62,26 +190,28 @@ class WorkerPool:
             the number of chunks to split work into.
         executor: Use this executor (e.g. ``dask.distributed.Client(...).get_executor()``)
             instead of starting processes; the caller keeps ownership.
-        start_method: ``multiprocessing`` start method of a local pool. ``fork`` starts in
-            milliseconds; use ``spawn`` if the parent process runs threads.
+        start_method: ``multiprocessing`` start method of a local pool: ``forkserver`` (the
+            default where available, else ``spawn``) or ``spawn``; ``fork`` starts fastest but
+            forks a multi-threaded process (deadlock-prone, warned about from Python 3.12).
+
+    Workers die with this process whatever ends it. Closing the pool while a
+    ``KeyboardInterrupt`` or ``SystemExit`` propagates (Ctrl-C, or SIGTERM turned into one by
+    the CLI) terminates the workers at once instead of waiting for their running tasks.
     """
 
     def __init__(
         self,
         workers: int | None = None,
         executor: Executor | None = None,
-        start_method: str = "fork",
+        start_method: str | None = None,
     ) -> None:
         count = workers if workers is not None else (os.cpu_count() or 1)
-        if not isinstance(count, int) or count < 1:
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             raise InputError(f"workers must be a positive integer, got {workers!r}")
         self.size = count
         self._owned = executor is None
         if executor is None:
-            if start_method not in multiprocessing.get_all_start_methods():
-                raise InputError(f"unknown start method {start_method!r}")
-            context = multiprocessing.get_context(start_method)
-            executor = ProcessPoolExecutor(count, mp_context=context)
+            executor = process_executor(count, start_method)
         self.executor = executor
 
     def warm_up(self, dynamics: DrakeDynamics) -> None:
@@ -93,7 +223,14 @@ class WorkerPool:
 
     def close(self) -> None:
         """Shuts the processes down (only if this pool started them)."""
-        if self._owned:
+        if not self._owned:
+            return
+        # Called from __exit__ (ours or a solver's) while an interrupt propagates: the user
+        # wants out now, not after the running chunks finish.
+        if isinstance(sys.exc_info()[1], KeyboardInterrupt | SystemExit) and isinstance(
+                self.executor, ProcessPoolExecutor):
+            _stop_now(self.executor)
+        else:
             self.executor.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self) -> WorkerPool:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 
@@ -18,6 +18,7 @@ import numpy as np
 from .errors import InputError, check_choice
 from .examples import kinova_ball
 from .examples.cart_pole_wall import make_problem, summarize
+from .parallel import WorkerPool
 from .solver import ILQR, SolverOptions
 
 EXECUTORS = ("local", "dask")
@@ -41,8 +42,9 @@ def open_executor(kind: str = "local", jobs: int = 1, scheduler: str | None = No
         if jobs <= 1:
             yield None
             return
-        with ProcessPoolExecutor(jobs) as pool:
-            yield pool
+        # A WorkerPool's processes never fork this (threaded) process and die with it.
+        with WorkerPool(jobs) as pool:
+            yield pool.executor
         return
     try:
         from distributed import Client, LocalCluster

@@ -1,0 +1,138 @@
+"""Worker processes never fork a threaded parent and die with it, whatever kills it."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from hydroilqr.errors import InputError
+from hydroilqr.parallel import WorkerPool, default_start_method
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+
+# A solve that keeps its two workers busy until killed; says when they are up.
+SOLVER_SCRIPT = textwrap.dedent("""
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+    if __name__ == "__main__":
+        problem = make_problem(horizon=60)
+        options = SolverOptions(workers=2, max_iterations=200, derivative_method="forward")
+        with ILQR(options) as solver:
+            solver.pool.warm_up(problem.dynamics)
+            print("ready", flush=True)
+            while True:
+                solver.solve(problem)
+""")
+
+
+def _parent_of(pid: int) -> int | None:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return int(stat.rsplit(")", 1)[1].split()[1])
+
+
+def _descendants(root: int) -> set[int]:
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (ppid := _parent_of(int(entry.name))) is not None:
+            parents[int(entry.name)] = ppid
+    found, frontier = set(), {root}
+    while frontier:
+        frontier = {p for p, pp in parents.items() if pp in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _wait_gone(pids: set[int], timeout: float = 10.0) -> set[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        left = {p for p in pids if _alive(p)}
+        if not left:
+            return left
+        time.sleep(0.1)
+    return {p for p in pids if _alive(p)}
+
+
+def _processes_of(proc: subprocess.Popen, count: int, timeout: float = 60.0) -> set[int]:
+    """Waits until ``proc`` has at least ``count`` descendant processes; returns them."""
+    deadline = time.monotonic() + timeout
+    helpers: set[int] = set()
+    while len(helpers) < count and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        helpers = _descendants(proc.pid)
+    return helpers
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_workers_die_with_a_killed_solver(tmp_path, sig):
+    script = tmp_path / "solve_forever.py"
+    script.write_text(SOLVER_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        helpers = _descendants(proc.pid)  # the workers and, under forkserver, the fork server
+        assert len(helpers) >= 2
+        time.sleep(0.5)  # mid-solve
+        os.kill(proc.pid, sig)  # by pid; the Popen object is not waited on: a zombie parent
+        assert _wait_gone(helpers) == set()
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_cli_sigterm_shuts_the_pool_down_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall", "--workers", "2",
+         "--option", "max_iterations=500", "--option", "rel_cost_tolerance=0", "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        helpers = _processes_of(proc, 2)
+        assert len(helpers) >= 2, proc.poll()
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 128 + signal.SIGTERM, err
+        assert "Traceback" not in err, err
+        assert _wait_gone(helpers) == set()
+        assert not out.exists() or not any(out.iterdir())
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_pool_never_forks_by_default():
+    assert default_start_method() in ("forkserver", "spawn")
+    with WorkerPool(1) as pool:
+        assert pool.executor._mp_context.get_start_method() == default_start_method()
+        pid = pool.executor.submit(os.getpid).result()
+        # A forkserver worker is the fork server's child, a spawn worker ours; never a fork.
+        assert pid != os.getpid()
+
+
+def test_pool_rejects_bad_sizes_and_methods():
+    for bad in (0, -1, True, 2.0, "2"):
+        with pytest.raises(InputError, match="workers"):
+            WorkerPool(bad)
+    with pytest.raises(InputError, match="start method"):
+        WorkerPool(1, start_method="teleport")
