@@ -31,6 +31,11 @@ CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
 CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
 
 
+def _first_bad(values: np.ndarray) -> str:
+    index = int(np.flatnonzero(~np.isfinite(values))[0])
+    return f"first at index {index}: {values[index]}"
+
+
 class SystemBuilder(Protocol):
     """Adds models to a plant. Must be picklable (a module-level function or dataclass)."""
 
@@ -214,8 +219,32 @@ class DrakeDynamics:
         return self.plant.GetPositionsAndVelocities(context).copy()
 
     # -- stepping ------------------------------------------------------------------------------
+    def checked(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+        """x and u as float vectors of sizes (nx,) and (nu,), finite, fit to hand to Drake.
+
+        Drake aborts the interpreter (``SystemExit``, which ``except Exception`` does not catch)
+        on a NaN state or a wrongly sized one, so nothing reaches it unchecked.
+
+        Raises:
+            InputError: Not numeric or of the wrong size.
+            DynamicsError: NaN or inf in x or u (e.g. a diverged rollout).
+        """
+        try:
+            x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"state and input must be numeric vectors ({one_line(exc)})") from exc
+        if x.shape != (self.nx,) or u.shape != (self.nu,):
+            raise InputError(f"state must have shape ({self.nx},) and input ({self.nu},), "
+                             f"got {x.shape} and {u.shape}")
+        if not np.isfinite(x).all():
+            raise DynamicsError(f"the state has NaN or inf entries ({_first_bad(x)})")
+        if not np.isfinite(u).all():
+            raise DynamicsError(f"the input has NaN or inf entries ({_first_bad(u)})")
+        return x, u
+
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
-        """Writes x and u into the internal plant context."""
+        """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""
+        x, u = self.checked(x, u)
         # One call for the whole state: writing q and v separately (to keep q-only cache
         # entries such as contact geometry) measured slower, since the contact solve dominates.
         self.plant.SetPositionsAndVelocities(self._plant_context, x)
@@ -225,9 +254,12 @@ class DrakeDynamics:
         """Drake's next state, quaternions as Drake returns them (not renormalized)."""
         self.set_state_and_input(x, u)
         try:
-            return self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value().copy()
+            x_next = self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value()
         except RuntimeError as exc:
             raise DynamicsError(one_line(exc)) from exc
+        if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
+            raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
+        return x_next.copy()
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
@@ -263,6 +295,7 @@ class DrakeDynamics:
             )
             self._ad = (diagram_ad, plant_ad, context_ad, plant_context_ad, fixed)
         _, plant_ad, _, plant_context_ad, fixed = self._ad
+        x, u = self.checked(x, u)
         ndx, nu = self.ndx, self.nu
         if self.state_space.is_euclidean:
             seeded = InitializeAutoDiff(np.concatenate([x, u]))[:, 0]
@@ -281,6 +314,8 @@ class DrakeDynamics:
         except RuntimeError as exc:
             raise DynamicsError(one_line(exc)) from exc
         value = ExtractValue(out)[:, 0]
+        if not np.isfinite(value).all():
+            raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
         gradient = ExtractGradient(out)
         if gradient.shape[1] != ndx + nu:  # a constant output carries no derivatives
             gradient = np.zeros((self.nx, ndx + nu))
