@@ -12,6 +12,7 @@ actuator, in actuator-index order).
 
 from __future__ import annotations
 
+import numbers
 import pickle
 from dataclasses import dataclass, replace
 from typing import Literal, Protocol, get_args
@@ -53,13 +54,23 @@ class DynamicsConfig:
             smooth in the state), ``sap`` or ``similar``.
         contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
             silent fallback to point contact), ``hydroelastic_with_fallback`` or ``point``.
+        effort_limits: Whether the plant enforces its actuators' effort limits. Drake clamps
+            the actuation to them inside the step, so a problem without input bounds must use
+            False (the limits are lifted on the plant; ``u_lower``/``u_upper`` still report
+            the model's limits).
     """
 
     time_step: float
     contact_approximation: ContactApproximation = "lagged"
     contact_model: ContactModel = "hydroelastic"
+    effort_limits: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.effort_limits, bool | np.bool_):
+            raise InputError(f"effort_limits must be true or false, got {self.effort_limits!r}")
+        if isinstance(self.time_step, bool) or not isinstance(self.time_step, numbers.Real):
+            raise InputError(
+                f"time_step must be a positive number of seconds, got {self.time_step!r}")
         if not (np.isfinite(self.time_step) and self.time_step > 0.0):
             raise InputError(
                 f"time_step must be a positive number of seconds, got {self.time_step}"
@@ -121,6 +132,21 @@ def build_plant(builder: SystemBuilder, config: DynamicsConfig, diagram_builder:
     return plant, scene_graph
 
 
+def _lifting_effort_limits(builder: SystemBuilder, model_limits: list[float]) -> SystemBuilder:
+    """``builder`` followed by lifting every actuator's effort limit (recorded in order)."""
+
+    def build(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+        builder(plant, scene_graph)
+        for index in plant.GetJointActuatorIndices():
+            actuator = plant.get_joint_actuator(index)
+            model_limits.append(actuator.effort_limit())
+            # Before Finalize where the builder leaves it to us, so the autodiff copy made by
+            # scalar conversion inherits the lifted limit too.
+            actuator.set_effort_limit(np.inf)
+
+    return build
+
+
 class DrakeDynamics:
     """x_{k+1} = f(x_k, u_k) for a discrete MultibodyPlant, with derivatives.
 
@@ -133,16 +159,22 @@ class DrakeDynamics:
         diagram: The diagram holding ``plant`` and its SceneGraph.
         state_space: Sizes of x and dx and where the quaternions are.
         nu: Number of actuation inputs.
-        u_lower, u_upper: Effort limits of the actuators (-inf/inf where none), shape (nu,).
+        u_lower, u_upper: Effort limits of the actuators in the model (-inf/inf where none),
+            shape (nu,), also when ``config.effort_limits`` is False and the plant ignores them.
     """
 
     def __init__(self, builder: SystemBuilder, config: DynamicsConfig) -> None:
         if not callable(builder):
             raise InputError("builder must be callable as builder(plant, scene_graph)")
+        if not isinstance(config, DynamicsConfig):
+            raise InputError(f"config must be a DynamicsConfig, got {type(config).__name__}")
         self.builder = builder
         self.config = config
         diagram_builder = DiagramBuilder()
-        plant, scene_graph = build_plant(builder, config, diagram_builder)
+        model_limits: list[float] = []
+        plant, scene_graph = build_plant(
+            builder if config.effort_limits else _lifting_effort_limits(builder, model_limits),
+            config, diagram_builder)
         if plant.num_actuated_dofs() == 0:
             raise InputError("the system has no actuated joints")
         self.diagram = diagram_builder.Build()
@@ -161,7 +193,8 @@ class DrakeDynamics:
         self._recipe: bytes | None = None
         lower, upper = np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
         for i, index in enumerate(plant.GetJointActuatorIndices()):
-            limit = plant.get_joint_actuator(index).effort_limit()
+            limit = (model_limits[i] if model_limits else
+                     plant.get_joint_actuator(index).effort_limit())
             if np.isfinite(limit) and limit > 0:
                 lower[i], upper[i] = -limit, limit
         self.u_lower, self.u_upper = lower, upper
@@ -358,6 +391,7 @@ class DrakeDynamics:
             "time_step": self.config.time_step,
             "contact_approximation": self.config.contact_approximation,
             "contact_model": self.config.contact_model,
+            "effort_limits": self.config.effort_limits,
             "state_space": self.state_space.to_dict(),
             "nu": self.nu,
             "position_names": list(self.plant.GetPositionNames(add_model_instance_prefix=False)),

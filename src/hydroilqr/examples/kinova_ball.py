@@ -223,7 +223,8 @@ def make_problem(params: KinovaBallParams | None = None, **changes) -> Problem:
     scenario = SCENARIOS[params.scenario]
     dynamics = DrakeDynamics(
         params.builder,
-        DynamicsConfig(params.time_step, contact_approximation=params.contact_approximation),
+        DynamicsConfig(params.time_step, contact_approximation=params.contact_approximation,
+                       effort_limits=params.torque_limits),  # else Drake clamps "unlimited" plans
     )
     x0 = state_of(dynamics, scenario.arm_start, scenario.ball_start)
     x_nom = state_of(dynamics, scenario.arm_start, scenario.target)

@@ -145,19 +145,24 @@ def builder_from_spec(model: dict) -> ModelFileBuilder:
     return ModelFileBuilder(tuple(model["files"]), tuple(welds), ground)
 
 
-def dynamics_from_spec(spec: dict, contact_approximation: str = "lagged") -> DrakeDynamics:
-    """The system a spec's ``[model]`` table describes."""
+def dynamics_from_spec(spec: dict, contact_approximation: str = "lagged",
+                       effort_limits: bool = True) -> DrakeDynamics:
+    """The system a spec's ``[model]`` table describes (``effort_limits``: see DynamicsConfig)."""
     model = spec["model"]
     time_step = _positive("[model] time_step", model.get("time_step", 0.01), float)
     return DrakeDynamics(builder_from_spec(model),
-                         DynamicsConfig(time_step, contact_approximation=contact_approximation))
+                         DynamicsConfig(time_step, contact_approximation=contact_approximation,
+                                        effort_limits=effort_limits))
 
 
 def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                       horizon: int | None = None) -> tuple[Problem, np.ndarray]:
     """The problem and initial guess (N, nu) a spec describes."""
     prob = spec.get("problem", {})
-    dynamics = dynamics_from_spec(spec, contact_approximation)
+    limits = prob.get("torque_limits", True)
+    if not isinstance(limits, bool):  # a TOML string "false" would otherwise read as true
+        raise InputError(f"[problem] torque_limits must be true or false, got {limits!r}")
+    dynamics = dynamics_from_spec(spec, contact_approximation, effort_limits=limits)
     time_step = dynamics.time_step
     space, nu = dynamics.state_space, dynamics.nu
     n = _positive("horizon", horizon if horizon is not None else prob.get("horizon", 50), int)
@@ -182,7 +187,6 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
     running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
                                    time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
     terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
-    limits = bool(prob.get("torque_limits", True))
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
     problem = Problem(dynamics, x0, n, running, terminal, name="model",
                       metadata={"params": {"spec": spec, "horizon": n,
