@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench sweep kinova gaits clean
+.PHONY: demo test test-matrix lint bench sweep kinova gaits clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,35 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+
+## test-matrix: the suite under every supported Python found: this venv's, then each other
+## version from SUPPORTED_PYTHONS on PATH or under pyenv (e.g. 3.12 and 3.13, where pip brings a
+## newer Drake), each in its own venv (.venv-3.12, ...); an absent interpreter is skipped
+SUPPORTED_PYTHONS ?= 3.11 3.12 3.13 3.14
+PYENV_ROOT ?= /root/.pyenv
+test-matrix: $(STAMP)
+	$(BIN)/ruff check .
+	@set -e; own=$$($(BIN)/python -c 'import sys; print("%d.%d" % sys.version_info[:2])'); \
+	for v in $(SUPPORTED_PYTHONS); do \
+		if [ "$$v" = "$$own" ]; then venv=$(VENV); \
+		else \
+			py=$$(ls $(PYENV_ROOT)/versions/$$v*/bin/python$$v 2>/dev/null | tail -n 1); \
+			py=$${py:-$$(command -v python$$v || true)}; \
+			if [ -z "$$py" ] || ! $$py -c '' 2>/dev/null; then \
+				echo "test-matrix: skipping Python $$v (no interpreter found)"; continue; fi; \
+			venv=.venv-$$v; \
+			if [ ! -f $$venv/.installed ] || [ pyproject.toml -nt $$venv/.installed ]; then \
+				echo "test-matrix: creating $$venv from $$py"; \
+				test -x $$venv/bin/python || $$py -m venv $$venv; \
+				$$venv/bin/python -m pip install --quiet --upgrade pip; \
+				$$venv/bin/python -m pip install --quiet -e '.[dev]'; \
+				touch $$venv/.installed; \
+			fi; \
+		fi; \
+		echo "test-matrix: Python $$v, Drake $$($$venv/bin/python -c \
+			'from importlib.metadata import version; print(version("drake"))')"; \
+		$$venv/bin/python -m pytest -q; \
+	done
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -91,4 +120,4 @@ gaits: $(STAMP)
 		-o results/mini-cheetah-v1.0-loop1ms
 
 clean:
-	rm -rf $(VENV) results build src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) .venv-3.* results build src/*.egg-info .pytest_cache .ruff_cache

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, as_array, as_vector, as_weight
+from .errors import InputError, as_array, as_vector, as_weight, brief
 from .state import StateSpace
 
 
@@ -82,7 +82,10 @@ class TerminalCost(ABC):
 
 
 def _nominal(space: StateSpace, x_nom, name: str) -> np.ndarray:
-    arr = np.asarray(x_nom, dtype=float)
+    try:
+        arr = np.asarray(x_nom, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {brief(x_nom)}") from exc
     if arr.ndim == 1:
         return space.normalize(as_vector(name, arr, space.nx))
     if arr.ndim == 2 and arr.shape[1] == space.nx:
@@ -133,6 +136,9 @@ class QuadraticRunningCost(RunningCost):
     """
 
     def __init__(self, space: StateSpace, nu: int, Q, R, x_nom, u_nom=None) -> None:
+        # The cap keeps a typo from allocating an (nu, nu) weight of gigabytes.
+        if isinstance(nu, bool) or not isinstance(nu, int | np.integer) or not 0 <= nu <= 10_000:
+            raise InputError(f"nu must be an integer in [0, 10000], got {brief(nu)}")
         self.space = space
         self.nu = int(nu)
         self.Q = as_weight("Q", Q, space.ndx)

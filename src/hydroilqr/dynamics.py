@@ -23,7 +23,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from .errors import DynamicsError, InputError, as_vector, check_choice, one_line
+from .errors import DynamicsError, InputError, as_vector, brief, check_choice, one_line
 from .state import StateSpace
 
 ContactApproximation = Literal["lagged", "sap", "similar"]
@@ -67,10 +67,11 @@ class DynamicsConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.effort_limits, bool | np.bool_):
-            raise InputError(f"effort_limits must be true or false, got {self.effort_limits!r}")
+            raise InputError(
+                f"effort_limits must be true or false, got {brief(self.effort_limits)}")
         if isinstance(self.time_step, bool) or not isinstance(self.time_step, numbers.Real):
             raise InputError(
-                f"time_step must be a positive number of seconds, got {self.time_step!r}")
+                f"time_step must be a positive number of seconds, got {brief(self.time_step)}")
         if not (np.isfinite(self.time_step) and self.time_step > 0.0):
             raise InputError(
                 f"time_step must be a positive number of seconds, got {self.time_step}"

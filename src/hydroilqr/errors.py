@@ -62,8 +62,10 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
 
     A vector is read as the diagonal, a scalar as a multiple of the identity.
     """
-    arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value
-    arr = np.asarray(arr, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {brief(value)}") from exc
     if arr.ndim == 0:
         arr = float(arr) * np.eye(size)
     elif arr.ndim == 1:
@@ -88,6 +90,12 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
 def check_choice(name: str, value: str, choices) -> str:
     """Returns ``value`` if it is one of ``choices``; otherwise raises a one-line error."""
     choices = tuple(choices)
-    if value not in choices:
-        raise InputError(f"unknown {name} {value!r}; choose one of: {', '.join(choices)}")
+    if not isinstance(value, str) or value not in choices:
+        raise InputError(f"unknown {name} {brief(value)}; choose one of: {', '.join(choices)}")
     return value
+
+
+def brief(value, limit: int = 60) -> str:
+    """``repr(value)`` on one short line, for error messages about arbitrary user values."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -12,7 +12,7 @@ import numpy as np
 
 from .costs import RunningCost, TerminalCost
 from .dynamics import DrakeDynamics
-from .errors import InputError, as_vector
+from .errors import InputError, as_vector, brief
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class Problem:
     def __post_init__(self) -> None:
         dyn = self.dynamics
         if not isinstance(self.horizon, int | np.integer) or self.horizon < 1:
-            raise InputError(f"horizon must be a positive integer, got {self.horizon!r}")
+            raise InputError(f"horizon must be a positive integer, got {brief(self.horizon)}")
         object.__setattr__(self, "horizon", int(self.horizon))
         x0 = dyn.state_space.normalize(as_vector("x0", self.x0, dyn.nx))
         object.__setattr__(self, "x0", x0)
@@ -51,6 +51,9 @@ class Problem:
             raise InputError("running_cost must be a hydroilqr RunningCost")
         if not isinstance(self.terminal_cost, TerminalCost):
             raise InputError("terminal_cost must be a hydroilqr TerminalCost")
+        cost_nu = getattr(self.running_cost, "nu", dyn.nu)
+        if cost_nu != dyn.nu:
+            raise InputError(f"running cost is for {cost_nu} inputs but the system has {dyn.nu}")
         h = self.running_cost.horizon
         if h is not None and h != self.horizon:
             raise InputError(
@@ -124,7 +127,10 @@ class Problem:
 def _bound(name: str, value, default: np.ndarray, nu: int) -> np.ndarray:
     if value is None:
         return default.copy()
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric, got {brief(value)}") from exc
     if arr.ndim == 0:
         arr = np.full(nu, float(arr))
     if arr.shape != (nu,):

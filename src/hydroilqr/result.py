@@ -9,11 +9,14 @@ with eps = 0 once converged. ``diff`` is plain subtraction for states without qu
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import asdict, dataclass, fields
 from enum import StrEnum
 
 import numpy as np
 
+from .errors import InputError, as_array, as_vector, brief
 from .state import StateSpace
 
 
@@ -89,17 +92,53 @@ class Policy:
     u_upper: np.ndarray
     time_step: float
 
+    def __post_init__(self) -> None:
+        space = self.state_space
+        if not isinstance(space, StateSpace):
+            raise InputError(f"state_space must be a StateSpace, got {brief(space)}")
+        try:
+            us = np.asarray(self.us, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"us must be numeric, got {brief(self.us)}") from exc
+        if us.ndim != 2 or us.shape[0] < 1:
+            raise InputError(f"us must be an (N, nu) array with N >= 1, got {brief(self.us)}")
+        n, nu = us.shape
+        object.__setattr__(self, "us", as_array("us", us, (n, nu)))
+        object.__setattr__(self, "xs", as_array("xs", self.xs, (n + 1, space.nx)))
+        object.__setattr__(self, "gains", as_array("gains", self.gains, (n, nu, space.ndx)))
+        for name in ("u_lower", "u_upper"):
+            try:
+                bound = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"{name} must be numeric") from exc
+            if bound.shape != (nu,) or np.isnan(bound).any():
+                raise InputError(f"{name} must be {nu} numbers (inf for none), got "
+                                 f"{brief(getattr(self, name))}")
+            object.__setattr__(self, name, bound)
+        if np.any(self.u_lower > self.u_upper):
+            raise InputError("u_lower must not exceed u_upper")
+        dt = self.time_step
+        if isinstance(dt, bool) or not isinstance(dt, numbers.Real) or not (
+                math.isfinite(dt) and dt > 0):
+            raise InputError(f"time_step must be a positive number of seconds, got {brief(dt)}")
+
     def __call__(self, k: int, x: np.ndarray) -> np.ndarray:
         """Input at knot ``k`` (0 <= k < N) for state ``x``."""
         return np.clip(self.command(k, x), self.u_lower, self.u_upper)
 
     def command(self, k: int, x: np.ndarray) -> np.ndarray:
         """u_bar - K diff(x, x_bar) at knot ``k`` before the bounds (to count saturation)."""
-        dx = self.state_space.diff(np.asarray(x, dtype=float), self.xs[k])
+        n = self.us.shape[0]
+        if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 0 <= k < n:
+            raise InputError(f"knot must be an integer in [0, {n}), got {brief(k)}")
+        x = as_vector("x", x, self.state_space.nx)
+        dx = self.state_space.diff(x, self.xs[k])
         return self.us[k] - self.gains[k] @ dx
 
     def at_time(self, t: float, x: np.ndarray) -> np.ndarray:
         """Zero-order-hold policy at time ``t`` seconds (clamped to the horizon)."""
+        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not math.isfinite(t):
+            raise InputError(f"time must be a finite number of seconds, got {brief(t)}")
         k = int(np.clip(np.floor(t / self.time_step + 1e-9), 0, self.us.shape[0] - 1))
         return self(k, x)
 

@@ -41,7 +41,7 @@ from pydrake.multibody.parsing import Parser
 
 from ..costs import QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
-from ..errors import InputError, as_array, as_vector, check_choice
+from ..errors import InputError, as_array, as_vector, check_choice, one_line
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..problem import Problem
 from ..statics import gravity_compensation_input
@@ -75,6 +75,13 @@ class GroundSpec:
 
     def __post_init__(self) -> None:
         check_choice("ground shape", self.shape, GROUND_SHAPES)
+        for name, low, strict in (("modulus", 0.0, True), ("dissipation", 0.0, False),
+                                  ("mu_dynamic", 0.0, False), ("mu_static", 0.0, False)):
+            value = getattr(self, name)
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and np.isfinite(value) and (value > low if strict else value >= low)):
+                raise InputError(f"[model] ground {name} must be a finite number "
+                                 f"{'>' if strict else '>='} {low:g}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -117,9 +124,9 @@ def read_spec(path: str | Path) -> dict:
     if not path.is_file():
         raise InputError(f"problem spec not found: {path}")
     try:
-        spec = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: {exc}") from exc
+        spec = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a TOML file ({one_line(exc)})") from exc
     _table(spec, "top level", ("model", "problem"))
     model = _table(spec.get("model", {}), "model", MODEL_KEYS)
     _table(spec.get("problem", {}), "problem", PROBLEM_KEYS)
@@ -133,10 +140,12 @@ def read_spec(path: str | Path) -> dict:
 def builder_from_spec(model: dict) -> ModelFileBuilder:
     """The builder described by a spec's ``[model]`` table."""
     welds = []
+    if not isinstance(model.get("welds", []), list):
+        raise InputError("[model] welds must be a list of tables like { frame = \"base\" }")
     for item in model.get("welds", []):
         _table(item, "model.welds", WELD_KEYS)
-        if "frame" not in item:
-            raise InputError("every [model] weld needs a frame")
+        if not isinstance(item.get("frame"), str):
+            raise InputError("every [model] weld needs a frame name (a string)")
         welds.append(Weld(item["frame"], tuple(as_vector("weld xyz", item.get("xyz", [0] * 3), 3)),
                           tuple(as_vector("weld rpy", item.get("rpy", [0] * 3), 3))))
     ground = model.get("ground")
