@@ -12,6 +12,7 @@ actuator, in actuator-index order).
 
 from __future__ import annotations
 
+import numbers
 import pickle
 from dataclasses import dataclass, replace
 from typing import Literal, Protocol, get_args
@@ -23,13 +24,18 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.systems.framework import DiagramBuilder
 
 from .contact import check_hydroelastic
-from .errors import DynamicsError, InputError, as_vector, check_choice, one_line
+from .errors import DynamicsError, InputError, as_vector, brief, check_choice, one_line
 from .state import StateSpace
 
 ContactApproximation = Literal["lagged", "sap", "similar"]
 ContactModel = Literal["hydroelastic", "hydroelastic_with_fallback", "point"]
 CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
 CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
+
+
+def _first_bad(values: np.ndarray) -> str:
+    index = int(np.flatnonzero(~np.isfinite(values))[0])
+    return f"first at index {index}: {values[index]}"
 
 
 @dataclass(frozen=True)
@@ -66,13 +72,24 @@ class DynamicsConfig:
             smooth in the state), ``sap`` or ``similar``.
         contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
             silent fallback to point contact), ``hydroelastic_with_fallback`` or ``point``.
+        effort_limits: Whether the plant enforces its actuators' effort limits. Drake clamps
+            the actuation to them inside the step, so a problem without input bounds must use
+            False (the limits are lifted on the plant; ``u_lower``/``u_upper`` still report
+            the model's limits).
     """
 
     time_step: float
     contact_approximation: ContactApproximation = "lagged"
     contact_model: ContactModel = "hydroelastic"
+    effort_limits: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.effort_limits, bool | np.bool_):
+            raise InputError(
+                f"effort_limits must be true or false, got {brief(self.effort_limits)}")
+        if isinstance(self.time_step, bool) or not isinstance(self.time_step, numbers.Real):
+            raise InputError(
+                f"time_step must be a positive number of seconds, got {brief(self.time_step)}")
         if not (np.isfinite(self.time_step) and self.time_step > 0.0):
             raise InputError(
                 f"time_step must be a positive number of seconds, got {self.time_step}"
@@ -139,6 +156,21 @@ def build_plant(builder: SystemBuilder, config: DynamicsConfig, diagram_builder:
     return plant, scene_graph
 
 
+def _lifting_effort_limits(builder: SystemBuilder, model_limits: list[float]) -> SystemBuilder:
+    """``builder`` followed by lifting every actuator's effort limit (recorded in order)."""
+
+    def build(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
+        builder(plant, scene_graph)
+        for index in plant.GetJointActuatorIndices():
+            actuator = plant.get_joint_actuator(index)
+            model_limits.append(actuator.effort_limit())
+            # Before Finalize where the builder leaves it to us, so the autodiff copy made by
+            # scalar conversion inherits the lifted limit too.
+            actuator.set_effort_limit(np.inf)
+
+    return build
+
+
 class DrakeDynamics:
     """x_{k+1} = f(x_k, u_k) for a discrete MultibodyPlant, with derivatives.
 
@@ -151,16 +183,22 @@ class DrakeDynamics:
         diagram: The diagram holding ``plant`` and its SceneGraph.
         state_space: Sizes of x and dx and where the quaternions are.
         nu: Number of actuation inputs.
-        u_lower, u_upper: Effort limits of the actuators (-inf/inf where none), shape (nu,).
+        u_lower, u_upper: Effort limits of the actuators in the model (-inf/inf where none),
+            shape (nu,), also when ``config.effort_limits`` is False and the plant ignores them.
     """
 
     def __init__(self, builder: SystemBuilder, config: DynamicsConfig) -> None:
         if not callable(builder):
             raise InputError("builder must be callable as builder(plant, scene_graph)")
+        if not isinstance(config, DynamicsConfig):
+            raise InputError(f"config must be a DynamicsConfig, got {type(config).__name__}")
         self.builder = builder
         self.config = config
         diagram_builder = DiagramBuilder()
-        plant, scene_graph = build_plant(builder, config, diagram_builder)
+        model_limits: list[float] = []
+        plant, scene_graph = build_plant(
+            builder if config.effort_limits else _lifting_effort_limits(builder, model_limits),
+            config, diagram_builder)
         if plant.num_actuated_dofs() == 0:
             raise InputError("the system has no actuated joints")
         self.diagram = diagram_builder.Build()
@@ -179,7 +217,8 @@ class DrakeDynamics:
         self._recipe: bytes | None = None
         lower, upper = np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
         for i, index in enumerate(plant.GetJointActuatorIndices()):
-            limit = plant.get_joint_actuator(index).effort_limit()
+            limit = (model_limits[i] if model_limits else
+                     plant.get_joint_actuator(index).effort_limit())
             if np.isfinite(limit) and limit > 0:
                 lower[i], upper[i] = -limit, limit
         self.u_lower, self.u_upper = lower, upper
@@ -237,12 +276,34 @@ class DrakeDynamics:
         return self.plant.GetPositionsAndVelocities(context).copy()
 
     # -- stepping ------------------------------------------------------------------------------
+    def checked(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+        """x and u as float vectors of sizes (nx,) and (nu,), finite, fit to hand to Drake.
+
+        Drake aborts the interpreter (``SystemExit``, which ``except Exception`` does not catch)
+        on a NaN state or a wrongly sized one, so nothing reaches it unchecked.
+
+        Raises:
+            InputError: Not numeric or of the wrong size.
+            DynamicsError: NaN or inf in x or u (e.g. a diverged rollout).
+        """
+        try:
+            x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"state and input must be numeric vectors ({one_line(exc)})") from exc
+        if x.shape != (self.nx,) or u.shape != (self.nu,):
+            raise InputError(f"state must have shape ({self.nx},) and input ({self.nu},), "
+                             f"got {x.shape} and {u.shape}")
+        if not np.isfinite(x).all():
+            raise DynamicsError(f"the state has NaN or inf entries ({_first_bad(x)})")
+        if not np.isfinite(u).all():
+            raise DynamicsError(f"the input has NaN or inf entries ({_first_bad(u)})")
+        return x, u
+
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
-        """Writes x and u into the internal plant context."""
+        """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""
+        x, u = self.checked(x, u)
         # One call for the whole state: writing q and v separately (to keep q-only cache
         # entries such as contact geometry) measured slower, since the contact solve dominates.
-        if not np.isfinite(x).all():  # Drake would abort the process (DRAKE_DEMAND), not raise
-            raise DynamicsError("the state is not finite (the trajectory diverged)")
         self.plant.SetPositionsAndVelocities(self._plant_context, x)
         self._input.GetMutableData().set_value(u)
 
@@ -250,9 +311,12 @@ class DrakeDynamics:
         """Drake's next state, quaternions as Drake returns them (not renormalized)."""
         self.set_state_and_input(x, u)
         try:
-            return self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value().copy()
+            x_next = self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value()
         except RuntimeError as exc:
             raise DynamicsError(one_line(exc)) from exc
+        if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
+            raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
+        return x_next.copy()
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
@@ -288,6 +352,7 @@ class DrakeDynamics:
             )
             self._ad = (diagram_ad, plant_ad, context_ad, plant_context_ad, fixed)
         _, plant_ad, _, plant_context_ad, fixed = self._ad
+        x, u = self.checked(x, u)
         ndx, nu = self.ndx, self.nu
         if self.state_space.is_euclidean:
             seeded = InitializeAutoDiff(np.concatenate([x, u]))[:, 0]
@@ -306,6 +371,8 @@ class DrakeDynamics:
         except RuntimeError as exc:
             raise DynamicsError(one_line(exc)) from exc
         value = ExtractValue(out)[:, 0]
+        if not np.isfinite(value).all():
+            raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
         gradient = ExtractGradient(out)
         if gradient.shape[1] != ndx + nu:  # a constant output carries no derivatives
             gradient = np.zeros((self.nx, ndx + nu))
@@ -395,6 +462,7 @@ class DrakeDynamics:
             "time_step": self.config.time_step,
             "contact_approximation": self.config.contact_approximation,
             "contact_model": self.config.contact_model,
+            "effort_limits": self.config.effort_limits,
             "state_space": self.state_space.to_dict(),
             "nu": self.nu,
             "position_names": list(self.plant.GetPositionNames(add_model_instance_prefix=False)),

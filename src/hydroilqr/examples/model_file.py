@@ -135,6 +135,13 @@ class GroundSpec:
         if not isinstance(self.shape, str):
             raise InputError(f"ground shape must be a string, got {self.shape!r}")
         check_choice("ground shape", self.shape, GROUND_SHAPES)
+        for name, low, strict in (("modulus", 0.0, True), ("dissipation", 0.0, False),
+                                  ("mu_dynamic", 0.0, False), ("mu_static", 0.0, False)):
+            value = getattr(self, name)
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and np.isfinite(value) and (value > low if strict else value >= low)):
+                raise InputError(f"[model] ground {name} must be a finite number "
+                                 f"{'>' if strict else '>='} {low:g}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -382,10 +389,12 @@ def contact_from_spec(contact: dict | None) -> ContactSpec | None:
 def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuilder:
     """The builder described by a spec's ``[model]`` and ``[contact]`` tables."""
     welds = []
+    if not isinstance(model.get("welds", []), list):
+        raise InputError("[model] welds must be a list of tables like { frame = \"base\" }")
     for item in model.get("welds", []):
         _table(item, "model.welds", WELD_KEYS)
-        if "frame" not in item:
-            raise InputError("every [model] weld needs a frame")
+        if not isinstance(item.get("frame"), str):
+            raise InputError("every [model] weld needs a frame name (a string)")
         welds.append(Weld(item["frame"], tuple(as_vector("weld xyz", item.get("xyz", [0] * 3), 3)),
                           tuple(as_vector("weld rpy", item.get("rpy", [0] * 3), 3))))
     ground = model.get("ground")
@@ -437,19 +446,24 @@ def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuil
                             tuple(bodies), tuple(actuators), contact_spec, gravity)
 
 
-def dynamics_from_spec(spec: dict, contact_approximation: str = "lagged") -> DrakeDynamics:
-    """The system a spec's ``[model]`` table describes."""
+def dynamics_from_spec(spec: dict, contact_approximation: str = "lagged",
+                       effort_limits: bool = True) -> DrakeDynamics:
+    """The system a spec's ``[model]`` table describes (``effort_limits``: see DynamicsConfig)."""
     model = spec["model"]
     time_step = _positive("[model] time_step", model.get("time_step", 0.01), float)
     return DrakeDynamics(builder_from_spec(model, spec.get("contact")),
-                         DynamicsConfig(time_step, contact_approximation=contact_approximation))
+                         DynamicsConfig(time_step, contact_approximation=contact_approximation,
+                                        effort_limits=effort_limits))
 
 
 def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                       horizon: int | None = None) -> tuple[Problem, np.ndarray]:
     """The problem and initial guess (N, nu) a spec describes."""
     prob = spec.get("problem", {})
-    dynamics = dynamics_from_spec(spec, contact_approximation)
+    limits = prob.get("torque_limits", True)
+    if not isinstance(limits, bool):  # a TOML string "false" would otherwise read as true
+        raise InputError(f"[problem] torque_limits must be true or false, got {limits!r}")
+    dynamics = dynamics_from_spec(spec, contact_approximation, effort_limits=limits)
     time_step = dynamics.time_step
     space, nu = dynamics.state_space, dynamics.nu
     n = _positive("horizon", horizon if horizon is not None else prob.get("horizon", 50), int)
@@ -478,9 +492,6 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                    time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
     terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
     running, terminal = add_frame_terms(spec.get("cost", {}), dynamics, n, running, terminal)
-    limits = prob.get("torque_limits", True)
-    if not isinstance(limits, bool):
-        raise InputError(f"[problem] torque_limits must be true or false, got {limits!r}")
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
     problem = Problem(dynamics, x0, n, running, terminal, name="model",
                       metadata={"params": {"spec": spec, "horizon": n,
