@@ -128,8 +128,6 @@ def test_policy(systems, data):
     accepts_or_input_error(lambda: policy.at_time(t, x))
 
 
-@pytest.mark.xfail(reason="SolverOptions validation is being reworked on the solver branch; "
-                   "today e.g. mu_init='abc' raises a raw TypeError", strict=False)
 @FUZZ
 @given(data=st.data())
 def test_solver_options(data):

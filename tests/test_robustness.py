@@ -123,4 +123,4 @@ def test_a_diverged_state_is_an_error_not_an_abort():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 0, run.stderr
-    assert "DynamicsError: the state is not finite" in run.stdout
+    assert "DynamicsError: the state has NaN or inf entries" in run.stdout

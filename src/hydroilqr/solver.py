@@ -47,7 +47,7 @@ from .derivatives import (
     method_name,
 )
 from .diagnostics import diagnose
-from .errors import DynamicsError, HydroIlqrError, InputError, check_choice
+from .errors import DynamicsError, HydroIlqrError, InputError, brief, check_choice
 from .parallel import WorkerPool, parallelize
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
@@ -134,7 +134,7 @@ class SolverOptions:
         for name in _BOOL_FIELDS:
             value = getattr(self, name)
             if not isinstance(value, bool | np.bool_):
-                raise InputError(f"{name} must be true or false, got {value!r}")
+                raise InputError(f"{name} must be true or false, got {brief(value)}")
             object.__setattr__(self, name, bool(value))
         for name in _INT_FIELDS:
             object.__setattr__(self, name, _integer(name, getattr(self, name)))
@@ -142,16 +142,18 @@ class SolverOptions:
             _number(name, getattr(self, name))
         if self.max_iterations < 1:
             raise InputError(
-                f"max_iterations must be a positive integer, got {self.max_iterations!r}"
+                f"max_iterations must be a positive integer, got {brief(self.max_iterations)}"
             )
         check_choice("derivative method", self.derivative_method, DERIVATIVE_METHODS)
         check_choice("regularization", self.regularization, REGULARIZATIONS)
         check_choice("keypoint mode", self.keypoints, KEYPOINT_MODES)
         check_choice("strategy", self.strategy, STRATEGIES)
         if self.keypoint_interval < 1:
-            raise InputError(f"keypoint_interval must be >= 1, got {self.keypoint_interval!r}")
+            raise InputError(f"keypoint_interval must be >= 1, got {brief(self.keypoint_interval)}")
         if not (np.isfinite(self.keypoint_tolerance) and self.keypoint_tolerance > 0):
-            raise InputError(f"keypoint_tolerance must be > 0, got {self.keypoint_tolerance!r}")
+            raise InputError(
+                f"keypoint_tolerance must be > 0, got {brief(self.keypoint_tolerance)}"
+            )
         _in_range("armijo", self.armijo, 0.0, 1.0, closed_low=True)
         _in_range("step_decrease", self.step_decrease, 0.0, 1.0)
         _in_range("min_step", self.min_step, 0.0, 1.0, closed_high=True)
@@ -165,14 +167,14 @@ class SolverOptions:
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
-                raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+                raise InputError(f"{name} must be a finite number >= 0, got {brief(value)}")
         if self.stall_iterations < 1:
-            raise InputError(f"stall_iterations must be >= 1, got {self.stall_iterations!r}")
+            raise InputError(f"stall_iterations must be >= 1, got {brief(self.stall_iterations)}")
         _in_range("damping_step", self.damping_step, 0.0, 1.0, closed_low=True, closed_high=True)
         if self.workers < 1:
-            raise InputError(f"workers must be a positive integer, got {self.workers!r}")
+            raise InputError(f"workers must be a positive integer, got {brief(self.workers)}")
         if not (np.isfinite(self.mu_factor) and self.mu_factor > 1.0):
-            raise InputError(f"mu_factor must be > 1, got {self.mu_factor!r}")
+            raise InputError(f"mu_factor must be > 1, got {brief(self.mu_factor)}")
 
     @classmethod
     def vanilla(cls, **changes) -> SolverOptions:
@@ -217,7 +219,7 @@ _FLOAT_FIELDS = (
 def _integer(name: str, value) -> int:
     """``value`` as an int; InputError for anything else, bool included."""
     if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
-        raise InputError(f"{name} must be an integer, got {value!r}")
+        raise InputError(f"{name} must be an integer, got {brief(value)}")
     return int(value)
 
 
@@ -226,7 +228,7 @@ def _number(name: str, value) -> float:
     if isinstance(value, bool | np.bool_) or not isinstance(
         value, int | float | np.integer | np.floating
     ):
-        raise InputError(f"{name} must be a number, got {value!r}")
+        raise InputError(f"{name} must be a number, got {brief(value)}")
     return float(value)
 
 
@@ -240,7 +242,7 @@ def _positive_int(name: str, value) -> int:
 def _nonnegative(name: str, value) -> float:
     value = _number(name, value)
     if not (np.isfinite(value) and value >= 0.0):
-        raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+        raise InputError(f"{name} must be a finite number >= 0, got {brief(value)}")
     return value
 
 
@@ -250,7 +252,7 @@ def _in_range(name, value, low, high, closed_low=False, closed_high=False) -> No
     if not (np.isfinite(value) and ok_low and ok_high):
         raise InputError(
             f"{name} must be in {'[' if closed_low else '('}{low}, {high}"
-            f"{']' if closed_high else ')'}, got {value!r}"
+            f"{']' if closed_high else ')'}, got {brief(value)}"
         )
 
 
