@@ -258,6 +258,16 @@ def test_gravity_and_ground_height(tmp_path):
     assert inspector.GetPoseInFrame(ground).translation()[2] == 0.1
 
 
+def test_ground_below_the_origin(tmp_path):
+    # A height, not a size: a negative z (a table top above a floor at -0.2 m) is valid.
+    model = BARE_ACTUATED.replace('ground = { shape = "halfspace" }',
+                                  'ground = { shape = "halfspace", z = -0.2 }')
+    problem, _ = problem_from_spec(read_spec(write_bare(tmp_path, model=model)))
+    inspector = problem.dynamics.scene_graph.model_inspector()
+    ground = next(g for g in inspector.GetAllGeometryIds() if inspector.GetName(g) == "ground")
+    assert inspector.GetPoseInFrame(ground).translation()[2] == -0.2
+
+
 def test_extra_bodies_welded_and_free(tmp_path):
     rest = textwrap.dedent("""\
         [[model.bodies]]

@@ -520,7 +520,7 @@ def add_frame_terms(cost: dict, dynamics: DrakeDynamics, horizon: int, running: 
 def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, horizon: int
                  ) -> tuple[list, list]:
     """The running and terminal terms of one ``[[cost.frame]]`` entry."""
-    weights = {k: _number(k, entry.get(k, 0.0)) for k in
+    weights = {k: _nonnegative(k, entry.get(k, 0.0)) for k in
                ("weight", "terminal_weight", "rotation_weight", "terminal_rotation_weight")}
     if "target" not in entry and "rotation_target" not in entry:
         raise InputError("needs a target or a rotation_target")
@@ -582,12 +582,11 @@ def terminal_errors(terminal: TerminalCost, x: np.ndarray) -> dict:
     return out
 
 
-def _number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-        raise InputError(f"{name} must be a number, got {value!r}")
+def _nonnegative(name: str, value) -> float:
+    value = _number(name, value)
     if value < 0:
         raise InputError(f"{name} must not be negative, got {value!r}")
-    return float(value)
+    return value
 
 
 def _positive(name: str, value, kind: type):
