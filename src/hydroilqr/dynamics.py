@@ -239,12 +239,16 @@ class DrakeDynamics:
     # -- stepping ------------------------------------------------------------------------------
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
         """Writes x and u into the internal plant context."""
+        self._set_state(x)
+        self._input.GetMutableData().set_value(u)
+
+    def _set_state(self, x: np.ndarray) -> None:
+        """Writes x into the internal plant context; DynamicsError if it is not finite."""
         # One call for the whole state: writing q and v separately (to keep q-only cache
         # entries such as contact geometry) measured slower, since the contact solve dominates.
         if not np.isfinite(x).all():  # Drake would abort the process (DRAKE_DEMAND), not raise
             raise DynamicsError("the state is not finite (the trajectory diverged)")
         self.plant.SetPositionsAndVelocities(self._plant_context, x)
-        self._input.GetMutableData().set_value(u)
 
     def step_raw(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Drake's next state, quaternions as Drake returns them (not renormalized)."""
@@ -358,9 +362,7 @@ class DrakeDynamics:
         from pydrake.multibody.tree import JacobianWrtVariable
 
         x = as_vector("x", x, self.nx)
-        if not np.isfinite(x).all():
-            raise DynamicsError("the state is not finite (the trajectory diverged)")
-        self.plant.SetPositionsAndVelocities(self._plant_context, x)
+        self._set_state(x)
         sg_context = self.scene_graph.GetMyContextFromRoot(self._context)
         query = self.scene_graph.get_query_output_port().Eval(sg_context)
         inspector = query.inspector()
