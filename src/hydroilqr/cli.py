@@ -700,14 +700,6 @@ def _solve_result(directory: Path):
     return loaded.example(), loaded.rebuild_problem(), loaded
 
 
-def _playback_plan(directory: Path):
-    """(example, problem, plan, metadata) of a solve or mpc result (see io.load_plan)."""
-    from .io import load_plan
-
-    saved = load_plan(directory)
-    return saved.example, saved.problem, saved.plan, saved.metadata
-
-
 def _load_trajectory(directory: Path):
     """(example, problem, xs, dt, metadata) of a solve or mpc result."""
     from .io import load_plan
