@@ -965,9 +965,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Every command but figure writes a directory: a file in the way would fail only when
         # the results are written, after the work (figure's -o is the PNG file itself).
         output = getattr(args, "output", None)
-        if args.command != "figure" and output is not None and output.exists() and (
-                not output.is_dir()):
-            raise InputError(f"--output {output} is a file, not a directory")
+        if args.command != "figure" and output is not None:
+            from .io import check_output_dir
+
+            check_output_dir(output)
         if args.command in commands:
             return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
