@@ -56,7 +56,7 @@ def add_ground(
     scene_graph: SceneGraph | None = None,
     z: float = 0.0,
 ) -> GeometryId:
-    """Welds a compliant ground to the world, top face at z = 0 (see the module docstring).
+    """Welds a compliant ground to the world, top face at height ``z`` (see the module docstring).
 
     Args:
         plant: Not-yet-finalized plant registered with a SceneGraph; for ``halfspace``, add the
