@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from test_io_cli import run_cli
 
-from hydroilqr import ILQR, SolverOptions
+from hydroilqr import ILQR, CostSum, FramePositionTerm, SolverOptions
 from hydroilqr.diagnostics import closest_approach, contact_seeking_problem
 from hydroilqr.errors import InputError
 from hydroilqr.examples.cart_pole_wall import make_problem, wall_overlap
@@ -79,6 +79,19 @@ def test_contact_seeking_stage_gets_off_the_plateau():
     stuck = problem.cost(problem.dynamics.rollout(problem.x0, us0), us0)
     assert result.cost <= result.initial_cost < 0.5 * stuck
     assert result.xs[-1, 2] > 0.02  # the box was pushed
+
+
+def test_contact_seeking_keeps_per_knot_cost_terms():
+    # A running CostSum with per-knot targets covers knots 0..N (N + 1 rows, as a spec's
+    # [[cost.frame]] target per knot): the stage must accept what its problem accepted.
+    problem, us0 = short_problem()
+    n = problem.horizon
+    targets = np.tile([0.2, 0.0, 0.05], (n + 1, 1))
+    reach = FramePositionTerm(problem.dynamics, "box", targets, 1.0, name="box_path")
+    problem = replace(problem, running_cost=CostSum(problem.running_cost, reach))
+    stage = contact_seeking_problem(problem, [("pusher", "box")])
+    xs = problem.dynamics.rollout(problem.x0, us0)
+    assert stage.cost(xs, us0) > problem.cost(xs, us0)  # the gap is priced on top
 
 
 def test_contact_seeking_needs_a_real_pair():

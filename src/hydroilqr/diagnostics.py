@@ -21,7 +21,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .costs import RunningCost, RunningExpansion, TerminalCost, TerminalExpansion
+from .costs import CostSum, RunningCost, RunningExpansion, TerminalCost, TerminalExpansion
 from .dynamics import DrakeDynamics
 from .errors import InputError
 from .problem import Problem
@@ -155,7 +155,9 @@ class ContactSeekingRunningCost(RunningCost):
         self.base = base
         self.gap = gap
         self.time_step = float(time_step)
-        self.horizon = base.horizon
+        # A sum's horizon is the knots its per-knot terms cover, which may exceed N (a target
+        # per knot 0..N); the problem ``base`` came from has checked it against N already.
+        self.horizon = None if isinstance(base, CostSum) else base.horizon
 
     def values(self, xs, us):
         return self.base.values(xs, us) + self.time_step * self.gap.values(xs)
