@@ -920,11 +920,6 @@ def _decrease(mu: float, delta: float, opts: SolverOptions) -> tuple[float, floa
     return (mu if mu >= opts.mu_min else 0.0), delta
 
 
-def _notify(callback, record: IterationRecord) -> None:
-    if callback is not None:
-        callback(record)
-
-
 def solve(
     problem: Problem, us0=None, options: SolverOptions | None = None, callback=None
 ) -> SolveResult:
