@@ -163,9 +163,7 @@ class SolverOptions:
             "abs_cost_tolerance",
             "expected_reduction_tolerance",
         ):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+            _nonnegative(name, getattr(self, name))
         if self.stall_iterations < 1:
             raise InputError(f"stall_iterations must be >= 1, got {self.stall_iterations!r}")
         _in_range("damping_step", self.damping_step, 0.0, 1.0, closed_low=True, closed_high=True)
