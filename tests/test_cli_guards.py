@@ -6,19 +6,11 @@ import os
 import tempfile
 
 import pytest
+from test_io_cli import run_cli
 
 from hydroilqr import cli
 from hydroilqr.cli import main
 from hydroilqr.io import load_result, save_result
-
-
-def run_cli(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:  # argparse errors and --help
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def assert_one_line(code, err, *words, status=2):
