@@ -185,3 +185,10 @@ def test_mpc_resumes_with_another_worker_count(tmp_path, capsys, monkeypatch):
 
 def test_saved_result_loads_after_checks(saved):
     assert load_result(saved).result.us.shape == (10, 1)
+
+
+def test_figure_formats_are_the_plots_formats():
+    # cli keeps its own copy so that --help needs no matplotlib; the two must not drift apart.
+    from hydroilqr import plots
+
+    assert cli.FIGURE_FORMATS == plots.FORMATS
