@@ -192,3 +192,22 @@ def test_figure_formats_are_the_plots_formats():
     from hydroilqr import plots
 
     assert cli.FIGURE_FORMATS == plots.FORMATS
+
+
+def test_the_solve_line_is_strict_json_when_a_metric_is_not_finite(tmp_path, capsys, monkeypatch):
+    # json.dumps writes NaN, which JSON readers (jq, JSON.parse) refuse; every line is _json_line.
+    from hydroilqr.examples.cart_pole_wall import CartPoleWallExample
+
+    original = CartPoleWallExample.summarize
+    monkeypatch.setattr(CartPoleWallExample, "summarize", lambda self, problem, xs, us: {
+        **original(self, problem, xs, us), "angle_error": float("nan")})
+    code, stdout, err = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "10",
+                                "--max-iterations", "1", "--workers", "1", "-o",
+                                str(tmp_path / "run"))
+    assert code == 0, err
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    line = json.loads(stdout.strip().splitlines()[-1], parse_constant=refuse)
+    assert line["angle_error"] is None and line["example"] == "cart-pole-wall"

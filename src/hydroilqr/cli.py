@@ -860,7 +860,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         attachments={"convergence.png": png},
     )
     print(
-        json.dumps(
+        _json_line(
             {
                 "example": example.name,
                 "status": result.status.value,
@@ -931,7 +931,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     for p in points:
         print(
-            json.dumps(
+            _json_line(
                 {
                     "modulus": p.modulus,
                     "cost": round(p.cost, 6),
