@@ -257,6 +257,20 @@ def test_step_api_matches_solve_and_refuses_to_go_past_a_stop():
         solver.step(state)
 
 
+def test_step_and_stop_rule_loop_finishes_with_the_rules_status():
+    # The README's other loop: step() and stop_rule() by hand, no iterate() to store the status.
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    state = solver.start(problem)
+    solver.step(state)
+    while (status := solver.stop_rule(state)) is None:
+        solver.step(state)
+    result = solver.finish(state)
+    reference, _ = solve(problem, SolverOptions())
+    assert status is reference.status is SolveStatus.CONVERGED
+    assert result.status is status and result.cost == reference.cost
+
+
 class _CountingExecutor(ThreadPoolExecutor):
     """Threads (the fake system needs no processes) that count what is submitted."""
 

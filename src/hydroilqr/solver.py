@@ -738,7 +738,8 @@ class ILQR:
             gains=state.gains,
             feedforward=state.feedforward,
             cost=float(state.cost),
-            status=state.status or SolveStatus.MAX_ITERATIONS,
+            # A loop of step() and stop_rule() by hand leaves state.status unset.
+            status=state.status or self.stop_rule(state) or SolveStatus.MAX_ITERATIONS,
             history=tuple(state.history),
             solve_time=time.perf_counter() - state.started,
             state_space=dyn.state_space,
