@@ -13,12 +13,12 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import tempfile
 from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap
 
 from .errors import InputError, one_line
+from .io import write_files_atomically
 
 CONVERTED_EXTENSIONS = (".stl", ".dae", ".ply")
 MESH_EXTENSIONS = (".obj", ".vtk", ".gltf", ".glb", *CONVERTED_EXTENSIONS)
@@ -50,16 +50,8 @@ def resolve_uri(uri: str, base: Path, package_map: PackageMap) -> Path:
 
 def _atomic_write(path: Path, data: bytes) -> None:
     # Worker processes rebuild the same system at once: each writes its own temporary file and
-    # renames it, so a reader never sees a partial file.
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # renames it (io's one atomic writer), so a reader never sees a partial file.
+    write_files_atomically({path: data})
 
 
 def convert_mesh(source: Path, directory: Path | None = None) -> Path:
