@@ -6,19 +6,11 @@ import os
 import tempfile
 
 import pytest
+from test_io_cli import run_cli
 
 from hydroilqr import cli
 from hydroilqr.cli import main
 from hydroilqr.io import load_result, save_result
-
-
-def run_cli(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:  # argparse errors and --help
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def assert_one_line(code, err, *words, status=2):
@@ -193,3 +185,29 @@ def test_mpc_resumes_with_another_worker_count(tmp_path, capsys, monkeypatch):
 
 def test_saved_result_loads_after_checks(saved):
     assert load_result(saved).result.us.shape == (10, 1)
+
+
+def test_figure_formats_are_the_plots_formats():
+    # cli keeps its own copy so that --help needs no matplotlib; the two must not drift apart.
+    from hydroilqr import plots
+
+    assert cli.FIGURE_FORMATS == plots.FORMATS
+
+
+def test_the_solve_line_is_strict_json_when_a_metric_is_not_finite(tmp_path, capsys, monkeypatch):
+    # json.dumps writes NaN, which JSON readers (jq, JSON.parse) refuse; every line is _json_line.
+    from hydroilqr.examples.cart_pole_wall import CartPoleWallExample
+
+    original = CartPoleWallExample.summarize
+    monkeypatch.setattr(CartPoleWallExample, "summarize", lambda self, problem, xs, us: {
+        **original(self, problem, xs, us), "angle_error": float("nan")})
+    code, stdout, err = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "10",
+                                "--max-iterations", "1", "--workers", "1", "-o",
+                                str(tmp_path / "run"))
+    assert code == 0, err
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    line = json.loads(stdout.strip().splitlines()[-1], parse_constant=refuse)
+    assert line["angle_error"] is None and line["example"] == "cart-pole-wall"

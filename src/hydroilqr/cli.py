@@ -702,14 +702,6 @@ def _solve_result(directory: Path):
     return loaded.example(), loaded.rebuild_problem(), loaded
 
 
-def _playback_plan(directory: Path):
-    """(example, problem, plan, metadata) of a solve or mpc result (see io.load_plan)."""
-    from .io import load_plan
-
-    saved = load_plan(directory)
-    return saved.example, saved.problem, saved.plan, saved.metadata
-
-
 def _load_trajectory(directory: Path):
     """(example, problem, xs, dt, metadata) of a solve or mpc result."""
     from .io import load_plan
@@ -870,7 +862,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         attachments={"convergence.png": png},
     )
     print(
-        json.dumps(
+        _json_line(
             {
                 "example": example.name,
                 "status": result.status.value,
@@ -941,7 +933,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     for p in points:
         print(
-            json.dumps(
+            _json_line(
                 {
                     "modulus": p.modulus,
                     "cost": round(p.cost, 6),
@@ -983,9 +975,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Every command but figure writes a directory: a file in the way would fail only when
         # the results are written, after the work (figure's -o is the PNG file itself).
         output = getattr(args, "output", None)
-        if args.command != "figure" and output is not None and output.exists() and (
-                not output.is_dir()):
-            raise InputError(f"--output {output} is a file, not a directory")
+        if args.command != "figure" and output is not None:
+            from .io import check_output_dir
+
+            check_output_dir(output)
         if args.command in commands:
             return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")

@@ -286,26 +286,43 @@ class DrakeDynamics:
             InputError: Not numeric or of the wrong size.
             DynamicsError: NaN or inf in x or u (e.g. a diverged rollout).
         """
+        x = self._checked_state(x)
         try:
-            x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+            u = np.asarray(u, dtype=float)
         except (TypeError, ValueError) as exc:
-            raise InputError(f"state and input must be numeric vectors ({one_line(exc)})") from exc
-        if x.shape != (self.nx,) or u.shape != (self.nu,):
-            raise InputError(f"state must have shape ({self.nx},) and input ({self.nu},), "
-                             f"got {x.shape} and {u.shape}")
-        if not np.isfinite(x).all():
-            raise DynamicsError(f"the state has NaN or inf entries ({_first_bad(x)})")
+            raise InputError(f"the input must be a numeric vector ({one_line(exc)})") from exc
+        if u.shape != (self.nu,):
+            raise InputError(f"the input must have shape ({self.nu},), got {u.shape}")
         if not np.isfinite(u).all():
             raise DynamicsError(f"the input has NaN or inf entries ({_first_bad(u)})")
         return x, u
 
+    def _checked_state(self, x) -> np.ndarray:
+        """x as a finite float vector of size (nx,) (the state half of :meth:`checked`)."""
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"the state must be a numeric vector ({one_line(exc)})") from exc
+        if x.shape != (self.nx,):
+            raise InputError(f"the state must have shape ({self.nx},), got {x.shape}")
+        if not np.isfinite(x).all():
+            raise DynamicsError(f"the state has NaN or inf entries ({_first_bad(x)})")
+        return x
+
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
         """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""
         x, u = self.checked(x, u)
+        self._write_state(x)
+        self._input.GetMutableData().set_value(u)
+
+    def _set_state(self, x: np.ndarray) -> None:
+        """Writes x into the internal plant context (checked as in :meth:`checked`)."""
+        self._write_state(self._checked_state(x))
+
+    def _write_state(self, x: np.ndarray) -> None:
         # One call for the whole state: writing q and v separately (to keep q-only cache
         # entries such as contact geometry) measured slower, since the contact solve dominates.
         self.plant.SetPositionsAndVelocities(self._plant_context, x)
-        self._input.GetMutableData().set_value(u)
 
     def step_raw(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Drake's next state, quaternions as Drake returns them (not renormalized)."""
@@ -425,9 +442,7 @@ class DrakeDynamics:
         from pydrake.multibody.tree import JacobianWrtVariable
 
         x = as_vector("x", x, self.nx)
-        if not np.isfinite(x).all():
-            raise DynamicsError("the state is not finite (the trajectory diverged)")
-        self.plant.SetPositionsAndVelocities(self._plant_context, x)
+        self._set_state(x)
         sg_context = self.scene_graph.GetMyContextFromRoot(self._context)
         query = self.scene_graph.get_query_output_port().Eval(sg_context)
         inspector = query.inspector()

@@ -165,9 +165,7 @@ class SolverOptions:
             "abs_cost_tolerance",
             "expected_reduction_tolerance",
         ):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                raise InputError(f"{name} must be a finite number >= 0, got {brief(value)}")
+            _nonnegative(name, getattr(self, name))
         if self.stall_iterations < 1:
             raise InputError(f"stall_iterations must be >= 1, got {brief(self.stall_iterations)}")
         _in_range("damping_step", self.damping_step, 0.0, 1.0, closed_low=True, closed_high=True)
@@ -742,7 +740,8 @@ class ILQR:
             gains=state.gains,
             feedforward=state.feedforward,
             cost=float(state.cost),
-            status=state.status or SolveStatus.MAX_ITERATIONS,
+            # A loop of step() and stop_rule() by hand leaves state.status unset.
+            status=state.status or self.stop_rule(state) or SolveStatus.MAX_ITERATIONS,
             history=tuple(state.history),
             solve_time=time.perf_counter() - state.started,
             state_space=dyn.state_space,
@@ -920,11 +919,6 @@ def _decrease(mu: float, delta: float, opts: SolverOptions) -> tuple[float, floa
     delta = min(1.0 / opts.mu_factor, delta / opts.mu_factor)
     mu = mu * delta
     return (mu if mu >= opts.mu_min else 0.0), delta
-
-
-def _notify(callback, record: IterationRecord) -> None:
-    if callback is not None:
-        callback(record)
 
 
 def solve(
