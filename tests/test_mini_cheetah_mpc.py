@@ -133,3 +133,45 @@ def test_shrinking_windows_share_the_final_knot():
     assert RecedingHorizonConfig(window=12, shift=5, resolves=3).horizon(2) == 12
     with pytest.raises(InputError, match="do not fit"):
         RecedingHorizonConfig(window=10, shift=5, resolves=3, shrinking=True)
+
+
+def test_ramped_target_starts_at_rest():
+    ramped = MiniCheetahTask(MiniCheetahParams(v_des=1.0, window=WINDOW, ramp_time=0.1))
+    nq = ramped.dynamics.state_space.nq
+    problem = ramped.window_problem(0, ramped.x0)
+    assert ramped.nominal(0)[nq + 3] == 0.0 and ramped.nominal(0)[4] == ramped.x0[4]
+    assert ramped.nominal(10)[nq + 3] == pytest.approx(0.5)
+    assert ramped.nominal(40)[4] == pytest.approx(ramped.x0[4] + 0.15)
+    assert problem.horizon == WINDOW
+
+
+def test_cli_mpc_reports_gait_metrics_by_its_stated_criterion(tmp_path, capsys):
+    import json
+
+    from hydroilqr.cli import main
+    from hydroilqr.examples.mini_cheetah import TROT_CRITERION, trot_like
+
+    out = tmp_path / "ramp"
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
+              "--max-iterations", "1", "--derivatives", "forward", "--no-progress")
+    assert main([*common, "--ramp", "0.02", "-o", str(out)]) == 0
+    capsys.readouterr()
+    meta = json.loads((out / "mpc.json").read_text())
+    summary = meta["summary"]
+    assert meta["params"]["ramp_time"] == 0.02
+    assert summary["trot_criterion"] == TROT_CRITERION
+    contacts = np.load(out / "mpc.npz")["contacts"]
+    recomputed = gait_metrics(contacts, 0.005)
+    assert summary["trot_like"] == trot_like(
+        {k: recomputed[f"correlation_{k}"] for k in ("diagonal", "lateral", "front_back")},
+        recomputed["duty_factor"])
+    assert summary["longest_flight_s"] == recomputed["longest_flight_s"]
+    assert set(summary["foot_slip_speed"]) == set(summary["foot_centre_speed"]) == {
+        "fl", "fr", "hl", "hr"}
+    assert {"velocity_error_last_s", "velocity_tracked", "max_vertical_velocity_start",
+            "longest_flight_start_s", "stride_frequency_mean_hz"} <= set(summary)
+    bad = tmp_path / "bad"
+    code = main([*common, "--ramp", "-1", "-o", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2 and "ramp_time" in err and len(err.strip().splitlines()) == 1
+    assert not bad.exists()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict, dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from ..errors import InputError, check_choice
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..models.mini_cheetah import (
     FOOT_FRAMES,
+    FOOT_RADIUS,
     LEGS,
     STANDING_BASE_HEIGHT,
     STANDING_LEG_ANGLES,
@@ -63,7 +65,17 @@ class MiniCheetahBuilder:
 
 @dataclass(frozen=True)
 class MiniCheetahParams:
-    """One gait run's numbers (defaults: the paper's)."""
+    """One gait run's numbers (defaults: the paper's).
+
+    Attributes:
+        v_des: Target forward speed, m/s.
+        time_step: Planning step, s. window: Steps per window.
+        contact_approximation: Drake's discrete contact approximation.
+        base_height: Start height of the body origin, m.
+        ramp_time: Seconds over which the target velocity rises linearly from 0 to v_des (the
+            target position is its integral); 0 (the paper) asks for v_des from the start.
+        builder: Robot and ground.
+    """
 
     v_des: float = 1.0
     time_step: float = 0.005
@@ -71,10 +83,27 @@ class MiniCheetahParams:
     contact_approximation: str = "lagged"
     base_height: float = STANDING_BASE_HEIGHT
     builder: MiniCheetahBuilder = field(default_factory=MiniCheetahBuilder)
+    ramp_time: float = 0.0
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.v_des):
             raise InputError(f"v_des must be a finite speed in m/s, got {self.v_des!r}")
+        if not (np.isfinite(self.ramp_time) and self.ramp_time >= 0):
+            raise InputError(f"ramp_time must be a finite duration >= 0 s, got "
+                             f"{self.ramp_time!r}")
+
+    def target_velocity(self, k: int) -> float:
+        """Target forward speed (m/s) at absolute knot k."""
+        t = k * self.time_step
+        return self.v_des * t / self.ramp_time if t < self.ramp_time else self.v_des
+
+    def target_distance(self, k: int) -> float:
+        """Target forward displacement (m) at knot k: the integral of the target speed."""
+        t = k * self.time_step
+        if t < self.ramp_time:
+            return 0.5 * self.v_des * t * t / self.ramp_time
+        # Written so that ramp_time = 0 gives v_des k dt bit for bit (earlier results).
+        return self.v_des * k * self.time_step - 0.5 * self.v_des * self.ramp_time
 
 
 def group_weights(space, groups) -> np.ndarray:
@@ -105,11 +134,12 @@ class MiniCheetahTask:
         self.R = dt * 0.01 * np.eye(self.dynamics.nu)
 
     def nominal(self, k: int) -> np.ndarray:
-        """x_nom at absolute knot k: standing posture, base x = x0 + v_des t, velocity v_des."""
+        """x_nom at absolute knot k: standing posture, base x = x0 + v_des t, velocity v_des
+        (during ``params.ramp_time`` the ramped speed and its integral)."""
         x = self.x0.copy()
         nq = self.dynamics.state_space.nq
-        x[4] += self.params.v_des * k * self.params.time_step
-        x[nq + 3] = self.params.v_des
+        x[4] += self.params.target_distance(k)
+        x[nq + 3] = self.params.target_velocity(k)
         return x
 
     def window_problem(self, k0: int, x_start: np.ndarray) -> Problem:
@@ -149,27 +179,74 @@ def foot_contacts(dynamics: DrakeDynamics, xs: np.ndarray, us: np.ndarray,
     return foot_forces(dynamics, xs, us) > threshold
 
 
-def foot_slip(dynamics: DrakeDynamics, xs: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
-    """Mean horizontal speed (m/s) of each foot while it carries load (0 = no slipping)."""
+def foot_slip(dynamics: DrakeDynamics, xs: np.ndarray, contacts: np.ndarray,
+              at: Literal["contact", "centre"] = "contact") -> dict[str, float]:
+    """Mean horizontal speed (m/s) of each foot's contact point while it carries load.
+
+    The contact point is the foot sphere's lowest point (centre - r z_W), the material point
+    at the centre of a shallow contact patch: a foot that rolls without slipping has zero
+    speed there although its centre moves (see :func:`contact_point_velocity`). 0 = no slip.
+
+    Args:
+        dynamics: The Mini Cheetah system. xs: (>= len(contacts), nx) states.
+        contacts: (n, 4) booleans of :func:`foot_contacts` for the first n states.
+        at: ``contact`` (the lowest point) or ``centre`` (the sphere centre, which overstates
+            slip when the foot rolls).
+    """
+    check_choice("slip point", at, ("contact", "centre"))
+    radius = FOOT_RADIUS if at == "contact" else 0.0
     plant = dynamics.plant
     context = plant.CreateDefaultContext()
+    frames = [plant.GetFrameByName(frame) for frame in FOOT_FRAMES]
     speed = np.zeros(contacts.shape)
     for k in range(len(contacts)):
         plant.SetPositionsAndVelocities(context, xs[k])
-        for j, frame in enumerate(FOOT_FRAMES):
-            v = plant.GetFrameByName(frame).CalcSpatialVelocityInWorld(context).translational()
+        for j, frame in enumerate(frames):
+            V = frame.CalcSpatialVelocityInWorld(context)
+            v = contact_point_velocity(V.translational(), V.rotational(), radius)
             speed[k, j] = np.linalg.norm(v[:2])
     return {leg: float(speed[contacts[:, j], j].mean()) if contacts[:, j].any() else 0.0
             for j, leg in enumerate(LEGS)}
 
 
-def gait_metrics(contacts: np.ndarray) -> dict:
-    """Duty factor per foot and contact correlations of diagonal, lateral and front/back pairs.
+def contact_point_velocity(v_center: np.ndarray, omega: np.ndarray,
+                           radius: float) -> np.ndarray:
+    """Velocity (..., 3) of a sphere's lowest point: v_C = v_centre + omega x (-r z_W).
 
-    A trot has diagonal feet (fl-hr, fr-hl) in phase (correlation near +1) and the other pairs
-    out of phase (negative correlation).
+    Args:
+        v_center: (..., 3) world velocity of the sphere's centre, m/s.
+        omega: (..., 3) world angular velocity of the sphere's body, rad/s.
+        radius: Sphere radius r, m.
     """
-    c = contacts.astype(float)
+    offset = np.array([0.0, 0.0, -radius])
+    return np.asarray(v_center, float) + np.cross(np.asarray(omega, float), offset)
+
+
+#: The ``trot_like`` criterion (stated in mpc.json): diagonal pairs in phase and clearly more
+#: so than lateral and front/back pairs, every foot both in stance and in swing.
+TROT_MIN_DIAGONAL = 0.3
+TROT_MARGIN = 0.2
+TROT_DUTY_RANGE = (0.2, 0.8)
+TROT_CRITERION = (
+    f"correlation_diagonal > {TROT_MIN_DIAGONAL} and correlation_diagonal exceeds both "
+    f"correlation_lateral and correlation_front_back by more than {TROT_MARGIN}, and every "
+    f"duty factor in [{TROT_DUTY_RANGE[0]}, {TROT_DUTY_RANGE[1]}]"
+)
+
+
+def pair_correlations(contacts: np.ndarray) -> dict[str, float]:
+    """Pearson correlations of the feet's contact signals, averaged over the pairs of a kind.
+
+    Args:
+        contacts: (n, 4) booleans, feet in the order fl, fr, hl, hr.
+
+    Returns:
+        ``diagonal`` (fl-hr, fr-hl), ``lateral`` (fl-fr, hl-hr) and ``front_back`` (fl-hl,
+        fr-hr), each in [-1, 1]; a pair with a foot that never changes is left out (NaN if
+        both are). A trot has diagonal near +1 and the others near -1; a pace has front/back
+        near +1, a bound lateral near +1, a pronk all near +1.
+    """
+    c = _contact_array(contacts).astype(float)
 
     def corr(i: int, j: int) -> float:
         a, b = c[:, i], c[:, j]
@@ -182,36 +259,133 @@ def gait_metrics(contacts: np.ndarray) -> dict:
         return float(np.mean(finite)) if finite else float("nan")
 
     fl, fr, hl, hr = range(4)
-    diagonal = mean([corr(fl, hr), corr(fr, hl)])
-    lateral = mean([corr(fl, fr), corr(hl, hr)])
-    front_back = mean([corr(fl, hl), corr(fr, hr)])
-    others = [v for v in (lateral, front_back) if np.isfinite(v)]
+    return {"diagonal": mean([corr(fl, hr), corr(fr, hl)]),
+            "lateral": mean([corr(fl, fr), corr(hl, hr)]),
+            "front_back": mean([corr(fl, hl), corr(fr, hr)])}
+
+
+def stride_frequency(contacts: np.ndarray, dt: float) -> dict[str, float]:
+    """Touchdowns per second of each foot (Hz; 0 with fewer than two touchdowns).
+
+    A touchdown is a step whose foot is loaded after one where it was not; the frequency is
+    (touchdowns - 1) / (time from the first to the last), i.e. one over the mean stride period.
+
+    Args:
+        contacts: (n, 4) booleans. dt: Time step, s.
+    """
+    c = _contact_array(contacts)
+    out = {}
+    for j, leg in enumerate(LEGS):
+        downs = np.flatnonzero(c[1:, j] & ~c[:-1, j]) + 1
+        span = (downs[-1] - downs[0]) * dt if len(downs) >= 2 else 0.0
+        out[leg] = float((len(downs) - 1) / span) if span > 0 else 0.0
+    return out
+
+
+def longest_flight(contacts: np.ndarray, dt: float) -> float:
+    """Longest run of consecutive steps with all four feet unloaded, in s.
+
+    Args:
+        contacts: (n, 4) booleans. dt: Time step, s.
+    """
+    flying = ~_contact_array(contacts).any(axis=1)
+    longest = run = 0
+    for f in flying:
+        run = run + 1 if f else 0
+        longest = max(longest, run)
+    return float(longest * dt)
+
+
+def trot_like(correlations: dict[str, float], duty_factor: dict[str, float]) -> bool:
+    """Whether a gait meets :data:`TROT_CRITERION`."""
+    diagonal = correlations["diagonal"]
+    others = [correlations["lateral"], correlations["front_back"]]
+    lo, hi = TROT_DUTY_RANGE
+    return bool(np.isfinite(diagonal) and diagonal > TROT_MIN_DIAGONAL
+                and all(not np.isfinite(v) or diagonal > v + TROT_MARGIN for v in others)
+                and all(lo <= d <= hi for d in duty_factor.values()))
+
+
+def gait_metrics(contacts: np.ndarray, dt: float = 0.005) -> dict:
+    """Footfall metrics of a gait from its (n, 4) contact booleans (fl, fr, hl, hr).
+
+    Returns duty factors (fraction of steps loaded), pair correlations
+    (:func:`pair_correlations`), stride frequencies (:func:`stride_frequency`, Hz), the longest
+    flight with all feet off (s) and ``trot_like`` per :data:`TROT_CRITERION`.
+    """
+    c = _contact_array(contacts)
+    duty = {leg: float(c[:, i].mean()) for i, leg in enumerate(LEGS)}
+    correlations = pair_correlations(c)
+    strides = stride_frequency(c, dt)
     return {
-        "duty_factor": {leg: float(c[:, i].mean()) for i, leg in enumerate(LEGS)},
-        "correlation_diagonal": diagonal,
-        "correlation_lateral": lateral,
-        "correlation_front_back": front_back,
-        "trot_like": bool(np.isfinite(diagonal) and diagonal > 0.3
-                          and all(diagonal > v for v in others)),
+        "duty_factor": duty,
+        "correlation_diagonal": correlations["diagonal"],
+        "correlation_lateral": correlations["lateral"],
+        "correlation_front_back": correlations["front_back"],
+        "stride_frequency_hz": strides,
+        "stride_frequency_mean_hz": float(np.mean(list(strides.values()))),
+        "longest_flight_s": longest_flight(c, dt),
+        "trot_like": trot_like(correlations, duty),
+        "trot_criterion": TROT_CRITERION,
     }
 
 
-def base_metrics(task: MiniCheetahTask, xs: np.ndarray, last_seconds: float = 1.0) -> dict:
-    """Mean forward velocity over the last ``last_seconds``, height range, and upright check."""
+def _contact_array(contacts: np.ndarray) -> np.ndarray:
+    c = np.asarray(contacts)
+    if c.ndim != 2 or c.shape[1] != len(LEGS) or len(c) == 0:
+        raise InputError(f"contacts must be (n >= 1, 4) booleans (fl, fr, hl, hr), "
+                         f"got shape {c.shape}")
+    return c.astype(bool)
+
+
+#: Velocity tracking tolerance: the mean forward velocity over the last second within this
+#: fraction of v_des (issue 13).
+VELOCITY_TOLERANCE = 0.15
+
+
+def base_metrics(task: MiniCheetahTask, xs: np.ndarray, last_seconds: float = 1.0,
+                 start_seconds: float = 0.5) -> dict:
+    """Velocity tracking over the last ``last_seconds``, the start-up, height and uprightness.
+
+    ``velocity_error_last_s`` is |mean forward velocity - v_des| / |v_des| (the absolute
+    error if v_des = 0); ``velocity_tracked`` says it is within :data:`VELOCITY_TOLERANCE`.
+    ``max_vertical_velocity_start`` is the largest upward base velocity (m/s) in the first
+    ``start_seconds`` (a leap shows up there).
+    """
     nq = task.dynamics.state_space.nq
     dt = task.params.time_step
+    v_des = task.params.v_des
     tail = xs[-round(last_seconds / dt) - 1 :]
+    mean_v = float(np.mean(tail[:, nq + 3]))
+    error = abs(mean_v - v_des) / abs(v_des) if v_des != 0 else abs(mean_v)
     quat = xs[:, :4]
     # Body z axis in world: third column of R(q); its z component is 1 - 2 (qx^2 + qy^2).
     up = 1.0 - 2.0 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)
     return {
-        "mean_forward_velocity_last_s": float(np.mean(tail[:, nq + 3])),
-        "v_des": task.params.v_des,
+        "mean_forward_velocity_last_s": mean_v,
+        "v_des": v_des,
+        "velocity_error_last_s": float(error),
+        "velocity_tracked": bool(error <= VELOCITY_TOLERANCE),
         "distance": float(xs[-1, 4] - xs[0, 4]),
+        "max_vertical_velocity_start": float(
+            np.max(xs[: round(start_seconds / dt) + 1, nq + 5])),
         "min_base_height": float(np.min(xs[:, 6])),
         "min_body_up_z": float(np.min(up)),
         "upright": bool(np.min(up) > 0.7 and np.min(xs[:, 6]) > 0.12),
     }
+
+
+def gait_summary(task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray,
+                 start_seconds: float = 0.5) -> dict:
+    """Everything ``mpc`` reports of a gait: base, footfall and slip metrics, the contacts."""
+    dt = task.params.time_step
+    contacts = foot_contacts(task.dynamics, xs, us)
+    return {**base_metrics(task, xs, start_seconds=start_seconds),
+            **gait_metrics(contacts, dt),
+            "longest_flight_start_s": longest_flight(contacts[: round(start_seconds / dt)], dt),
+            "foot_slip_speed": foot_slip(task.dynamics, xs, contacts),
+            "foot_centre_speed": foot_slip(task.dynamics, xs, contacts, at="centre"),
+            "contacts": contacts.astype(int).tolist()}
 
 
 class MiniCheetahExample(Example):
@@ -228,24 +402,25 @@ class MiniCheetahExample(Example):
         parser.add_argument("--ground", choices=GROUND_SHAPES, default="halfspace",
                             help="compliant ground: halfspace (default, ~2x faster) or the "
                                  "paper's 25 x 25 x 1 m box (same pressure field)")
+        parser.add_argument("--ramp", type=float, default=0.0, metavar="SECONDS",
+                            help="raise the target speed linearly from 0 to --v-des over "
+                                 "SECONDS (0: the paper's step to v_des at t = 0)")
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
             v_des=args.v_des, contact_approximation=args.contact_approximation,
-            builder=MiniCheetahBuilder(ground=args.ground)))
+            builder=MiniCheetahBuilder(ground=args.ground), ramp_time=args.ramp))
         return task.window_problem(0, task.x0), task.initial_guess()
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         params = MiniCheetahParams(v_des=args.v_des, window=args.window,
                                    contact_approximation=args.contact_approximation,
-                                   builder=MiniCheetahBuilder(ground=args.ground))
+                                   builder=MiniCheetahBuilder(ground=args.ground),
+                                   ramp_time=args.ramp)
         task = MiniCheetahTask(params)
 
         def summarize(xs: np.ndarray, us: np.ndarray) -> dict:
-            contacts = foot_contacts(task.dynamics, xs, us)
-            return {**base_metrics(task, xs), **gait_metrics(contacts),
-                    "foot_slip_speed": foot_slip(task.dynamics, xs, contacts),
-                    "contacts": contacts.astype(int).tolist()}
+            return gait_summary(task, xs, us)
 
         return RecedingHorizonSetup(task.window_problem, task.x0, task.initial_guess(),
                                     task.dynamics, params.window, asdict(params), summarize)
