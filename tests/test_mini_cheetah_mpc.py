@@ -175,3 +175,15 @@ def test_cli_mpc_reports_gait_metrics_by_its_stated_criterion(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "ramp_time" in err and len(err.strip().splitlines()) == 1
     assert not bad.exists()
+
+
+def test_first_window_can_iterate_longer(task):
+    config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=2, max_iterations=1,
+                                   first_max_iterations=3)
+    assert [config.iterations(r) for r in range(2)] == [3, 1]
+    result = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config).run(
+        task.x0, task.initial_guess())
+    assert result.stats[0].iterations > 1 and result.stats[1].iterations == 1
+    assert RecedingHorizonConfig(max_iterations=4).iterations(0) == 4
+    with pytest.raises(InputError, match="first_max_iterations"):
+        RecedingHorizonConfig(first_max_iterations=0)

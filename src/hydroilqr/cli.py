@@ -279,6 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
                           help="number of windows solved (100)")
         ex_p.add_argument("--shift", type=_positive_int, default=4,
                           help="steps executed per resolve (4)")
+        ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
+                          help="iteration cap of the first window, solved from the initial "
+                          "guess (default: --max-iterations)")
         ex_p.add_argument("--resume", action="store_true",
                           help="continue an interrupted run from its checkpoint in --output")
         ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -530,7 +533,8 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     options = _options(args)
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=args.max_iterations or 5)
+                                   max_iterations=args.max_iterations or 5,
+                                   first_max_iterations=args.first_iterations)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},

@@ -64,6 +64,8 @@ class RecedingHorizonConfig:
             resolve's final mu.
         shrinking: Every window ends at knot ``window`` (see the module docstring); needs
             ``(resolves - 1) * shift < window``.
+        first_max_iterations: Iteration cap of resolve 0, which starts from the initial guess
+            rather than a warm start (None: ``max_iterations``).
     """
 
     window: int = 40
@@ -72,10 +74,13 @@ class RecedingHorizonConfig:
     max_iterations: int = 5
     regularization: float | None = 0.0
     shrinking: bool = False
+    first_max_iterations: int | None = None
 
     def __post_init__(self) -> None:
-        for name in ("window", "shift", "resolves", "max_iterations"):
+        for name in ("window", "shift", "resolves", "max_iterations", "first_max_iterations"):
             value = getattr(self, name)
+            if name == "first_max_iterations" and value is None:
+                continue
             if not (isinstance(value, int) and value >= 1):
                 raise InputError(f"{name} must be a positive integer, got {value!r}")
         if self.regularization is not None and not (
@@ -87,6 +92,12 @@ class RecedingHorizonConfig:
         if self.shrinking and (self.resolves - 1) * self.shift >= self.window:
             raise InputError(f"{self.resolves} shrinking windows shifted by {self.shift} do not "
                              f"fit in {self.window} steps")
+
+    def iterations(self, resolve: int) -> int:
+        """Iteration cap of ``resolve``."""
+        if resolve == 0 and self.first_max_iterations is not None:
+            return self.first_max_iterations
+        return self.max_iterations
 
     def horizon(self, resolve: int) -> int:
         """Steps planned by ``resolve``."""
@@ -201,7 +212,7 @@ class RecedingHorizon:
                 _substeps(self.plant, problem.dynamics.time_step)  # fail before solving
             mu0 = state.mu if cfg.regularization is None else cfg.regularization
             result = self.solver.solve(problem, state.guess, mu0=mu0,
-                                       max_iterations=cfg.max_iterations)
+                                       max_iterations=cfg.iterations(r))
             steps = cfg.executed(r)
             executed = None if self.plant is None else execute(self.plant, result, steps)
             state.advance(r, result, cfg, self.solver.differentiator, executed)
