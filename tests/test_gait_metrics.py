@@ -12,6 +12,7 @@ from hydroilqr.examples.mini_cheetah import (
     longest_flight,
     pair_correlations,
     stride_frequency,
+    trot_foot_heights,
     trot_like,
 )
 
@@ -127,3 +128,18 @@ def test_ramped_target_is_continuous_and_reaches_v_des():
     assert plain.target_distance(37) == 0.7 * 37 * 0.005  # the paper's target, bit for bit
     with pytest.raises(InputError, match="ramp_time"):
         MiniCheetahParams(ramp_time=-0.1)
+
+
+def test_trot_prior_clock_is_a_trot():
+    params = MiniCheetahParams(trot_period=0.2, swing_height=0.05)  # 40 knots per stride
+    heights = trot_foot_heights(params, np.arange(400))
+    r = heights.min()
+    assert r == pytest.approx(0.0175) and heights.max() == pytest.approx(r + 0.05, abs=1e-3)
+    stance = heights < r + 1e-9
+    metrics = gait_metrics(stance, DT)
+    assert metrics["trot_like"] and metrics["correlation_diagonal"] == pytest.approx(1.0)
+    assert metrics["stride_frequency_mean_hz"] == pytest.approx(5.0)
+    # Swing peaks a quarter period into each foot's cycle: fl at knot 10, fr at knot 30.
+    assert heights[10, 0] == pytest.approx(r + 0.05) and heights[30, 1] == pytest.approx(r + 0.05)
+    with pytest.raises(InputError, match="trot_period"):
+        MiniCheetahParams(trot_period=0.0)

@@ -187,3 +187,31 @@ def test_first_window_can_iterate_longer(task):
     assert RecedingHorizonConfig(max_iterations=4).iterations(0) == 4
     with pytest.raises(InputError, match="first_max_iterations"):
         RecedingHorizonConfig(first_max_iterations=0)
+
+
+def test_trot_prior_prices_the_feet_of_the_clock():
+    from hydroilqr.examples.mini_cheetah import trot_foot_heights
+
+    params = MiniCheetahParams(v_des=1.0, window=WINDOW, trot_prior=100.0, trot_period=0.2)
+    prior = MiniCheetahTask(params)
+    plain = MiniCheetahTask(MiniCheetahParams(v_des=1.0, window=WINDOW))
+    problem = prior.window_problem(0, prior.x0)
+    names = [t.name for t in problem.running_cost.terms]
+    assert names[-4:] == ["fl_trot_prior", "fr_trot_prior", "hl_trot_prior", "hr_trot_prior"]
+    xs = prior.dynamics.rollout(prior.x0, prior.initial_guess())
+    us = prior.initial_guess()
+    extra = problem.cost(xs, us) - plain.window_problem(0, plain.x0).cost(xs, us)
+    # Standing feet: the prior prices each foot's height error against the clock.
+    plant = prior.dynamics.plant
+    context = plant.CreateDefaultContext()
+    z = np.empty((WINDOW, 4))
+    for k in range(WINDOW):
+        plant.SetPositionsAndVelocities(context, xs[k])
+        z[k] = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation()[2]
+                for f in ("LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT")]
+    ref = trot_foot_heights(params, np.arange(WINDOW))
+    assert extra == pytest.approx(0.5 * 0.005 * 100.0 * np.sum((z - ref) ** 2), rel=1e-9)
+    assert extra > 0
+    # Later windows read the clock at their own absolute knots.
+    later = prior.window_problem(7, prior.x0).running_cost.terms[-4]
+    assert later.target[0, 2] == pytest.approx(trot_foot_heights(params, np.array([7]))[0, 0])

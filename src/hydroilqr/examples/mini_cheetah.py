@@ -20,9 +20,10 @@ from typing import Literal
 
 import numpy as np
 
-from ..costs import QuadraticRunningCost, QuadraticTerminalCost
+from ..costs import CostSum, QuadraticRunningCost, QuadraticTerminalCost
 from ..dynamics import DrakeDynamics, DynamicsConfig
 from ..errors import InputError, check_choice
+from ..frame_costs import FramePositionTerm
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..models.mini_cheetah import (
     FOOT_FRAMES,
@@ -75,6 +76,11 @@ class MiniCheetahParams:
         ramp_time: Seconds over which the target velocity rises linearly from 0 to v_des (the
             target position is its integral); 0 (the paper) asks for v_des from the start.
         builder: Robot and ground.
+        trot_prior: Weight w (per m^2 s) of the optional gait-shaping cost, 0 (the paper's
+            prior-free problem) to leave it out: 0.5 w dt (z_foot - z_ref)^2 per foot and knot,
+            with z_ref from :func:`trot_foot_heights` (see there).
+        trot_period: Stride period of the prior's trot clock, s.
+        swing_height: Peak clearance of the prior's swing feet, m.
     """
 
     v_des: float = 1.0
@@ -84,6 +90,9 @@ class MiniCheetahParams:
     base_height: float = STANDING_BASE_HEIGHT
     builder: MiniCheetahBuilder = field(default_factory=MiniCheetahBuilder)
     ramp_time: float = 0.0
+    trot_prior: float = 0.0
+    trot_period: float = 0.3
+    swing_height: float = 0.05
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.v_des):
@@ -91,6 +100,11 @@ class MiniCheetahParams:
         if not (np.isfinite(self.ramp_time) and self.ramp_time >= 0):
             raise InputError(f"ramp_time must be a finite duration >= 0 s, got "
                              f"{self.ramp_time!r}")
+        for name in ("trot_prior", "trot_period", "swing_height"):
+            value = getattr(self, name)
+            bound = "> 0" if name == "trot_period" else ">= 0"
+            if not (np.isfinite(value) and value >= 0) or (name == "trot_period" and value == 0):
+                raise InputError(f"{name} must be finite and {bound}, got {value!r}")
 
     def target_velocity(self, k: int) -> float:
         """Target forward speed (m/s) at absolute knot k."""
@@ -104,6 +118,26 @@ class MiniCheetahParams:
             return 0.5 * self.v_des * t * t / self.ramp_time
         # Written so that ramp_time = 0 gives v_des k dt bit for bit (earlier results).
         return self.v_des * k * self.time_step - 0.5 * self.v_des * self.ramp_time
+
+
+#: Trot phase of each foot (fl, fr, hl, hr) on the prior's clock: diagonal pairs together.
+TROT_PHASES = (0.0, 0.5, 0.5, 0.0)
+
+
+def trot_foot_heights(params: MiniCheetahParams, knots: np.ndarray) -> np.ndarray:
+    """(len(knots), 4) reference heights of the foot sphere centres on a trot clock.
+
+    Each foot swings during the first half of its cycle (period ``params.trot_period``,
+    phase offsets :data:`TROT_PHASES`: fl and hr together, fr and hl half a period later) along
+    z = r + h sin(pi s), s in [0, 1) the swing's progress, h = ``params.swing_height``, and
+    stands (z = r, the sphere resting on the ground) during the second half: a contact-timing
+    and swing-clearance prior of the kind contact-implicit MPC for quadrupeds adds.
+    """
+    t = np.asarray(knots, dtype=float)[:, None] * params.time_step
+    cycle = (t / params.trot_period - np.array(TROT_PHASES)[None, :]) % 1.0
+    swing = cycle < 0.5
+    lift = params.swing_height * np.sin(np.pi * np.where(swing, 2.0 * cycle, 0.0))
+    return FOOT_RADIUS + lift
 
 
 def group_weights(space, groups) -> np.ndarray:
@@ -148,9 +182,22 @@ class MiniCheetahTask:
         space, nu = self.dynamics.state_space, self.dynamics.nu
         running = QuadraticRunningCost(space, nu, self.Q, self.R,
                                        np.stack([self.nominal(k0 + j) for j in range(n)]))
+        if self.params.trot_prior > 0:
+            running = CostSum(running, *self.trot_prior_terms(k0))
         terminal = QuadraticTerminalCost(space, self.Qf, self.nominal(k0 + n))
         return Problem(self.dynamics, x_start, n, running, terminal, name="mini-cheetah",
                        metadata={"params": asdict(self.params), "k0": k0})
+
+    def trot_prior_terms(self, k0: int) -> list[FramePositionTerm]:
+        """The gait-shaping terms of the window at knot ``k0`` (one per foot, z only)."""
+        n = self.params.window
+        heights = trot_foot_heights(self.params, np.arange(k0, k0 + n))
+        weight = self.params.time_step * self.params.trot_prior * np.array([0.0, 0.0, 1.0])
+        zeros = np.zeros(n)
+        return [FramePositionTerm(self.dynamics, frame,
+                                  np.column_stack([zeros, zeros, heights[:, j]]), weight,
+                                  name=f"{leg}_trot_prior")
+                for j, (leg, frame) in enumerate(zip(LEGS, FOOT_FRAMES, strict=True))]
 
     def initial_guess(self) -> np.ndarray:
         """Holding torques for every step of the first window."""
@@ -405,18 +452,26 @@ class MiniCheetahExample(Example):
         parser.add_argument("--ramp", type=float, default=0.0, metavar="SECONDS",
                             help="raise the target speed linearly from 0 to --v-des over "
                                  "SECONDS (0: the paper's step to v_des at t = 0)")
+        parser.add_argument("--trot-prior", type=float, default=0.0, metavar="W",
+                            help="weight of an optional gait-shaping cost: foot heights on a "
+                                 "trot clock (0: off, the paper's prior-free problem)")
+        parser.add_argument("--trot-period", type=float, default=0.3, metavar="S",
+                            help="stride period of the trot prior's clock, s (0.3)")
+        parser.add_argument("--swing-height", type=float, default=0.05, metavar="M",
+                            help="swing-foot clearance of the trot prior, m (0.05)")
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
             v_des=args.v_des, contact_approximation=args.contact_approximation,
-            builder=MiniCheetahBuilder(ground=args.ground), ramp_time=args.ramp))
+            builder=MiniCheetahBuilder(ground=args.ground), ramp_time=args.ramp,
+            **_prior_args(args)))
         return task.window_problem(0, task.x0), task.initial_guess()
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         params = MiniCheetahParams(v_des=args.v_des, window=args.window,
                                    contact_approximation=args.contact_approximation,
                                    builder=MiniCheetahBuilder(ground=args.ground),
-                                   ramp_time=args.ramp)
+                                   ramp_time=args.ramp, **_prior_args(args))
         task = MiniCheetahTask(params)
 
         def summarize(xs: np.ndarray, us: np.ndarray) -> dict:
@@ -431,6 +486,11 @@ class MiniCheetahExample(Example):
 
     def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray:
         return xs[:, 4:7]
+
+
+def _prior_args(args: argparse.Namespace) -> dict:
+    return {"trot_prior": args.trot_prior, "trot_period": args.trot_period,
+            "swing_height": args.swing_height}
 
 
 def params_from_dict(data: dict) -> MiniCheetahParams:
