@@ -123,7 +123,7 @@ def test_ramped_target_is_continuous_and_reaches_v_des():
     assert params.target_distance(79) == pytest.approx(0.5 * 0.395**2 / 0.4)
     assert params.target_distance(80) == pytest.approx(0.2)
     assert params.target_distance(200) == pytest.approx(0.8)
-    plain = MiniCheetahParams(v_des=0.7)
+    plain = MiniCheetahParams(v_des=0.7, ramp_time=0.0)
     assert plain.target_velocity(0) == 0.7
     assert plain.target_distance(37) == 0.7 * 37 * 0.005  # the paper's target, bit for bit
     with pytest.raises(InputError, match="ramp_time"):
@@ -143,3 +143,15 @@ def test_trot_prior_clock_is_a_trot():
     assert heights[10, 0] == pytest.approx(r + 0.05) and heights[30, 1] == pytest.approx(r + 0.05)
     with pytest.raises(InputError, match="trot_period"):
         MiniCheetahParams(trot_period=0.0)
+
+
+def test_results_from_before_the_ramp_rebuild_with_the_step_target():
+    from dataclasses import asdict
+
+    from hydroilqr.examples.mini_cheetah import params_from_dict
+
+    old = asdict(MiniCheetahParams())
+    del old["ramp_time"], old["trot_prior"], old["trot_period"], old["swing_height"]
+    assert params_from_dict(old).ramp_time == 0.0 and params_from_dict(old).trot_prior == 0.0
+    assert MiniCheetahParams().ramp_time == 0.4
+    assert params_from_dict(asdict(MiniCheetahParams(ramp_time=0.3))).ramp_time == 0.3

@@ -66,7 +66,7 @@ class MiniCheetahBuilder:
 
 @dataclass(frozen=True)
 class MiniCheetahParams:
-    """One gait run's numbers (defaults: the paper's).
+    """One gait run's numbers (defaults: the paper's, except the ramped start).
 
     Attributes:
         v_des: Target forward speed, m/s.
@@ -74,7 +74,10 @@ class MiniCheetahParams:
         contact_approximation: Drake's discrete contact approximation.
         base_height: Start height of the body origin, m.
         ramp_time: Seconds over which the target velocity rises linearly from 0 to v_des (the
-            target position is its integral); 0 (the paper) asks for v_des from the start.
+            target position is its integral). 0, the paper's target, asks for v_des from the
+            start: its first windows are solved by a leap (vertical velocity 1.35 m/s, 0.25 s
+            with all feet off at 1 m/s); the default 0.4 s has no flight phase (measured, see
+            README).
         builder: Robot and ground.
         trot_prior: Weight w (per m^2 s) of the optional gait-shaping cost, 0 (the paper's
             prior-free problem) to leave it out: 0.5 w dt (z_foot - z_ref)^2 per foot and knot,
@@ -89,7 +92,7 @@ class MiniCheetahParams:
     contact_approximation: str = "lagged"
     base_height: float = STANDING_BASE_HEIGHT
     builder: MiniCheetahBuilder = field(default_factory=MiniCheetahBuilder)
-    ramp_time: float = 0.0
+    ramp_time: float = 0.4
     trot_prior: float = 0.0
     trot_period: float = 0.3
     swing_height: float = 0.05
@@ -449,9 +452,10 @@ class MiniCheetahExample(Example):
         parser.add_argument("--ground", choices=GROUND_SHAPES, default="halfspace",
                             help="compliant ground: halfspace (default, ~2x faster) or the "
                                  "paper's 25 x 25 x 1 m box (same pressure field)")
-        parser.add_argument("--ramp", type=float, default=0.0, metavar="SECONDS",
+        parser.add_argument("--ramp", type=float, default=0.4, metavar="SECONDS",
                             help="raise the target speed linearly from 0 to --v-des over "
-                                 "SECONDS (0: the paper's step to v_des at t = 0)")
+                                 "SECONDS (0.4; 0: the paper's step to v_des at t = 0, which "
+                                 "starts with a leap)")
         parser.add_argument("--trot-prior", type=float, default=0.0, metavar="W",
                             help="weight of an optional gait-shaping cost: foot heights on a "
                                  "trot clock (0: off, the paper's prior-free problem)")
@@ -497,7 +501,9 @@ def params_from_dict(data: dict) -> MiniCheetahParams:
     """Inverse of ``asdict(MiniCheetahParams)``."""
     # Results written before the ground became selectable used the box.
     builder = {"ground": "box", **data["builder"]}
-    return MiniCheetahParams(**{**data, "builder": MiniCheetahBuilder(**builder)})
+    # ... and before the ramp, the paper's step target.
+    return MiniCheetahParams(**{"ramp_time": 0.0, **data,
+                                "builder": MiniCheetahBuilder(**builder)})
 
 
 EXAMPLE = MiniCheetahExample()
