@@ -5,7 +5,8 @@ Floating base + 12 actuated joints; rigid hydroelastic foot spheres, a compliant
 space with the pressure field of the paper's box unless ``ground='box'``);
 dt = 5 ms. The robot starts standing (base at 0.29 m, legs at [0, -0.8, 1.6]) with holding torques
 from a static balance as the initial guess. Each 0.2 s window (40 steps) tracks x_nom: a level
-body whose x advances at v_des, the standing joint angles, base velocity [v_des, 0, 0]. Costs
+body whose x advances at v_des, the standing joint angles, base velocity [v_des, 0, 0] (by
+default the target speed is ramped up from 0 over 0.4 s; the paper's starts at v_des). Costs
 (paper; running terms times dt) by group (orientation, position, joints, angular velocity, linear
 velocity, joint velocity): Q = (2, 1, 0, 0.01, 0.01, 0.01), Qf = (10, 5, 0.1, 1, 1, 0.01),
 R = 0.01 I. The paper weights the 4 quaternion entries; on the 3-entry rotation vector of the
