@@ -133,3 +133,85 @@ def test_shrinking_windows_share_the_final_knot():
     assert RecedingHorizonConfig(window=12, shift=5, resolves=3).horizon(2) == 12
     with pytest.raises(InputError, match="do not fit"):
         RecedingHorizonConfig(window=10, shift=5, resolves=3, shrinking=True)
+
+
+def test_ramped_target_starts_at_rest():
+    ramped = MiniCheetahTask(MiniCheetahParams(v_des=1.0, window=WINDOW, ramp_time=0.1))
+    nq = ramped.dynamics.state_space.nq
+    problem = ramped.window_problem(0, ramped.x0)
+    assert ramped.nominal(0)[nq + 3] == 0.0 and ramped.nominal(0)[4] == ramped.x0[4]
+    assert ramped.nominal(10)[nq + 3] == pytest.approx(0.5)
+    assert ramped.nominal(40)[4] == pytest.approx(ramped.x0[4] + 0.15)
+    assert problem.horizon == WINDOW
+
+
+def test_cli_mpc_reports_gait_metrics_by_its_stated_criterion(tmp_path, capsys):
+    import json
+
+    from hydroilqr.cli import main
+    from hydroilqr.examples.mini_cheetah import TROT_CRITERION, trot_like
+
+    out = tmp_path / "ramp"
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
+              "--max-iterations", "1", "--derivatives", "forward", "--no-progress")
+    assert main([*common, "--ramp", "0.02", "-o", str(out)]) == 0
+    capsys.readouterr()
+    meta = json.loads((out / "mpc.json").read_text())
+    summary = meta["summary"]
+    assert meta["params"]["ramp_time"] == 0.02
+    assert summary["trot_criterion"] == TROT_CRITERION
+    contacts = np.load(out / "mpc.npz")["contacts"]
+    recomputed = gait_metrics(contacts, 0.005)
+    assert summary["trot_like"] == trot_like(
+        {k: recomputed[f"correlation_{k}"] for k in ("diagonal", "lateral", "front_back")},
+        recomputed["duty_factor"])
+    assert summary["longest_flight_s"] == recomputed["longest_flight_s"]
+    assert set(summary["foot_slip_speed"]) == set(summary["foot_centre_speed"]) == {
+        "fl", "fr", "hl", "hr"}
+    assert {"velocity_error_last_s", "velocity_tracked", "max_vertical_velocity_start",
+            "longest_flight_start_s", "stride_frequency_mean_hz"} <= set(summary)
+    bad = tmp_path / "bad"
+    code = main([*common, "--ramp", "-1", "-o", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2 and "ramp_time" in err and len(err.strip().splitlines()) == 1
+    assert not bad.exists()
+
+
+def test_first_window_can_iterate_longer(task):
+    config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=2, max_iterations=1,
+                                   first_max_iterations=3)
+    assert [config.iterations(r) for r in range(2)] == [3, 1]
+    result = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config).run(
+        task.x0, task.initial_guess())
+    assert result.stats[0].iterations > 1 and result.stats[1].iterations == 1
+    assert RecedingHorizonConfig(max_iterations=4).iterations(0) == 4
+    with pytest.raises(InputError, match="first_max_iterations"):
+        RecedingHorizonConfig(first_max_iterations=0)
+
+
+def test_trot_prior_prices_the_feet_of_the_clock():
+    from hydroilqr.examples.mini_cheetah import trot_foot_heights
+
+    params = MiniCheetahParams(v_des=1.0, window=WINDOW, trot_prior=100.0, trot_period=0.2)
+    prior = MiniCheetahTask(params)
+    plain = MiniCheetahTask(MiniCheetahParams(v_des=1.0, window=WINDOW))
+    problem = prior.window_problem(0, prior.x0)
+    names = [t.name for t in problem.running_cost.terms]
+    assert names[-4:] == ["fl_trot_prior", "fr_trot_prior", "hl_trot_prior", "hr_trot_prior"]
+    xs = prior.dynamics.rollout(prior.x0, prior.initial_guess())
+    us = prior.initial_guess()
+    extra = problem.cost(xs, us) - plain.window_problem(0, plain.x0).cost(xs, us)
+    # Standing feet: the prior prices each foot's height error against the clock.
+    plant = prior.dynamics.plant
+    context = plant.CreateDefaultContext()
+    z = np.empty((WINDOW, 4))
+    for k in range(WINDOW):
+        plant.SetPositionsAndVelocities(context, xs[k])
+        z[k] = [plant.GetFrameByName(f).CalcPoseInWorld(context).translation()[2]
+                for f in ("LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT")]
+    ref = trot_foot_heights(params, np.arange(WINDOW))
+    assert extra == pytest.approx(0.5 * 0.005 * 100.0 * np.sum((z - ref) ** 2), rel=1e-9)
+    assert extra > 0
+    # Later windows read the clock at their own absolute knots.
+    later = prior.window_problem(7, prior.x0).running_cost.terms[-4]
+    assert later.target[0, 2] == pytest.approx(trot_foot_heights(params, np.array([7]))[0, 0])
