@@ -21,7 +21,11 @@ from hydroilqr.playback import PlaybackConfig, play
 
 @pytest.fixture(scope="module")
 def forward_solve():
-    problem = make_problem(scenario="forward", horizon=20)
+    # With the paper's target weight (100) a 0.2 s push sits on a plateau (the arm resting on
+    # the ball costs about as much as pushing it) and leaves it, or not, after 12+ iterations
+    # depending on Drake's version (1.51 yes, 1.58 no). A 1000 weight pulls the ball towards
+    # the target from the first iterations on both.
+    problem = make_problem(scenario="forward", horizon=20, target_weight=1000.0)
     options = SolverOptions(max_iterations=20, derivative_method="autodiff")
     result = ILQR(options).solve(problem, gravity_compensation(problem))
     return problem, result
