@@ -230,3 +230,18 @@ def test_spec_bytes(spec_dir, content):
     path = spec_dir / "raw.toml"
     path.write_bytes(content)
     accepts_or_input_error(lambda: read_spec(path))
+
+
+def test_zero_quaternion_is_an_input_error(systems):
+    dyn = systems[1]  # floating base: x = [quaternion, position, hinge, v]
+    space, x = dyn.state_space, dyn.default_state()
+    bad = x.copy()
+    bad[space.quaternion_starts[0]:space.quaternion_starts[0] + 4] = 0.0
+    with pytest.raises(InputError, match="zero quaternion"):
+        QuadraticRunningCost(space, dyn.nu, np.ones(space.ndx), 1.0, bad)
+    with pytest.raises(InputError, match="zero quaternion"):
+        QuadraticTerminalCost(space, np.ones(space.ndx), bad)
+    running = QuadraticRunningCost(space, dyn.nu, np.ones(space.ndx), 1.0, x)
+    terminal = QuadraticTerminalCost(space, np.ones(space.ndx), x)
+    with pytest.raises(InputError, match="zero quaternion"):
+        Problem(dyn, bad, 3, running, terminal)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, as_array, as_vector, as_weight, brief
+from .errors import InputError, as_array, as_vector, as_weight, brief, normalized
 from .state import StateSpace
 
 
@@ -87,9 +87,9 @@ def _nominal(space: StateSpace, x_nom, name: str) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {brief(x_nom)}") from exc
     if arr.ndim == 1:
-        return space.normalize(as_vector(name, arr, space.nx))
+        return normalized(space, name, as_vector(name, arr, space.nx))
     if arr.ndim == 2 and arr.shape[1] == space.nx:
-        return space.normalize(as_array(name, arr, arr.shape))
+        return normalized(space, name, as_array(name, arr, arr.shape))
     raise InputError(f"{name} must have shape ({space.nx},) or (N, {space.nx}), got {arr.shape}")
 
 
@@ -184,7 +184,8 @@ class QuadraticTerminalCost(TerminalCost):
     def __init__(self, space: StateSpace, Qf, x_nom) -> None:
         self.space = space
         self.Qf = as_weight("Qf", Qf, space.ndx)
-        self.x_nom = space.normalize(as_vector("terminal x_nom", x_nom, space.nx))
+        self.x_nom = normalized(space, "terminal x_nom",
+                                as_vector("terminal x_nom", x_nom, space.nx))
         self._err = _TrackingError(space, self.x_nom)
 
     def value(self, x):

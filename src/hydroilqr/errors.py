@@ -99,3 +99,12 @@ def brief(value, limit: int = 60) -> str:
     """``repr(value)`` on one short line, for error messages about arbitrary user values."""
     text = " ".join(repr(value).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def normalized(space, name: str, x: np.ndarray) -> np.ndarray:
+    """``space.normalize(x)`` for a finite x; a zero quaternion (no rotation) is an InputError."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = space.normalize(x)
+    if not np.all(np.isfinite(out)):
+        raise InputError(f"{name} has a zero quaternion (a unit quaternion is w, x, y, z)")
+    return out

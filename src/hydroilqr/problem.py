@@ -12,7 +12,7 @@ import numpy as np
 
 from .costs import RunningCost, TerminalCost
 from .dynamics import DrakeDynamics
-from .errors import InputError, as_vector, brief
+from .errors import InputError, as_vector, brief, normalized
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class Problem:
         if not isinstance(self.horizon, int | np.integer) or self.horizon < 1:
             raise InputError(f"horizon must be a positive integer, got {brief(self.horizon)}")
         object.__setattr__(self, "horizon", int(self.horizon))
-        x0 = dyn.state_space.normalize(as_vector("x0", self.x0, dyn.nx))
+        x0 = normalized(dyn.state_space, "x0", as_vector("x0", self.x0, dyn.nx))
         object.__setattr__(self, "x0", x0)
         if not isinstance(self.running_cost, RunningCost):
             raise InputError("running_cost must be a hydroilqr RunningCost")
