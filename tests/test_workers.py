@@ -136,3 +136,12 @@ def test_pool_rejects_bad_sizes_and_methods():
             WorkerPool(bad)
     with pytest.raises(InputError, match="start method"):
         WorkerPool(1, start_method="teleport")
+
+
+def test_cli_restores_the_callers_sigterm_handler(tmp_path):
+    from hydroilqr.cli import main
+
+    before = signal.getsignal(signal.SIGTERM)
+    assert main(["solve", "cart-pole-wall", "--horizon", "3", "--workers", "1",
+                 "--option", "max_iterations=1", "-o", str(tmp_path / "out")]) == 0
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -805,12 +805,23 @@ def _terminated(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
 
+@contextlib.contextmanager
+def _sigterm_as_exit():
+    """SIGTERM raises SystemExit while a command runs (the caller's handler is restored)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminated)
     commands = {
         "solve": _cmd_solve, "sweep-modulus": _cmd_sweep, "sweep-kinova": _cmd_sweep_kinova,
         "mpc": _cmd_mpc, "playback": _cmd_playback, "view": _cmd_view,
@@ -818,7 +829,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     try:
         if args.command in commands:
-            return commands[args.command](args)
+            with _sigterm_as_exit():
+                return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
     except HydroIlqrError as exc:
         print(f"hydroilqr: error: {exc}", file=sys.stderr)
