@@ -958,6 +958,19 @@ def _terminated(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
 
+@contextlib.contextmanager
+def _sigterm_as_exit():
+    """SIGTERM raises SystemExit while a command runs (the caller's handler is restored)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    previous = signal.signal(signal.SIGTERM, _terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit status.
 
@@ -968,8 +981,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     debug = args.debug or os.environ.get("HYDROILQR_DEBUG", "") not in ("", "0")
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminated)
     commands = {
         "solve": _cmd_solve, "sweep-modulus": _cmd_sweep, "sweep-kinova": _cmd_sweep_kinova,
         "mpc": _cmd_mpc, "playback": _cmd_playback, "view": _cmd_view,
@@ -984,7 +995,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             check_output_dir(output)
         if args.command in commands:
-            return commands[args.command](args)
+            with _sigterm_as_exit():
+                return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
     except KeyboardInterrupt:
         print("hydroilqr: interrupted", file=sys.stderr)

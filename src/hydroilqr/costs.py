@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError, as_array, as_vector, as_weight, brief
+from .errors import InputError, as_array, as_vector, as_weight, brief, normalized
 from .state import StateSpace
 
 
@@ -156,9 +156,9 @@ def _nominal(space: StateSpace, x_nom, name: str) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {brief(x_nom)}") from exc
     if arr.ndim == 1:
-        return space.normalize(as_vector(name, arr, space.nx))
+        return normalized(space, name, as_vector(name, arr, space.nx))
     if arr.ndim == 2 and arr.shape[1] == space.nx:
-        return space.normalize(as_array(name, arr, arr.shape))
+        return normalized(space, name, as_array(name, arr, arr.shape))
     raise InputError(f"{name} must have shape ({space.nx},) or (N, {space.nx}), got {arr.shape}")
 
 
