@@ -646,7 +646,6 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     # Everything that can be refused is checked before the progress bar starts.
     done = resolves_done(out, config, identity) if args.resume else 0
-    # The pool is started before the progress bar's thread: forked workers inherit no threads.
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
         bar.update(task, completed=done)
