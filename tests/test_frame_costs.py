@@ -264,6 +264,8 @@ def test_frame_costs_give_the_same_result_on_workers(reach):
         parallel = solver.solve(problem, us0)
     np.testing.assert_array_equal(parallel.xs, serial.xs)
     assert parallel.cost == serial.cost
+    # A backtracked step: its trials beyond the first were priced by the workers.
+    assert any(record.line_search_trials > 1 for record in serial.history)
 
 
 def test_a_fresh_process_rebuilds_the_plant_of_a_frame_cost(reach, rng):
