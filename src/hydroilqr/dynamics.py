@@ -38,6 +38,20 @@ def _first_bad(values: np.ndarray) -> str:
     return f"first at index {index}: {values[index]}"
 
 
+def _finite_vector(kind: str, value, size: int) -> np.ndarray:
+    """``value`` as a float vector (size,): InputError if not numeric or misshapen, DynamicsError
+    if it holds NaN or inf (Drake would abort on it)."""
+    try:
+        value = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"the {kind} must be a numeric vector ({one_line(exc)})") from exc
+    if value.shape != (size,):
+        raise InputError(f"the {kind} must have shape ({size},), got {value.shape}")
+    if not np.isfinite(value).all():
+        raise DynamicsError(f"the {kind} has NaN or inf entries ({_first_bad(value)})")
+    return value
+
+
 @dataclass(frozen=True)
 class PairDistance:
     """Signed distance between two collision geometries at one state.
@@ -286,28 +300,11 @@ class DrakeDynamics:
             InputError: Not numeric or of the wrong size.
             DynamicsError: NaN or inf in x or u (e.g. a diverged rollout).
         """
-        x = self._checked_state(x)
-        try:
-            u = np.asarray(u, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"the input must be a numeric vector ({one_line(exc)})") from exc
-        if u.shape != (self.nu,):
-            raise InputError(f"the input must have shape ({self.nu},), got {u.shape}")
-        if not np.isfinite(u).all():
-            raise DynamicsError(f"the input has NaN or inf entries ({_first_bad(u)})")
-        return x, u
+        return self._checked_state(x), _finite_vector("input", u, self.nu)
 
     def _checked_state(self, x) -> np.ndarray:
         """x as a finite float vector of size (nx,) (the state half of :meth:`checked`)."""
-        try:
-            x = np.asarray(x, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"the state must be a numeric vector ({one_line(exc)})") from exc
-        if x.shape != (self.nx,):
-            raise InputError(f"the state must have shape ({self.nx},), got {x.shape}")
-        if not np.isfinite(x).all():
-            raise DynamicsError(f"the state has NaN or inf entries ({_first_bad(x)})")
-        return x
+        return _finite_vector("state", x, self.nx)
 
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
         """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""

@@ -362,10 +362,8 @@ def rollout_policy(
         dx = xs[t] - xs_bar[t] if euclidean else space.diff(xs[t], xs_bar[t])
         u = us_bar[t] + eps * k[t] + K[t] @ dx
         us[t] = np.clip(u, lower, upper) if bounded else u
+        # step checks its input and refuses a next state that overflowed (DynamicsError).
         xs[t + 1] = dyn.step(xs[t], us[t])
-    # Drake rejects non-finite inputs itself; this catches a state that overflowed quietly.
-    if not np.all(np.isfinite(xs)):
-        raise DynamicsError("the rollout left the finite numbers")
     return xs, us
 
 
