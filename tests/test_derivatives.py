@@ -210,7 +210,8 @@ def test_keypoints_off_computes_every_knot_exactly():
     problem = make_problem(horizon=12)
     for mode, computed in (("off", 12), ("interval", 4)):  # interval 5: knots 0, 5, 10, 11
         counting = _Counting(make_differentiator("central"))
-        options = SolverOptions(max_iterations=1, keypoints=mode, final_policy=False)
+        options = SolverOptions(max_iterations=1, keypoints=mode, final_policy=False,
+                                strategy="single")
         ILQR(options, differentiator=counting).solve(problem)
         assert counting.knots == computed, mode
 

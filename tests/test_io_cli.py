@@ -18,7 +18,7 @@ from hydroilqr.io import load_result, save_result, write_files_atomically
 @pytest.fixture(scope="module")
 def short_result():
     problem = make_problem(horizon=30)
-    options = SolverOptions(max_iterations=3)
+    options = SolverOptions(max_iterations=3, strategy="single")  # the damped solver
     return problem, options, ILQR(options).solve(problem)
 
 

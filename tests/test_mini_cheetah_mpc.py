@@ -97,7 +97,8 @@ def test_resume_refuses_a_different_run(task, tmp_path):
 
 
 def test_warm_start_reaches_the_cold_cost_in_fewer_iterations(task):
-    solver = ILQR(SolverOptions(derivative_method="forward", rel_cost_tolerance=1e-3))
+    solver = ILQR(SolverOptions(derivative_method="forward", rel_cost_tolerance=1e-3,
+                                strategy="single"))
     first = solver.solve(task.window_problem(0, task.x0), task.initial_guess(), max_iterations=30)
     shift = 2
     x_start = first.xs[shift]

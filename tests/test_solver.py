@@ -97,7 +97,7 @@ class _WrongSignB(Differentiator):
 def test_regularization_rises_after_each_failed_step():
     problem = linear_problem()
     wrong = _WrongSignB()
-    options = SolverOptions(mu_init=1e-3, min_step=0.5, mu_max=1e6)
+    options = SolverOptions(mu_init=1e-3, min_step=0.5, mu_max=1e6, strategy="single")
     result = ILQR(options, differentiator=wrong).solve(problem)
     assert result.status.value == "regularization_limit"
     assert not any(r.accepted for r in result.history)
@@ -171,7 +171,9 @@ def test_cart_pole_figures_on_a_measured_drake(cart_pole_solves, drake):
     _, default, vanilla = cart_pole_solves
     for result, (cost, iterations) in zip((default, vanilla), CART_POLE_FIGURES[drake].values(),
                                           strict=True):
-        assert result.cost == pytest.approx(cost, abs=1e-6)
+        # 1e-5 relative: a fresh venv's numpy moved the default's 7th digit (4.791714 ->
+        # 4.791693); a changed basin or schedule moves far more.
+        assert result.cost == pytest.approx(cost, rel=1e-5)
         assert result.iterations == iterations
 
 

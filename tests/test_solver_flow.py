@@ -23,6 +23,11 @@ from hydroilqr import (
 from hydroilqr.parallel import WorkerPool, _jacobian_chunk, register_system
 from hydroilqr.solver import StepOutcome, _Trial, backward_pass
 
+
+def Single(**fields):
+    """SolverOptions of one solver (the default strategy is a portfolio)."""
+    return SolverOptions(**{"strategy": "single", **fields})
+
 N = 20
 Q, R, QF = np.diag([1.0, 0.1]), np.array([[0.01]]), np.diag([50.0, 5.0])
 X0, XNOM = np.array([1.0, -0.5]), np.array([0.3, 0.0])
@@ -55,7 +60,7 @@ FAILS_ABOVE_2 = FakeDynamics(fail_above=2.0)  # a Drake-like failure for |u| > 2
 
 
 def test_exact_model_full_step_then_expected_reduction_stop():
-    result, jac = solve(fake_problem(), SolverOptions(regularization="none"))
+    result, jac = solve(fake_problem(), Single(regularization="none"))
     first, second = result.history
     assert first.accepted and first.step_size == 1.0 and first.line_search_trials == 1
     assert first.actual_reduction == pytest.approx(first.expected_reduction, rel=1e-9)
@@ -67,7 +72,7 @@ def test_exact_model_full_step_then_expected_reduction_stop():
 
 
 def test_full_step_with_negligible_relative_progress_converges():
-    options = SolverOptions(regularization="none", expected_reduction_tolerance=0.0)
+    options = Single(regularization="none", expected_reduction_tolerance=0.0)
     result, _ = solve(fake_problem(NONLINEAR), options)
     last = result.history[-1]
     assert result.status is SolveStatus.CONVERGED
@@ -79,7 +84,7 @@ def test_full_step_with_negligible_relative_progress_converges():
 
 
 def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
-    result, _ = solve(fake_problem(FAILS_ABOVE_2), SolverOptions(regularization="none",
+    result, _ = solve(fake_problem(FAILS_ABOVE_2), Single(regularization="none",
                                                                   max_iterations=3))
     first = result.history[0]
     assert first.accepted and first.step_size == 0.5 and first.line_search_trials == 2
@@ -89,14 +94,14 @@ def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
 
 def test_trial_returns_infinite_cost_when_the_rollout_fails():
     problem = fake_problem(FAILS_ABOVE_2)
-    state = ILQR(SolverOptions(), differentiator=FakeJacobian()).start(problem)
+    state = ILQR(Single(), differentiator=FakeJacobian()).start(problem)
     bp = type("BP", (), {"k": np.full((N, 1), 10.0), "K": np.zeros((N, 1, 2))})()
     xs, us, cost = _Trial(problem, state.xs, state.us, bp)(1.0)
     assert xs is None and us is None and cost == np.inf
 
 
 def test_rejected_line_search_raises_mu_until_the_limit():
-    options = SolverOptions(mu_init=20.0, mu_max=1e3)
+    options = Single(mu_init=20.0, mu_max=1e3)
     result, jac = solve(fake_problem(), options, scale=-1.0)  # every model step goes uphill
     assert result.status is SolveStatus.REGULARIZATION_LIMIT
     assert not any(r.accepted for r in result.history)
@@ -116,7 +121,7 @@ def test_vanilla_stops_when_the_line_search_fails():
 
 
 def test_mu_schedule_decreases_after_long_steps_and_increases_after_short_ones():
-    options = SolverOptions(mu_init=1e-3, max_iterations=6)
+    options = Single(mu_init=1e-3, max_iterations=6)
     result, _ = solve(fake_problem(FAILS_ABOVE_2), options)
     eps = [r.step_size for r in result.history]
     mus = [r.regularization for r in result.history]
@@ -137,13 +142,13 @@ def test_mu_schedule_decreases_after_long_steps_and_increases_after_short_ones()
 
 
 def test_mu_falls_to_zero_below_mu_min():
-    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(mu_init=1e-3, mu_min=2e-4))
+    result, _ = solve(fake_problem(NONLINEAR), Single(mu_init=1e-3, mu_min=2e-4))
     mus = [r.regularization for r in result.history]
     assert mus == [1e-3, 5e-4, 0.0]  # 1e-3 / 2 / 4 < mu_min
 
 
 def test_stall_rule_stops_after_several_short_steps():
-    options = SolverOptions(regularization="none", rel_cost_tolerance=0.2, stall_iterations=2)
+    options = Single(regularization="none", rel_cost_tolerance=0.2, stall_iterations=2)
     result, _ = solve(fake_problem(FAILS_ABOVE_2), options)
     assert result.status is SolveStatus.CONVERGED
     history = result.history
@@ -155,7 +160,7 @@ def test_stall_rule_stops_after_several_short_steps():
 
 
 def test_absolute_tolerance_stops_at_the_first_small_reduction():
-    options = SolverOptions(regularization="none", abs_cost_tolerance=1.0, rel_cost_tolerance=0.0)
+    options = Single(regularization="none", abs_cost_tolerance=1.0, rel_cost_tolerance=0.0)
     result, _ = solve(fake_problem(FAILS_ABOVE_2), options)
     assert result.status is SolveStatus.CONVERGED
     reductions = [r.actual_reduction for r in result.history]
@@ -165,7 +170,7 @@ def test_absolute_tolerance_stops_at_the_first_small_reduction():
 def test_backward_pass_failure_without_regularization_is_reported_to_the_callback():
     seen = []
     # B = 0 and R = 0: Q_uu = 0 is not positive definite.
-    result, _ = solve(fake_problem(R=np.zeros((1, 1))), SolverOptions(regularization="none"),
+    result, _ = solve(fake_problem(R=np.zeros((1, 1))), Single(regularization="none"),
                       scale=0.0, callback=seen.append)
     assert result.status is SolveStatus.BACKWARD_PASS_FAILED
     assert result.iterations == 1 and seen == list(result.history)
@@ -175,7 +180,7 @@ def test_backward_pass_failure_without_regularization_is_reported_to_the_callbac
 @pytest.mark.parametrize("regularization", ["control", "state"])
 def test_backward_pass_failure_at_every_mu_is_the_regularization_limit(regularization):
     seen = []
-    options = SolverOptions(regularization=regularization, mu_max=1.0)
+    options = Single(regularization=regularization, mu_max=1.0)
     result, _ = solve(fake_problem(R=np.zeros((1, 1))), options, scale=0.0, mu0=1e-3,
                       callback=seen.append)
     assert result.status is SolveStatus.REGULARIZATION_LIMIT
@@ -186,7 +191,7 @@ def test_backward_pass_failure_at_every_mu_is_the_regularization_limit(regulariz
 
 
 def test_iteration_cap_and_solve_override():
-    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(), max_iterations=2)
+    result, _ = solve(fake_problem(NONLINEAR), Single(), max_iterations=2)
     assert result.status is SolveStatus.MAX_ITERATIONS and result.iterations == 2
 
 
@@ -194,23 +199,23 @@ def test_callback_returning_true_stops_the_solve():
     def stop_at_two(record):
         return record.iteration == 2
 
-    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(), callback=stop_at_two)
+    result, _ = solve(fake_problem(NONLINEAR), Single(), callback=stop_at_two)
     assert result.status is SolveStatus.STOPPED_BY_CALLBACK and result.iterations == 2
     assert not result.converged
     # Only True stops: any other return value (e.g. a truthy record) is ignored.
-    full, _ = solve(fake_problem(NONLINEAR), SolverOptions(), callback=lambda r: r)
+    full, _ = solve(fake_problem(NONLINEAR), Single(), callback=lambda r: r)
     assert full.status is SolveStatus.CONVERGED and full.iterations > 2
 
 
 def test_stop_rule_wins_over_the_callback():
-    result, _ = solve(fake_problem(NONLINEAR), SolverOptions(max_iterations=3),
+    result, _ = solve(fake_problem(NONLINEAR), Single(max_iterations=3),
                       callback=lambda r: True if r.iteration == 3 else None)
     assert result.status is SolveStatus.MAX_ITERATIONS
 
 
 def test_final_policy_is_the_backward_pass_at_the_returned_trajectory():
     problem = fake_problem(NONLINEAR)
-    options = SolverOptions(max_iterations=4)
+    options = Single(max_iterations=4)
     result, jac = solve(problem, options)
     assert result.history[-1].accepted  # the last iteration moved the trajectory
     gains, feedforward = fresh_gains(problem, result.xs, result.us, result.final_regularization)
@@ -220,7 +225,7 @@ def test_final_policy_is_the_backward_pass_at_the_returned_trajectory():
     assert result.policy_time > 0.0
     # Without it the gains are those of the previous trajectory (what solves used to return).
     stale, _ = solve(problem, options, final_policy=False)
-    previous, _ = solve(problem, SolverOptions(max_iterations=3, final_policy=False))
+    previous, _ = solve(problem, Single(max_iterations=3, final_policy=False))
     mu = stale.history[-1].regularization
     old_gains, _ = fresh_gains(problem, previous.xs, previous.us, mu)
     assert np.array_equal(stale.xs, result.xs) and stale.cost == result.cost
@@ -230,7 +235,7 @@ def test_final_policy_is_the_backward_pass_at_the_returned_trajectory():
 
 
 def test_policy_rejects_bad_knots_and_states():
-    result, _ = solve(fake_problem(NONLINEAR), SolverOptions())
+    result, _ = solve(fake_problem(NONLINEAR), Single())
     policy = result.policy()
     assert policy(N - 1, result.xs[N - 1]) == pytest.approx(result.us[N - 1])
     for k in (-1, N, 1.5, True, "0"):
@@ -243,13 +248,13 @@ def test_policy_rejects_bad_knots_and_states():
 
 def test_step_api_matches_solve_and_refuses_to_go_past_a_stop():
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     state = solver.start(problem)
     outcomes = []
     while solver.iterate(state) is None:
         outcomes.append(state.outcome)
     stepped = solver.finish(state)
-    reference, _ = solve(problem, SolverOptions())
+    reference, _ = solve(problem, Single())
     assert np.array_equal(stepped.xs, reference.xs) and stepped.cost == reference.cost
     assert stepped.status is reference.status and np.array_equal(stepped.gains, reference.gains)
     assert set(outcomes) == {StepOutcome.ACCEPTED}
@@ -260,13 +265,13 @@ def test_step_api_matches_solve_and_refuses_to_go_past_a_stop():
 def test_step_and_stop_rule_loop_finishes_with_the_rules_status():
     # The README's other loop: step() and stop_rule() by hand, no iterate() to store the status.
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     state = solver.start(problem)
     solver.step(state)
     while (status := solver.stop_rule(state)) is None:
         solver.step(state)
     result = solver.finish(state)
-    reference, _ = solve(problem, SolverOptions())
+    reference, _ = solve(problem, Single())
     assert status is reference.status is SolveStatus.CONVERGED
     assert result.status is status and result.cost == reference.cost
 
@@ -291,7 +296,7 @@ class _CountingExecutor(ThreadPoolExecutor):
 def test_a_solve_uses_only_the_workers_it_is_given(workers):
     problem = fake_problem(FAILS_ABOVE_2)
     register_system(problem.dynamics.recipe, problem.dynamics)
-    options = SolverOptions(mu_init=1e-3, max_iterations=6)
+    options = Single(mu_init=1e-3, max_iterations=6)
     serial, _ = solve(problem, options)
     with _CountingExecutor(3) as executor:
         solver = ILQR(options, differentiator=FakeJacobian(), pool=WorkerPool(3, executor))
@@ -317,7 +322,7 @@ def test_a_solve_uses_only_the_workers_it_is_given(workers):
 
 
 def test_start_validates_its_arguments():
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     problem = fake_problem()
     for bad in (np.nan, -1.0, np.inf, "abc", True):
         with pytest.raises(InputError, match="mu0"):
@@ -351,10 +356,10 @@ def test_start_validates_its_arguments():
 )
 def test_options_reject_wrong_types_with_an_input_error(field, value):
     with pytest.raises(InputError, match=field.replace("_", "[_ ]")):
-        SolverOptions(**{field: value})
+        Single(**{field: value})
 
 
 def test_options_accept_numpy_numbers():
-    options = SolverOptions(workers=np.int64(2), mu_init=np.float32(1.0), final_policy=np.True_)
+    options = Single(workers=np.int64(2), mu_init=np.float32(1.0), final_policy=np.True_)
     assert type(options.workers) is int and options.workers == 2
     assert options.final_policy is True

@@ -13,6 +13,11 @@ from test_solver_flow import NONLINEAR, fake_problem
 from hydroilqr import ILQR, InputError, SolverOptions, SolveStatus
 from hydroilqr.portfolio import DEFAULT_MEMBERS, PAPER_CHANGES, Member, Portfolio
 
+
+def Single(**fields):
+    """SolverOptions of one solver (the default strategy is a portfolio)."""
+    return SolverOptions(**{"strategy": "single", **fields})
+
 FAST = Member("fast", {"regularization": "none"})  # exact Newton steps on the fake system
 SLOW = Member("slow", {"mu_init": 1e6, "rel_cost_tolerance": 0.0, "max_iterations": 60})  # crawls
 
@@ -23,11 +28,11 @@ def solve_single(problem, options):
 
 def test_the_cheapest_member_is_returned_as_its_single_solve_would_be():
     problem = fake_problem(NONLINEAR)
-    options = SolverOptions(max_iterations=3)
+    options = Single(max_iterations=3)
     members = (Member("damped"), Member("undamped", {"mu_init": 0.0}), FAST)
     solver = ILQR(options, differentiator=FakeJacobian())
     result = Portfolio(solver, members, prune_progress=0.0).solve(problem)
-    singles = {m.name: solve_single(problem, SolverOptions(max_iterations=3, **m.changes))
+    singles = {m.name: solve_single(problem, Single(max_iterations=3, **m.changes))
                for m in members}
     best = min(singles, key=lambda name: singles[name].cost)
     assert result.member == best
@@ -48,12 +53,12 @@ def test_the_cheapest_member_is_returned_as_its_single_solve_would_be():
 
 def test_a_stalled_member_worse_than_a_finished_one_is_cancelled():
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     result = Portfolio(solver, (SLOW, FAST)).solve(problem)
     summary = {m["name"]: m for m in result.members}
     assert result.member == "fast" and summary["fast"]["status"] == "converged"
     assert summary["slow"]["status"] == "cancelled"
-    alone = solve_single(problem, SolverOptions(**SLOW.changes))
+    alone = solve_single(problem, Single(**SLOW.changes))
     assert summary["slow"]["iterations"] < alone.iterations
     assert summary["slow"]["cost"] > result.cost
     # Without pruning it runs to its own end.
@@ -63,17 +68,17 @@ def test_a_stalled_member_worse_than_a_finished_one_is_cancelled():
 
 def test_a_member_still_descending_is_not_cancelled():
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     # Damped: worse than FAST after FAST stops, but each iteration still gains > 1 %.
     result = Portfolio(solver, (Member("damped"), FAST)).solve(problem)
     damped = result.members[0]
     assert damped["status"] != "cancelled"
-    assert damped["iterations"] == solve_single(problem, SolverOptions()).iterations
+    assert damped["iterations"] == solve_single(problem, Single()).iterations
 
 
 def test_callback_true_stops_every_member():
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     seen = []
 
     def stop_at_third(record):
@@ -89,16 +94,16 @@ def test_callback_true_stops_every_member():
 def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single():
     problem = fake_problem(NONLINEAR)
     # With the paper's derivative method, every member shares the fake differentiator.
-    options = SolverOptions(strategy="portfolio", derivative_method="autodiff")
+    options = Single(strategy="portfolio", derivative_method="autodiff")
     solver = ILQR(options, differentiator=FakeJacobian())
     result = solver.solve(problem)
     assert [m["name"] for m in result.members] == [m.name for m in DEFAULT_MEMBERS]
-    paper = solve_single(problem, SolverOptions(**PAPER_CHANGES))
-    damped = solve_single(problem, SolverOptions())
+    paper = solve_single(problem, Single(**PAPER_CHANGES))
+    damped = solve_single(problem, Single())
     assert result.cost == min(paper.cost, damped.cost)
     warm = solver.solve(problem, mu0=1e-3)
     assert warm.members == () and warm.member == ""
-    single = ILQR(SolverOptions(), differentiator=FakeJacobian()).solve(problem, mu0=1e-3)
+    single = ILQR(Single(), differentiator=FakeJacobian()).solve(problem, mu0=1e-3)
     assert warm.cost == single.cost and warm.iterations == single.iterations
 
 
@@ -112,7 +117,7 @@ def _alive(pid: int) -> bool:
 
 def test_members_on_a_pool_leave_no_processes_behind():
     problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
-    options = SolverOptions(strategy="portfolio", workers=2, derivative_method="autodiff")
+    options = Single(strategy="portfolio", workers=2, derivative_method="autodiff")
     with ILQR(options) as s:
         s.differentiator.inner = FakeJacobian()  # workers rebuild the fake from its recipe
         result = s.solve(problem)
@@ -127,22 +132,24 @@ def test_members_on_a_pool_leave_no_processes_behind():
 
 
 def test_portfolio_arguments_are_checked():
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     with pytest.raises(InputError, match="at least one"):
         Portfolio(solver, ())
     with pytest.raises(InputError, match="distinct"):
         Portfolio(solver, (FAST, FAST))
     with pytest.raises(InputError, match="strategy"):
-        SolverOptions(strategy="best")
+        Single(strategy="best")
 
 
 def test_the_paper_member_is_the_vanilla_baseline():
-    assert replace(SolverOptions(), **PAPER_CHANGES) == SolverOptions.vanilla()
+    # Except for the iteration cap, which is the portfolio's (vanilla's 1000 is never needed).
+    paper = replace(Single(), **PAPER_CHANGES)
+    assert replace(paper, max_iterations=1000) == SolverOptions.vanilla()
 
 
 def test_a_stalled_leader_stops_once_another_member_has():
     problem = fake_problem(NONLINEAR)
-    solver = ILQR(SolverOptions(), differentiator=FakeJacobian())
+    solver = ILQR(Single(), differentiator=FakeJacobian())
     capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})  # one tiny step
     crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0})
     result = Portfolio(solver, (capped, crawl)).solve(problem)
@@ -151,5 +158,48 @@ def test_a_stalled_leader_stops_once_another_member_has():
     assert result.status is SolveStatus.CONVERGED
     assert summary["crawl"]["iterations"] == 3  # the prune window
     assert summary["crawl"]["cost"] < summary["capped"]["cost"]
-    alone = solve_single(problem, SolverOptions(**crawl.changes))
+    alone = solve_single(problem, Single(**crawl.changes))
     assert alone.iterations > 3 and alone.cost < result.cost  # it would have gone on
+
+
+def test_a_reference_member_leading_runs_to_its_own_end():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})
+    crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0}, reference=True)
+    result = Portfolio(solver, (capped, crawl)).solve(problem)
+    alone = solve_single(problem, Single(**crawl.changes))
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "crawl" and summary["crawl"]["status"] == alone.status.value
+    assert result.iterations == alone.iterations > 3 and result.cost == alone.cost
+
+
+def _untimed(result):
+    members = [{k: v for k, v in m.items() if k != "time_s"} for m in result.members]
+    history = [(r.iteration, r.cost, r.step_size, r.regularization, r.accepted,
+                r.line_search_trials) for r in result.history]
+    return members, history
+
+
+@pytest.mark.parametrize("members", [DEFAULT_MEMBERS, (SLOW, FAST, Member("damped"))])
+def test_side_by_side_rounds_equal_taking_turns(members):
+    problem = fake_problem(NONLINEAR)
+    with ILQR(Single(workers=2, derivative_method="autodiff")) as s:
+        s.differentiator.inner = FakeJacobian()
+        both = [Portfolio(s, members, side_by_side=flag).solve(problem) for flag in (True, False)]
+    assert both[0].member == both[1].member
+    for name in ("xs", "us", "gains", "feedforward"):
+        assert np.array_equal(getattr(both[0], name), getattr(both[1], name))
+    assert _untimed(both[0]) == _untimed(both[1])
+
+
+def test_side_by_side_on_drake_equals_taking_turns():
+    from hydroilqr.examples import cart_pole_wall
+
+    problem = cart_pole_wall.make_problem(horizon=25)
+    with ILQR(SolverOptions(workers=2)) as s:  # the default: a portfolio
+        both = [Portfolio(s, side_by_side=flag).solve(problem) for flag in (True, False)]
+    for name in ("xs", "us", "gains"):
+        assert np.array_equal(getattr(both[0], name), getattr(both[1], name))
+    assert _untimed(both[0]) == _untimed(both[1])
+    assert both[0].cost < both[0].initial_cost

@@ -169,6 +169,9 @@ class RecedingHorizon:
 
     def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
                  config: RecedingHorizonConfig, plant: DrakeDynamics | None = None) -> None:
+        if solver.options.strategy != "single":
+            # Each resolve is warm-started from the last: one solver, not a portfolio.
+            solver = solver.with_options(replace(solver.options, strategy="single"))
         self.solver = solver
         self.make_problem = make_problem
         self.config = config

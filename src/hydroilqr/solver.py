@@ -99,9 +99,10 @@ class SolverOptions:
             belong to the returned trajectory (not an iteration; its seconds are
             ``SolveResult.policy_time``). Off only where nobody executes the policy (e.g. a
             warm-start stage).
-        strategy: ``single`` (these options) or ``portfolio``: these options and the paper's
-            undamped algorithm side by side on the same pool, the lower final cost wins (see
-            ``portfolio.py``); a warm-started solve (``mu0`` given) runs ``single``.
+        strategy: ``portfolio`` (default): these options and the paper's undamped algorithm
+            side by side on the same pool, the lower final cost wins (see ``portfolio.py``);
+            ``single``: these options alone. A warm-started solve (``mu0`` given) runs
+            ``single``.
     """
 
     max_iterations: int = 100
@@ -126,7 +127,9 @@ class SolverOptions:
     keypoint_interval: int = 5
     keypoint_tolerance: float = 0.1
     final_policy: bool = True
-    strategy: Strategy = "single"
+    # On untuned problems neither the damped nor the undamped first steps win (issue 10):
+    # both run, side by side; see portfolio.py.
+    strategy: Strategy = "portfolio"
 
     def __post_init__(self) -> None:
         # Types first, so that every later comparison is between numbers (bool is an int in
@@ -188,6 +191,7 @@ class SolverOptions:
             rel_cost_tolerance=0.0,
             abs_cost_tolerance=1e-2,
             expected_reduction_tolerance=0.0,
+            strategy="single",
         )
         return replace(base, **changes)
 
@@ -512,6 +516,7 @@ class ILQR:
         pool: WorkerPool | None = None,
     ) -> None:
         self.options = options or SolverOptions()
+        self.custom_differentiator = differentiator is not None
         inner = differentiator or make_differentiator(self.options.derivative_method)
         self._owns_pool = pool is None and self.options.workers > 1
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
@@ -531,6 +536,7 @@ class ILQR:
         does not close). ``options`` must keep the derivative settings."""
         other = ILQR.__new__(ILQR)
         other.options = options
+        other.custom_differentiator = self.custom_differentiator
         other._owns_pool = False
         other.pool = self.pool
         other._parallel = self._parallel
