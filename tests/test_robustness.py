@@ -124,3 +124,20 @@ def test_a_diverged_state_is_an_error_not_an_abort():
                          timeout=120)
     assert run.returncode == 0, run.stderr
     assert "DynamicsError: the state has NaN or inf entries" in run.stdout
+
+
+def test_a_holdout_seed_draws_other_cases_from_the_same_ranges():
+    from hydroilqr.robustness import CART_POLE_RANGES, select_cases
+
+    suite = select_cases(["cart-pole-*", "pusher-*"])
+    held = select_cases(["cart-pole-*", "pusher-*"], holdout_seed=7)
+    again = select_cases(["cart-pole-*", "pusher-*"], holdout_seed=7)
+    assert len(held) == len(suite) == 27
+    assert [c.params for c in held] == [c.params for c in again]
+    assert not {c.name for c in held} & {c.name for c in suite}
+    for case in held:
+        if case.system == "cart-pole":
+            for name, low, high in CART_POLE_RANGES:
+                assert low <= case.params[name] <= high
+        else:
+            assert -0.06 <= case.params["pusher_offset"] <= 0.06

@@ -203,3 +203,21 @@ def test_side_by_side_on_drake_equals_taking_turns():
         assert np.array_equal(getattr(both[0], name), getattr(both[1], name))
     assert _untimed(both[0]) == _untimed(both[1])
     assert both[0].cost < both[0].initial_cost
+
+
+def test_cli_strategy_flag_and_member_rows(tmp_path, capsys):
+    import json
+
+    from hydroilqr.cli import main
+
+    base = ["solve", "cart-pole-wall", "--horizon", "5", "--workers", "1", "--verbose"]
+    assert main([*base, "-o", str(tmp_path / "p")]) == 0
+    captured = capsys.readouterr()
+    line = json.loads(captured.out.strip().splitlines()[-1])
+    assert line["member"] in ("damped", "paper")
+    rows = [r.split()[0] for r in captured.err.splitlines()[2:] if r.strip()]
+    assert {"damped", "paper"} <= set(rows)  # each row names its member
+    assert main([*base, "--strategy", "single", "-o", str(tmp_path / "s")]) == 0
+    captured = capsys.readouterr()
+    assert "member" not in json.loads(captured.out.strip().splitlines()[-1])
+    assert "member" not in captured.err

@@ -27,7 +27,7 @@ from .dynamics import CONTACT_APPROXIMATIONS
 from .errors import HydroIlqrError, InputError, check_choice, one_line
 from .examples import EXAMPLES, get_example
 from .examples.base import Example
-from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
+from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, STRATEGIES, SolverOptions
 
 # Results are identical for any worker count, so the command uses the cores it has.
 DEFAULT_WORKERS = max(1, min(os.cpu_count() or 1, 8))
@@ -86,6 +86,13 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("default", "vanilla"),
         default="default",
         help="default: this library's iLQR; vanilla: the paper's algorithm",
+    )
+    g.add_argument(
+        "--strategy",
+        choices=STRATEGIES,
+        default=None,
+        help="portfolio (default): this solver and the paper's algorithm side by side, the "
+        "lower cost kept; single: this solver alone (vanilla: always single)",
     )
     g.add_argument(
         "--derivatives",
@@ -150,6 +157,8 @@ def _options(args: argparse.Namespace) -> SolverOptions:
         changes["regularization"] = args.regularization
     if args.max_iterations:
         changes["max_iterations"] = args.max_iterations
+    if args.strategy and args.solver != "vanilla":
+        changes["strategy"] = args.strategy
     parallel_solves = getattr(args, "jobs", 1) > 1 or getattr(args, "executor", "") == "dask"
     workers = args.workers or (1 if parallel_solves else DEFAULT_WORKERS)
     if workers > 1 and args.solver != "vanilla":  # the baseline stays serial
@@ -352,6 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench_p.add_argument("--suite", choices=("robustness",), default=None,
                          help="robustness: the fixed grid of untuned problems, default vs "
                          "vanilla on the same workers (see hydroilqr.robustness)")
+    bench_p.add_argument("--holdout-seed", type=int, default=None, metavar="SEED",
+                         help="with --suite: cart-pole and pusher cases drawn from the grid's "
+                         "ranges with this seed instead (a held-out check)")
     bench_p.add_argument("--quick", action="store_true",
                          help="with --suite: a two-case smoke subset at short horizons")
     bench_p.add_argument("--solver-options", type=Path, default=None, metavar="JSON",
@@ -541,8 +553,9 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
     if args.suite == "robustness":
         return _cmd_robustness(args)
-    if args.quick or args.solver_options or args.option:
-        raise InputError("--quick, --solver-options and --option need --suite robustness")
+    if args.quick or args.solver_options or args.option or args.holdout_seed is not None:
+        raise InputError("--quick, --holdout-seed, --solver-options and --option need --suite "
+                         "robustness")
     check_output_dir(args.output)
     cases = tuple(c.strip() for c in (args.cases or ",".join(EXAMPLE_CASES)).split(",")
                   if c.strip())
@@ -590,7 +603,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
     options = _suite_options(args)
     patterns = [c.strip() for c in args.cases.split(",") if c.strip()] if args.cases else None
-    cases = select_cases(patterns, quick=args.quick)
+    cases = select_cases(patterns, quick=args.quick, holdout_seed=args.holdout_seed)
     output = (args.output if args.output != Path("results/benchmark")
               else Path("results/robustness"))
     check_output_dir(output)
@@ -872,6 +885,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                 "cost": round(result.cost, 6),
                 "iterations": result.iterations,
                 "solve_time_s": round(result.solve_time, 3),
+                **({"member": result.member} if result.member else {}),
                 "output": str(out),
                 **({"hint": result.hint} if result.hint else {}),
                 **({"warm_start_iterations": sum(r["iterations"] for r in stage_records),

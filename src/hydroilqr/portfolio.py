@@ -124,6 +124,17 @@ def _iterate_remote(options, differentiator, state):
     return state
 
 
+def _tell(callback, run: _Running) -> bool:
+    """Hands the run's latest record to ``callback`` (naming the member first if the callback
+    has a ``member`` attribute, as :class:`~hydroilqr.progress.IterationTable` does); True if
+    it asks to stop."""
+    if callback is None:
+        return False
+    if hasattr(callback, "member"):
+        callback.member = run.member.name
+    return callback(run.state.history[-1]) is True
+
+
 def _member_solver(solver, member: Member):
     """The member's solver: the portfolio's differentiator unless the member changes the
     derivative settings (then its own, on the same pool) and the caller gave none."""
@@ -183,8 +194,10 @@ class Portfolio:
     ) -> SolveResult:
         """Solves ``problem`` with every member from ``us0``; returns the best member's result.
 
-        ``callback`` sees every member's records as they complete; returning ``True`` stops all
-        members (status ``stopped_by_callback``). ``max_iterations`` caps each member.
+        ``callback`` sees every member's records as they complete (after each round, in member
+        order, when side by side; a ``member`` attribute is set to the member's name first);
+        returning ``True`` stops all members (status ``stopped_by_callback``).
+        ``max_iterations`` caps each member.
         ``SolveResult.members`` lists each member's outcome (its status, ``cancelled`` or
         ``stalled``); ``solve_time`` is the whole portfolio's.
         """
@@ -198,14 +211,11 @@ class Portfolio:
             running = [r for r in runs if r.running]
             if self.side_by_side and len(running) > 1:
                 self._round_side_by_side(problem, running)
-                for run in running:
-                    if callback is not None and callback(run.state.history[-1]) is True:
-                        stopped = True
-                        break
+                stopped = any(_tell(callback, run) for run in running)
             else:
                 for run in running:
                     run.solver.iterate(run.state, None)
-                    if callback is not None and callback(run.state.history[-1]) is True:
+                    if _tell(callback, run):
                         stopped = True
                         break
             self._prune(runs)

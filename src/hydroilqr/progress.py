@@ -30,21 +30,28 @@ _COLUMNS = (
     ("bwd s", 7),
     ("fwd s", 7),
 )
+_MEMBER_WIDTH = 7
 
 
 class IterationTable:
-    """Solver callback printing one aligned row per iteration to a rich console (stderr)."""
+    """Solver callback printing one aligned row per iteration to a rich console (stderr).
+
+    A portfolio sets :attr:`member` to the name of the member whose record comes next; rows
+    then start with it.
+    """
 
     def __init__(self, console: Console | None = None, title: str = "") -> None:
         self.console = console or Console(stderr=True)
         self.title = title
+        self.member: str | None = None
         self._header_done = False
 
     def _header(self) -> None:
         if self.title:
             self.console.print(f"[bold]{self.title}[/bold]")
+        member = [("member", _MEMBER_WIDTH)] if self.member is not None else []
         self.console.print(
-            " ".join(f"{name:>{width}}" for name, width in _COLUMNS),
+            " ".join(f"{name:>{width}}" for name, width in (*member, *_COLUMNS)),
             style="bold",
             highlight=False,
             soft_wrap=True,
@@ -55,7 +62,9 @@ class IterationTable:
         if not self._header_done:
             self._header()
         style = None if record.accepted else "dim"
+        member = () if self.member is None else (f"{self.member[:_MEMBER_WIDTH]:>{_MEMBER_WIDTH}}",)
         cells = (
+            *member,
             f"{record.iteration:>5d}",
             f"{record.cost:>12.6g}",
             f"{record.expected_reduction:>10.3g}",

@@ -107,8 +107,8 @@ def latin_hypercube(count: int, dims: int, seed: int) -> np.ndarray:
     return (strata + rng.random((count, dims))) / count
 
 
-def _cart_pole_cases() -> list[SuiteCase]:
-    unit = latin_hypercube(CART_POLE_COUNT, len(CART_POLE_RANGES), CART_POLE_SEED)
+def _cart_pole_cases(seed: int = CART_POLE_SEED, prefix: str = "cart-pole") -> list[SuiteCase]:
+    unit = latin_hypercube(CART_POLE_COUNT, len(CART_POLE_RANGES), seed)
     low = np.array([r[1] for r in CART_POLE_RANGES])
     high = np.array([r[2] for r in CART_POLE_RANGES])
     cases = []
@@ -123,7 +123,7 @@ def _cart_pole_cases() -> list[SuiteCase]:
             problem = cart_pole_wall.make_problem(x0=x0, modulus=modulus, **changes)
             return problem, np.zeros((problem.horizon, problem.nu))
 
-        cases.append(SuiteCase(f"cart-pole-{i:02d}", "cart-pole", build,
+        cases.append(SuiteCase(f"{prefix}-{i:02d}", "cart-pole", build,
                                lambda p, xs, us: abs(float(xs[-1, 1]) - np.pi),
                                "final_angle_error", params))
     return cases
@@ -190,10 +190,15 @@ def pusher_problem(offset: float, target: tuple[float, float],
     return problem_from_spec({**spec, "problem": prob}, horizon=horizon)
 
 
-def _pusher_cases() -> list[SuiteCase]:
+def _pusher_cases(seed: int | None = None) -> list[SuiteCase]:
+    grid = [(key, target, offset) for key, target in PUSHER_TARGETS.items()
+            for offset in PUSHER_OFFSETS]
+    if seed is not None:  # held out: as many random offsets and targets in the grid's box
+        rng = np.random.default_rng(seed)
+        grid = [(f"s{seed}-{i}", (float(rng.uniform(0.1, 0.2)), float(rng.uniform(-0.1, 0.1))),
+                 float(rng.uniform(-0.06, 0.06))) for i in range(len(grid))]
     cases = []
-    for key, target in PUSHER_TARGETS.items():
-        for offset in PUSHER_OFFSETS:
+    for key, target, offset in grid:
             def build(horizon, offset=offset, target=target):
                 return pusher_problem(offset, target, horizon)
 
@@ -206,15 +211,26 @@ def _pusher_cases() -> list[SuiteCase]:
     return cases
 
 
-def suite_cases() -> list[SuiteCase]:
-    """Every case of the suite, in its fixed order."""
+def suite_cases(holdout_seed: int | None = None) -> list[SuiteCase]:
+    """Every case of the suite, in its fixed order.
+
+    ``holdout_seed``: instead, a held-out set drawn from the same ranges with another seed (to
+    check that a default chosen on the suite holds elsewhere): 18 cart-pole cases
+    (``cart-pole-sSEED-NN``) and 9 pusher cases with uniform offsets and targets
+    (``pusher-sSEED-N-y...``); the Kinova cases are the suite's.
+    """
+    if holdout_seed is not None:
+        return [*_cart_pole_cases(holdout_seed, f"cart-pole-s{holdout_seed}"), *_kinova_cases(),
+                *_pusher_cases(holdout_seed)]
     return [*_cart_pole_cases(), *_kinova_cases(), *_pusher_cases()]
 
 
-def select_cases(patterns: Sequence[str] | None = None, quick: bool = False) -> list[SuiteCase]:
+def select_cases(patterns: Sequence[str] | None = None, quick: bool = False,
+                 holdout_seed: int | None = None) -> list[SuiteCase]:
     """The cases whose names match any glob of ``patterns`` (all if None); ``quick``: the
-    smoke-test subset. One-line error if nothing matches."""
-    cases = suite_cases()
+    smoke-test subset; ``holdout_seed``: see :func:`suite_cases`. One-line error if nothing
+    matches."""
+    cases = suite_cases(holdout_seed)
     if quick:
         cases = [c for c in cases if c.name in QUICK_CASES]
     if patterns:
