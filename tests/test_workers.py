@@ -145,3 +145,75 @@ def test_cli_restores_the_callers_sigterm_handler(tmp_path):
     assert main(["solve", "cart-pole-wall", "--horizon", "3", "--workers", "1",
                  "--option", "max_iterations=1", "-o", str(tmp_path / "out")]) == 0
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+# A newcomer's script: no __main__ guard, two workers, a tiny cart-pole solve.
+UNGUARDED_SCRIPT = textwrap.dedent("""
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+    problem = make_problem(horizon=5)
+    with ILQR(SolverOptions(workers=2, max_iterations=2)) as solver:
+        result = solver.solve(problem)
+    print("solved", result.cost)
+""")
+
+# The same under a guard written the other way round, the solve inside a function.
+GUARDED_SCRIPT = textwrap.dedent("""
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+
+    def main():
+        problem = make_problem(horizon=5)
+        with ILQR(SolverOptions(workers=2, max_iterations=2)) as solver:
+            result = solver.solve(problem)
+        print("solved", result.cost)
+
+
+    if "__main__" == __name__:
+        main()
+""")
+
+
+def _marked_processes(marker: str) -> set[int]:
+    """Live processes whose environment carries ``marker`` (a script's and all it started)."""
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes()
+        except OSError:
+            continue
+        if marker.encode() in environ.split(b"\0") and _alive(int(entry.name)):
+            found.add(int(entry.name))
+    return found
+
+
+def _run_script(tmp_path: Path, name: str, text: str) -> tuple[subprocess.CompletedProcess, str]:
+    script = tmp_path / name
+    script.write_text(text)
+    marker = f"HYDROILQR_TEST_SCRIPT={name}-{os.getpid()}-{time.monotonic_ns()}"
+    key, value = marker.split("=", 1)
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path, env={**os.environ, key: value})
+    return proc, marker
+
+
+def test_unguarded_script_gets_a_one_line_error_and_leaves_no_workers(tmp_path):
+    proc, marker = _run_script(tmp_path, "newcomer.py", UNGUARDED_SCRIPT)
+    assert proc.returncode == 1, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("hydroilqr.errors.InputError: newcomer.py line 6 "), proc.stderr
+    assert "put the script's code under `if __name__ == '__main__':`" in last
+    assert "BrokenProcessPool" not in proc.stderr and "RuntimeError" not in proc.stderr
+    assert "solved" not in proc.stdout
+    assert _wait_gone(_marked_processes(marker)) == set()
+
+
+def test_guarded_script_solves_with_workers(tmp_path):
+    proc, marker = _run_script(tmp_path, "guarded.py", GUARDED_SCRIPT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("solved "), proc.stdout
+    assert _wait_gone(_marked_processes(marker)) == set()
