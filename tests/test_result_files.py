@@ -373,3 +373,32 @@ def test_a_reader_rolling_a_live_write_forward_does_not_break_it(tmp_path, monke
                         lambda stage, i: recover(tmp_path) if stage == "committed" else None)
     write_files_atomically({tmp_path / "a.npz": b"1", tmp_path / "a.json": b"2"})
     assert contents(tmp_path) == {"a.json": b"2", "a.npz": b"1"}
+
+
+def test_portfolio_bookkeeping_round_trips_and_old_files_load(tmp_path):
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+    problem = make_problem(horizon=10)
+    options = SolverOptions(derivative_method="forward", max_iterations=1, strategy="portfolio")
+    with ILQR(options) as solver:
+        result = solver.solve(problem)
+    assert result.policy_time > 0.0 and result.member and len(result.members) == 2
+    out = save_result(tmp_path / "portfolio", result, problem, options)
+    r = load_result(out).result
+    assert r.policy_time == result.policy_time
+    assert r.member == result.member
+    assert r.members == result.members
+    # A result written before these were saved: the fields' defaults.
+    meta_path = out / "result.json"
+    meta = json.loads(meta_path.read_text())
+    for key in ("policy_time", "member", "members"):
+        del meta[key]
+    meta_path.write_text(json.dumps(meta))
+    old = load_result(out).result
+    assert (old.policy_time, old.member, old.members) == (0.0, "", ())
+    assert np.array_equal(old.us, result.us)
+    # Damage to the members list is the usual one-line error.
+    meta["members"] = "nope"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="inconsistent or incomplete"):
+        load_result(out)

@@ -1,8 +1,9 @@
 """Saving and loading results: npz arrays plus JSON metadata, replaced whole or not at all.
 
 A result directory holds ``result.npz`` (xs, us, gains, feedforward, u bounds, the per-iteration
-history as one array per field) and ``result.json`` (status, cost, timings, the problem and
-solver options, library versions, task metrics, and the size and SHA-256 of ``result.npz``).
+history as one array per field) and ``result.json`` (status, cost, timings including the final
+policy's, a portfolio's chosen member and per-member outcomes, the problem and solver options,
+library versions, task metrics, and the size and SHA-256 of ``result.npz``).
 
 Every batch of files is written by :func:`write_files_atomically`: each file goes to a temporary
 sibling first; once all are complete a commit journal naming them is written (one atomic
@@ -368,6 +369,10 @@ def result_metadata(
         "solve_time": result.solve_time,
         "derivative_method": result.derivative_method,
         "final_regularization": result.final_regularization,
+        "policy_time": result.policy_time,
+        # A portfolio's winner and per-member outcomes (absent for other strategies).
+        **({"member": result.member} if result.member else {}),
+        **({"members": list(result.members)} if result.members else {}),
         "phase_times": result.phase_times(),
         "state_space": result.state_space.to_dict(),
         "versions": versions(),
@@ -502,6 +507,9 @@ def load_result(directory: str | Path) -> LoadedResult:
             derivative_method=meta.get("derivative_method", ""),
             # Files written before it was saved: the field's default.
             final_regularization=float(meta.get("final_regularization") or 0.0),
+            policy_time=float(meta.get("policy_time") or 0.0),
+            member=str(meta.get("member", "")),
+            members=_members_from_json(meta.get("members", [])),
             hint=meta.get("hint", ""),
         )
         _check_trajectory(result, meta.get("problem", {}).get("horizon"))
@@ -525,6 +533,14 @@ def _check_trajectory(plan: SolveResult, horizon: int | None = None) -> None:
         raise InputError(f"the arrays have {n} steps but the metadata says {horizon}")
     if not (np.isfinite(plan.time_step) and plan.time_step > 0):
         raise InputError(f"time step {plan.time_step} is not positive")
+
+
+def _members_from_json(members) -> tuple[dict, ...]:
+    """A portfolio's per-member records as saved (a non-finite cost was saved as null)."""
+    if not isinstance(members, list) or not all(isinstance(m, dict) for m in members):
+        raise TypeError(f"members must be a list of objects, got {type(members).__name__}")
+    return tuple({**m, "cost": float("nan")} if "cost" in m and m["cost"] is None else dict(m)
+                 for m in members)
 
 
 def _history_from_arrays(arrays: dict[str, np.ndarray]) -> tuple[IterationRecord, ...]:
