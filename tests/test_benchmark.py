@@ -43,3 +43,51 @@ def test_comparison_table_lists_every_comparison():
     assert "cart-pole-wall" in text and "14.30x" in text and "yes" in text
     row = next(line for line in text.splitlines() if "kinova-forward" in line)
     assert "no" in row and row.rstrip(" │").endswith("-")
+
+
+def test_one_timed_solve_record_for_benchmark_and_robustness(monkeypatch):
+    from systems import DoubleIntegrator
+
+    from hydroilqr import (
+        DrakeDynamics,
+        DynamicsConfig,
+        Problem,
+        QuadraticRunningCost,
+        QuadraticTerminalCost,
+        SolverOptions,
+        robustness,
+    )
+    from hydroilqr.benchmark import _solve_record, solve_record
+
+    dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
+    space = dynamics.state_space
+    problem = Problem(dynamics, np.array([0.5, 0.0]), 6,
+                      QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), np.zeros(2)),
+                      QuadraticTerminalCost(space, 10 * np.eye(2), np.zeros(2)))
+    options = SolverOptions(derivative_method="forward", max_iterations=3)
+    us0 = np.zeros((6, 1))
+    record, result = solve_record("tiny", "default", problem, us0, options, None)
+    assert record == {"case": "tiny", "solver": "default", "kind": "solve", "cost": result.cost,
+                      "status": result.status.value, "iterations": result.iterations,
+                      "time_s": record["time_s"], "derivative_method": "forward", "workers": 1}
+    assert record["time_s"] >= result.solve_time > 0
+    full, _ = _solve_record("tiny", "default", problem, us0, options, None)
+    assert set(full) == set(record) | {"phase_times_s", "iteration_times_s"}
+
+    calls = []
+
+    def spy(*args):
+        calls.append(args[:2])
+        return solve_record(*args)
+
+    monkeypatch.setattr(robustness, "solve_record", spy)
+    case = robustness.SuiteCase("tiny", "double-integrator", lambda horizon: (problem, us0),
+                                lambda problem, xs, us: float(abs(xs[-1, 0])), "miss", {})
+    row = robustness._solve(case, "vanilla", problem, us0, options, None)
+    assert calls == [("tiny", "vanilla")]
+    assert list(row)[:2] == ["case", "system"]
+    assert set(row) == {"case", "system", "solver", "kind", "cost", "initial_cost", "miss",
+                        "metric", "iterations", "status", "time_s", "derivative_method",
+                        "workers"}
+    assert (row["system"], row["metric"], row["solver"]) == ("double-integrator", "miss",
+                                                             "vanilla")

@@ -50,8 +50,14 @@ def _time_to_cost(result: SolveResult, target: float) -> float | None:
     return None
 
 
-def _solve_record(case: str, label: str, problem: Problem, us0, options: SolverOptions,
-                  pool: WorkerPool | None) -> tuple[dict, SolveResult]:
+def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOptions,
+                 pool: WorkerPool | None) -> tuple[dict, SolveResult]:
+    """Solves ``problem`` from ``us0`` once, timed, and returns its ``solve`` record and result.
+
+    The record (shared by this module and the robustness suite) holds case, solver (``label``),
+    kind, cost, status, iterations, wall seconds (``time_s``, solver construction excluded),
+    the derivative method used and the worker count (1 without ``pool``).
+    """
     solver = ILQR(options, pool=pool)
     start = time.perf_counter()
     result = solver.solve(problem, us0)
@@ -59,10 +65,17 @@ def _solve_record(case: str, label: str, problem: Problem, us0, options: SolverO
     return {
         "case": case, "solver": label, "kind": "solve", "cost": result.cost,
         "status": result.status.value, "iterations": result.iterations, "time_s": wall,
-        "derivative_method": result.derivative_method, "workers": pool.size if pool else 1,
-        "phase_times_s": result.phase_times(),
-        "iteration_times_s": result.iteration_times().tolist(),
+        # ``auto`` picks its method by timing, so under load it can pick (and end) otherwise.
+        "derivative_method": result.derivative_method,
+        "workers": pool.size if pool is not None else 1,
     }, result
+
+
+def _solve_record(case: str, label: str, problem: Problem, us0, options: SolverOptions,
+                  pool: WorkerPool | None) -> tuple[dict, SolveResult]:
+    record, result = solve_record(case, label, problem, us0, options, pool)
+    return {**record, "phase_times_s": result.phase_times(),
+            "iteration_times_s": result.iteration_times().tolist()}, result
 
 
 def _problems() -> Iterator[tuple[str, Problem, np.ndarray]]:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import fnmatch
 import statistics
-import time
 from collections.abc import Callable, Iterable, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
@@ -34,6 +33,7 @@ from importlib.resources import files
 
 import numpy as np
 
+from .benchmark import solve_record
 from .costs import QuadraticRunningCost, QuadraticTerminalCost
 from .dynamics import DrakeDynamics, DynamicsConfig
 from .errors import InputError
@@ -41,7 +41,7 @@ from .examples import cart_pole_wall, kinova_ball
 from .examples.model_file import problem_from_spec, read_spec
 from .parallel import WorkerPool
 from .problem import Problem
-from .solver import ILQR, SolverOptions
+from .solver import SolverOptions
 
 CART_POLE_SEED = 20261215
 CART_POLE_COUNT = 18
@@ -227,18 +227,11 @@ def select_cases(patterns: Sequence[str] | None = None, quick: bool = False) -> 
 
 def _solve(case: SuiteCase, label: str, problem: Problem, us0: np.ndarray,
            options: SolverOptions, pool: WorkerPool | None) -> dict:
-    solver = ILQR(options, pool=pool)
-    start = time.perf_counter()
-    result = solver.solve(problem, us0)
-    wall = time.perf_counter() - start
-    return {"case": case.name, "system": case.system, "solver": label, "kind": "solve",
-            "cost": result.cost, "initial_cost": result.initial_cost,
+    record, result = solve_record(case.name, label, problem, us0, options, pool)
+    return {"case": case.name, "system": case.system, **record,
+            "initial_cost": result.initial_cost,
             case.metric_name: case.metric(problem, result.xs, result.us),
-            "metric": case.metric_name, "iterations": result.iterations,
-            "status": result.status.value, "time_s": wall,
-            # ``auto`` picks its method by timing, so under load it can pick (and end) otherwise.
-            "derivative_method": result.derivative_method,
-            "workers": pool.size if pool is not None else 1}
+            "metric": case.metric_name}
 
 
 def compare(default: dict, vanilla: dict) -> dict:
