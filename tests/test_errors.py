@@ -131,3 +131,47 @@ def test_unsupported_geometry_pair_is_reported_not_crashed():
     with pytest.raises(HydroIlqrError) as err:
         ILQR().solve(problem)
     one_line(err, "initial guess cannot be simulated")
+
+
+@pytest.mark.parametrize("bad", [0, -3, True, np.bool_(True), 2.0, "2", None, np.int64(0)])
+def test_positive_int_refuses_in_one_line(bad):
+    from hydroilqr.errors import brief, positive_int
+
+    with pytest.raises(InputError) as err:
+        positive_int("window", bad)
+    assert str(err.value) == f"window must be a positive integer, got {brief(bad)}"
+
+
+def test_positive_int_accepts_numpy_integers():
+    from hydroilqr.errors import positive_int
+
+    value = positive_int("window", np.int64(7))
+    assert value == 7 and type(value) is int
+
+
+def test_every_positive_integer_check_keeps_its_message(dyn):
+    from hydroilqr.derivatives import KeypointDifferentiator, make_differentiator
+    from hydroilqr.mpc import RecedingHorizonConfig
+    from hydroilqr.parallel import WorkerPool
+    from hydroilqr.playback import PlaybackConfig
+
+    space = dyn.state_space
+    cost = QuadraticRunningCost(space, 1, np.eye(2), np.eye(1), np.zeros(2))
+    terminal = QuadraticTerminalCost(space, np.eye(2), np.zeros(2))
+    cases = [
+        (lambda: Problem(dyn, np.zeros(2), 0, cost, terminal), "horizon", "0"),
+        (lambda: Problem(dyn, np.zeros(2), True, cost, terminal), "horizon", "True"),
+        (lambda: RecedingHorizonConfig(shift=0), "shift", "0"),
+        (lambda: RecedingHorizonConfig(first_max_iterations=1.5), "first_max_iterations", "1.5"),
+        (lambda: PlaybackConfig(replan_every=0), "replan_every", "0"),
+        (lambda: KeypointDifferentiator(make_differentiator("forward"), interval=0),
+         "keypoint interval", "0"),
+        (lambda: WorkerPool(-1), "workers", "-1"),
+    ]
+    for build, name, shown in cases:
+        with pytest.raises(InputError) as err:
+            build()
+        assert str(err.value) == f"{name} must be a positive integer, got {shown}"
+    # Integers of any kind are stored as plain ints.
+    config = RecedingHorizonConfig(window=np.int64(8), shift=np.int32(2))
+    assert (type(config.window), type(config.shift)) == (int, int)

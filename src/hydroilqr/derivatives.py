@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 
-from .errors import InputError, check_choice
+from .errors import InputError, check_choice, positive_int
 
 if TYPE_CHECKING:
     from .dynamics import DrakeDynamics
@@ -247,8 +247,7 @@ class KeypointDifferentiator(Differentiator):
 
     def __init__(self, inner: Differentiator, interval: int = 5, adaptive: bool = False,
                  tolerance: float = 0.1) -> None:
-        if not (isinstance(interval, int) and interval >= 1):
-            raise InputError(f"keypoint interval must be a positive integer, got {interval!r}")
+        interval = positive_int("keypoint interval", interval)
         if not tolerance > 0.0:
             raise InputError(f"keypoint tolerance must be > 0, got {tolerance!r}")
         self.inner = inner

@@ -87,6 +87,17 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
     return arr
 
 
+def positive_int(name: str, value) -> int:
+    """``value`` as an int >= 1 (a numpy integer too, never a bool); else a one-line error.
+
+    Raises:
+        InputError: ``"<name> must be a positive integer, got <value>"``.
+    """
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value < 1:
+        raise InputError(f"{name} must be a positive integer, got {brief(value)}")
+    return int(value)
+
+
 def check_choice(name: str, value: str, choices) -> str:
     """Returns ``value`` if it is one of ``choices``; otherwise raises a one-line error."""
     choices = tuple(choices)

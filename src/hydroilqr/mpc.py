@@ -39,7 +39,7 @@ import numpy as np
 
 from .derivatives import AutoSelect, innermost, make_differentiator, method_name
 from .dynamics import DrakeDynamics
-from .errors import InputError
+from .errors import InputError, positive_int
 from .io import bundle_files, json_bytes, read_bundle, recover, write_files_atomically
 from .problem import Problem
 from .result import SolveResult
@@ -81,8 +81,7 @@ class RecedingHorizonConfig:
             value = getattr(self, name)
             if name == "first_max_iterations" and value is None:
                 continue
-            if not (isinstance(value, int) and value >= 1):
-                raise InputError(f"{name} must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, positive_int(name, value))
         if self.regularization is not None and not (
             np.isfinite(self.regularization) and self.regularization >= 0
         ):

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .derivatives import AutoSelect, Differentiator, KeypointDifferentiator
-from .errors import InputError
+from .errors import InputError, positive_int
 
 if TYPE_CHECKING:
     from .dynamics import DrakeDynamics
@@ -284,9 +284,7 @@ class WorkerPool:
         executor: Executor | None = None,
         start_method: str | None = None,
     ) -> None:
-        count = workers if workers is not None else (os.cpu_count() or 1)
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise InputError(f"workers must be a positive integer, got {workers!r}")
+        count = positive_int("workers", workers if workers is not None else (os.cpu_count() or 1))
         self.size = count
         self._owned = executor is None
         if executor is None:

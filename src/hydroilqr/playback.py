@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from .dynamics import DrakeDynamics
-from .errors import InputError, check_choice
+from .errors import InputError, check_choice, positive_int
 from .mpc import RecedingHorizon, RecedingHorizonConfig
 from .result import SolveResult
 
@@ -67,8 +67,7 @@ class PlaybackConfig:
     def __post_init__(self) -> None:
         check_choice("controller", self.controller, CONTROLLERS)
         for name in ("replan_every", "max_iterations"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-                raise InputError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, positive_int(name, getattr(self, name)))
         if self.controller == "mpc" and self.speed != 1.0:
             raise InputError("mpc playback runs at speed 1 only")
         if not (np.isfinite(self.speed) and 0.0 < self.speed <= 1.0):

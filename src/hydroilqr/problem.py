@@ -12,7 +12,7 @@ import numpy as np
 
 from .costs import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from .dynamics import DrakeDynamics
-from .errors import InputError, as_vector, brief, normalized
+from .errors import InputError, as_vector, brief, normalized, positive_int
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,7 @@ class Problem:
 
     def __post_init__(self) -> None:
         dyn = self.dynamics
-        if not isinstance(self.horizon, int | np.integer) or self.horizon < 1:
-            raise InputError(f"horizon must be a positive integer, got {brief(self.horizon)}")
-        object.__setattr__(self, "horizon", int(self.horizon))
+        object.__setattr__(self, "horizon", positive_int("horizon", self.horizon))
         x0 = normalized(dyn.state_space, "x0", as_vector("x0", self.x0, dyn.nx))
         object.__setattr__(self, "x0", x0)
         if not isinstance(self.running_cost, RunningCost):

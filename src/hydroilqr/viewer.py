@@ -80,7 +80,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import CameraInfo
 
 from .dynamics import DrakeDynamics, build_plant
-from .errors import InputError, one_line
+from .errors import InputError, one_line, positive_int
 
 #: Meshcat path (under /drake) holding one contact-surface mesh per knot, ``contact/k{index}``.
 CONTACT_PATH = "contact"
@@ -378,12 +378,6 @@ def _check_point(name: str, point) -> np.ndarray | None:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise InputError(f"{name} must be a finite 3-vector, got {point!r}")
     return arr
-
-
-def _check_positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise InputError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 # -- contact surfaces ---------------------------------------------------------------------------
@@ -706,7 +700,7 @@ def play_live(
         and realtime_rate > 0
     ):
         raise InputError(f"realtime_rate must be a positive number, got {realtime_rate!r}")
-    loops = _check_positive_int("loops", loops)
+    loops = positive_int("loops", loops)
     if meshcat is None:
         if _live_meshcat is None:
             _live_meshcat = Meshcat()
@@ -797,8 +791,8 @@ def snapshot_images(
 ) -> list[np.ndarray]:
     """The images of :func:`snapshot_pngs` as (height, width, 3) uint8 arrays."""
     xs = _check_inputs(dynamics, xs, time_step)
-    width = _check_positive_int("width", width)
-    height = _check_positive_int("height", height)
+    width = positive_int("width", width)
+    height = positive_int("height", height)
     if isinstance(knots, int | np.integer):
         raise InputError("knots must be a sequence of knot indices, e.g. [0, 10]")
     knot_list = list(knots)
