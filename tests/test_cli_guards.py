@@ -211,3 +211,49 @@ def test_the_solve_line_is_strict_json_when_a_metric_is_not_finite(tmp_path, cap
 
     line = json.loads(stdout.strip().splitlines()[-1], parse_constant=refuse)
     assert line["angle_error"] is None and line["example"] == "cart-pole-wall"
+
+
+def test_mpc_resumes_a_checkpoint_older_than_its_options(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("hydroilqr.mpc.clear_checkpoint", lambda directory: None)
+    run = tmp_path / "run"
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--shift", "2",
+              "--max-iterations", "1", "--derivatives", "forward", "--no-progress", "-o", str(run))
+    code, _, err = run_cli(capsys, *common)
+    assert code == 0 and err == "", err
+    first = json.loads((run / "mpc.json").read_text())
+    path = run / "checkpoint.json"
+    current = json.loads(path.read_text())
+
+    def write_old(change):
+        old = json.loads(json.dumps(current))
+        change(old)
+        path.write_text(json.dumps(old))
+
+    def predates(meta):  # written before these fields existed
+        del meta["config"]["first_max_iterations"]
+        for key in ("final_policy", "strategy"):
+            del meta["identity"]["options"][key]
+        del meta["identity"]["params"]["trot_prior"]
+        del meta["identity"]["execute_time_step"]
+
+    write_old(predates)
+    code, _, err = run_cli(capsys, *common, "--resume")
+    assert code == 0, err
+    assert err.count("hydroilqr: warning:") == 1 and len(err.strip().splitlines()) == 1, err
+    for name in ("config.first_max_iterations", "options.final_policy", "options.strategy",
+                 "params.trot_prior", "execute_time_step", "resuming with the defaults"):
+        assert name in err, err
+    assert json.loads((run / "mpc.json").read_text())["stats"] == first["stats"]  # resumed
+    # A lacking field resumes only if this run uses its default ...
+    code, _, err = run_cli(capsys, *common, "--resume", "--first-iterations", "3")
+    assert_one_line(code, err, "different config")
+    # ... or what the example says it meant before it existed (the paper's step target).
+    write_old(lambda meta: meta["identity"]["params"].pop("ramp_time"))
+    code, _, err = run_cli(capsys, *common, "--resume")
+    assert_one_line(code, err, "different identity")
+    code, _, err = run_cli(capsys, *common, "--resume", "--ramp", "0")
+    assert code == 0 and "predates params.ramp_time; resuming with the default" in err, err
+    # Stored values that differ are refused as before.
+    write_old(lambda meta: meta["identity"]["options"].update(mu_init=123.0))
+    code, _, err = run_cli(capsys, *common, "--resume")
+    assert_one_line(code, err, "different identity")

@@ -402,3 +402,50 @@ def test_portfolio_bookkeeping_round_trips_and_old_files_load(tmp_path):
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(InputError, match="inconsistent or incomplete"):
         load_result(out)
+
+
+def test_a_checkpoint_older_than_the_config_resumes_with_defaults(tmp_path):
+    from hydroilqr.errors import HydroIlqrWarning
+
+    full = run_mpc()
+
+    def stop(stats):
+        if stats.resolve == 1:
+            raise KeyboardInterrupt
+
+    driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
+                             CONFIG)
+    with pytest.raises(KeyboardInterrupt):
+        driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=tmp_path,
+                   identity={"tiny": 1}, on_resolve=stop)
+    meta = json.loads((tmp_path / CHECKPOINT_JSON).read_text())
+    del meta["config"]["first_max_iterations"], meta["config"]["shrinking"]
+    (tmp_path / CHECKPOINT_JSON).write_text(json.dumps(meta))
+    with pytest.warns(HydroIlqrWarning) as caught:
+        resumed = run_mpc(tmp_path, resume=True)
+    assert len(caught) == 1
+    assert "predates config.shrinking, config.first_max_iterations; resuming with the " \
+           "defaults" in str(caught[0].message)
+    assert np.array_equal(resumed.xs, full.xs) and np.array_equal(resumed.gains, full.gains)
+    # An identity key the checkpoint lacks: its default if the caller gives one, else refused.
+    driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
+                             CONFIG)
+    with pytest.raises(KeyboardInterrupt):
+        driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=tmp_path,
+                   identity={"tiny": 1}, on_resolve=stop)
+    args = (np.zeros(2), np.zeros((6, 1)))
+    with pytest.raises(InputError, match="different identity"):
+        driver.run(*args, checkpoint_dir=tmp_path, resume=True, identity={"tiny": 1, "new": 2})
+    with pytest.raises(InputError, match="different identity"):
+        driver.run(*args, checkpoint_dir=tmp_path, resume=True, identity={"tiny": 1, "new": 2},
+                   identity_defaults={"new": 0})
+    with pytest.warns(HydroIlqrWarning, match="predates new; resuming with the default$"):
+        again = driver.run(*args, checkpoint_dir=tmp_path, resume=True,
+                           identity={"tiny": 1, "new": 0}, identity_defaults={"new": 0})
+    assert np.array_equal(again.xs, full.xs)
+    # A stored value that differs is refused, defaults or not.
+    meta = json.loads((tmp_path / CHECKPOINT_JSON).read_text())
+    meta["config"]["max_iterations"] = 7
+    (tmp_path / CHECKPOINT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="different config"):
+        run_mpc(tmp_path, resume=True)

@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -24,7 +25,7 @@ import numpy as np
 from .benchmark import EXAMPLE_CASES
 from .derivatives import DERIVATIVE_METHODS
 from .dynamics import CONTACT_APPROXIMATIONS
-from .errors import HydroIlqrError, InputError, check_choice, one_line
+from .errors import HydroIlqrError, HydroIlqrWarning, InputError, check_choice, one_line
 from .examples import EXAMPLES, get_example
 from .examples.base import Example
 from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, SolverOptions
@@ -640,18 +641,23 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
                 "execute_time_step": args.execute_time_step}
+    # A checkpoint older than an options field (or example parameter) resumes with its default.
+    identity_defaults = {"params": setup.identity_defaults,
+                         "options": SolverOptions().to_dict(),
+                         "execute_time_step": None}
     plant = None
     if args.execute_time_step is not None:
         _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     # Everything that can be refused is checked before the progress bar starts.
-    done = resolves_done(out, config, identity) if args.resume else 0
+    done = resolves_done(out, config, identity, identity_defaults) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
         bar.update(task, completed=done)
         driver = RecedingHorizon(solver, setup.make_problem, config, plant)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
-                            identity=identity, on_resolve=lambda st: bar.advance(task))
+                            identity=identity, identity_defaults=identity_defaults,
+                            on_resolve=lambda st: bar.advance(task))
     summary = setup.summarize(result.xs, result.us) if setup.summarize else {}
     contacts = np.array(summary.pop("contacts", []), dtype=bool)
     times = np.arange(len(result.xs)) * result.time_step
@@ -970,6 +976,25 @@ def _sigterm_as_exit():
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def _warnings_as_lines():
+    """The library's warnings as one ``hydroilqr: warning:`` line each on stderr, once."""
+    shown: set[str] = set()
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if not issubclass(category, HydroIlqrWarning):
+            previous(message, category, filename, lineno, file, line)
+        elif str(message) not in shown:
+            shown.add(str(message))
+            print(f"hydroilqr: warning: {one_line(message)}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", HydroIlqrWarning)
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit status.
 
@@ -994,7 +1019,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             check_output_dir(output)
         if args.command in commands:
-            with _sigterm_as_exit():
+            with _sigterm_as_exit(), _warnings_as_lines():
                 return commands[args.command](args)
         raise InputError(f"unknown command {args.command!r}")
     except KeyboardInterrupt:

@@ -21,6 +21,10 @@ class DynamicsError(HydroIlqrError, RuntimeError):
     """Drake failed to advance the system (e.g. the contact solver did not converge)."""
 
 
+class HydroIlqrWarning(UserWarning):
+    """Something the user should know that is not an error (the CLI prints it as one line)."""
+
+
 def one_line(exc: BaseException, limit: int = 300) -> str:
     """An exception's message folded onto one line (Drake's messages span several)."""
     text = " ".join(str(exc).split()) or type(exc).__name__

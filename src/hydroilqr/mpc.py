@@ -25,12 +25,16 @@ After every resolve the driver can write a checkpoint; a run resumed from it com
 exactly the same trajectory as an uninterrupted one (the checkpoint stores the warm start and the
 state bit for bit, and the derivative method ``auto`` chose). A checkpoint is replaced whole or
 not at all (:func:`~hydroilqr.io.write_files_atomically`): a run killed while writing one
-resumes from the last complete checkpoint.
+resumes from the last complete checkpoint. A checkpoint written before the config or the run's
+identity (e.g. the solver options) gained a field resumes with that field's default (a
+:class:`~hydroilqr.errors.HydroIlqrWarning` names the fields); one whose stored values differ
+from this run's is refused.
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
@@ -39,7 +43,7 @@ import numpy as np
 
 from .derivatives import AutoSelect, innermost, make_differentiator, method_name
 from .dynamics import DrakeDynamics
-from .errors import InputError, positive_int
+from .errors import HydroIlqrWarning, InputError, positive_int
 from .io import bundle_files, json_bytes, read_bundle, recover, write_files_atomically
 from .problem import Problem
 from .result import SolveResult
@@ -181,6 +185,7 @@ class RecedingHorizon:
         resume: bool = False,
         on_resolve: Callable[[ResolveStats], None] | None = None,
         identity: dict | None = None,
+        identity_defaults: dict | None = None,
     ) -> RecedingHorizonResult:
         """Runs all resolves (or the remaining ones when resuming).
 
@@ -192,9 +197,12 @@ class RecedingHorizon:
             on_resolve: Called after each resolve (e.g. to advance a progress bar).
             identity: JSON-able description of the run (problem parameters); a resume refuses
                 a checkpoint written by a run with a different identity or config.
+            identity_defaults: What each (nested) key of ``identity`` meant in runs whose
+                checkpoints predate it; a resume fills a key the checkpoint lacks from here
+                (warning once), and refuses the checkpoint if a lacking key has no entry.
         """
         cfg = self.config
-        meta = {"config": asdict(cfg), "identity": identity or {}}
+        meta = _meta(cfg, identity, identity_defaults)
         state = _State.start(np.asarray(x0, dtype=float), np.asarray(us0, dtype=float))
         if resume:
             if checkpoint_dir is None:
@@ -229,16 +237,46 @@ class RecedingHorizon:
 
 
 def resolves_done(checkpoint_dir: str | Path, config: RecedingHorizonConfig,
-                  identity: dict | None = None) -> int:
+                  identity: dict | None = None, identity_defaults: dict | None = None) -> int:
     """Checks the checkpoint a resume would read and returns how many resolves it holds.
 
-    For a caller that wants every refusal before it starts work (e.g. a progress bar).
+    For a caller that wants every refusal before it starts work (e.g. a progress bar); the
+    arguments are those of :meth:`RecedingHorizon.run`.
 
     Raises:
         InputError: No checkpoint, a damaged one, or one from another run.
     """
-    meta = {"config": asdict(config), "identity": identity or {}}
+    meta = _meta(config, identity, identity_defaults)
     return _State.load(Path(checkpoint_dir), meta).next_resolve
+
+
+def _meta(config: RecedingHorizonConfig, identity: dict | None,
+          identity_defaults: dict | None) -> dict:
+    """What a checkpoint records of its run, and the defaults of keys older ones lack."""
+    return {"config": asdict(config), "identity": identity or {},
+            "defaults": {"config": asdict(RecedingHorizonConfig()),
+                         "identity": identity_defaults or {}}}
+
+
+def _fill_missing(stored, current, defaults, prefix: str = "") -> tuple[object, list[str]]:
+    """``stored`` with the keys of ``current`` it lacks taken from ``defaults`` (recursively).
+
+    Returns the filled copy and the dotted names of the keys filled. A lacking key without a
+    default stays lacking, so the comparison with ``current`` fails as before.
+    """
+    if not (isinstance(stored, dict) and isinstance(current, dict)):
+        return stored, []
+    defaults = defaults if isinstance(defaults, dict) else {}
+    filled, names = dict(stored), []
+    for key, value in current.items():
+        if key in stored:
+            filled[key], inner = _fill_missing(stored[key], value, defaults.get(key),
+                                               f"{prefix}{key}.")
+            names += inner
+        elif key in defaults:
+            filled[key] = defaults[key]
+            names.append(prefix + key)
+    return filled, names
 
 
 def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
@@ -317,6 +355,7 @@ class _State:
         self.next_resolve = r + 1
 
     def save(self, directory: Path, meta: dict) -> None:
+        meta = {key: meta[key] for key in ("config", "identity")}
         arrays = {
             "x": self.x, "guess": self.guess, "xs": np.array(self.xs), "us": np.array(self.us),
             "gains": np.array(self.gains), "iteration_times": np.array(self.iteration_times),
@@ -341,10 +380,21 @@ class _State:
         a, info = read_bundle(directory, CHECKPOINT_NPZ, CHECKPOINT_JSON, remedy=remedy,
                               required=("x", "guess", "xs", "us", "gains", "iteration_times",
                                         "stats"))
+        filled = []
         for key in ("config", "identity"):
-            if info.get(key) != json.loads(json_bytes(meta[key])):
+            current = json.loads(json_bytes(meta[key]))
+            defaults = json.loads(json_bytes(meta.get("defaults", {}).get(key, {})))
+            # Named as the user knows them: config.window, options.final_policy, params.v_des.
+            stored, names = _fill_missing(info.get(key), current, defaults,
+                                          "config." if key == "config" else "")
+            if stored != current:
                 raise InputError(f"the checkpoint in {directory} is from a run with a different "
                                  f"{key}; remove it or use another output directory")
+            filled += names
+        if filled:
+            warnings.warn(f"the checkpoint in {directory} predates {', '.join(filled)}; resuming "
+                          f"with the default{'s' if len(filled) > 1 else ''}",
+                          HydroIlqrWarning, stacklevel=1)  # one location: shown once
         numeric = [f for f in STATS_FIELDS if f != "status"]
         try:
             stats = []

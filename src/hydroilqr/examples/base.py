@@ -24,6 +24,8 @@ class RecedingHorizonSetup:
         dynamics: The system. window: Steps per window.
         identity: JSON-able parameters (a resumed run must match them).
         summarize: ``summarize(xs, us)`` -> task metrics of the stitched trajectory.
+        identity_defaults: What each (nested) key of ``identity`` meant before it existed, for
+            resuming older checkpoints (a key without an entry there refuses them).
     """
 
     make_problem: Callable[[int, np.ndarray], Problem]
@@ -33,6 +35,7 @@ class RecedingHorizonSetup:
     window: int
     identity: dict = field(default_factory=dict)
     summarize: Callable[[np.ndarray, np.ndarray], dict] | None = None
+    identity_defaults: dict = field(default_factory=dict)
 
 
 class Example(ABC):

@@ -483,7 +483,8 @@ class MiniCheetahExample(Example):
             return gait_summary(task, xs, us)
 
         return RecedingHorizonSetup(task.window_problem, task.x0, task.initial_guess(),
-                                    task.dynamics, params.window, asdict(params), summarize)
+                                    task.dynamics, params.window, asdict(params), summarize,
+                                    identity_defaults=asdict(params_from_dict({"builder": {}})))
 
     def rebuild(self, params: dict) -> Problem:
         task = MiniCheetahTask(params_from_dict(params))
