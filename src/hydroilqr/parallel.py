@@ -156,6 +156,7 @@ def _is_main_guard(test: ast.expr) -> bool:
     if not (isinstance(test, ast.Compare) and len(test.ops) == 1
             and isinstance(test.ops[0], ast.Eq)):
         return False
+
     def is_name(node):
         return isinstance(node, ast.Name) and node.id == "__name__"
 
