@@ -373,3 +373,79 @@ def test_a_reader_rolling_a_live_write_forward_does_not_break_it(tmp_path, monke
                         lambda stage, i: recover(tmp_path) if stage == "committed" else None)
     write_files_atomically({tmp_path / "a.npz": b"1", tmp_path / "a.json": b"2"})
     assert contents(tmp_path) == {"a.json": b"2", "a.npz": b"1"}
+
+
+def test_portfolio_bookkeeping_round_trips_and_old_files_load(tmp_path):
+    from hydroilqr.examples.cart_pole_wall import make_problem
+
+    problem = make_problem(horizon=10)
+    options = SolverOptions(derivative_method="forward", max_iterations=1, strategy="portfolio")
+    with ILQR(options) as solver:
+        result = solver.solve(problem)
+    assert result.policy_time > 0.0 and result.member and len(result.members) == 2
+    out = save_result(tmp_path / "portfolio", result, problem, options)
+    r = load_result(out).result
+    assert r.policy_time == result.policy_time
+    assert r.member == result.member
+    assert r.members == result.members
+    # A result written before these were saved: the fields' defaults.
+    meta_path = out / "result.json"
+    meta = json.loads(meta_path.read_text())
+    for key in ("policy_time", "member", "members"):
+        del meta[key]
+    meta_path.write_text(json.dumps(meta))
+    old = load_result(out).result
+    assert (old.policy_time, old.member, old.members) == (0.0, "", ())
+    assert np.array_equal(old.us, result.us)
+    # Damage to the members list is the usual one-line error.
+    meta["members"] = "nope"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="inconsistent or incomplete"):
+        load_result(out)
+
+
+def test_a_checkpoint_older_than_the_config_resumes_with_defaults(tmp_path):
+    from hydroilqr.errors import HydroIlqrWarning
+
+    full = run_mpc()
+
+    def stop(stats):
+        if stats.resolve == 1:
+            raise KeyboardInterrupt
+
+    driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
+                             CONFIG)
+    with pytest.raises(KeyboardInterrupt):
+        driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=tmp_path,
+                   identity={"tiny": 1}, on_resolve=stop)
+    meta = json.loads((tmp_path / CHECKPOINT_JSON).read_text())
+    del meta["config"]["first_max_iterations"], meta["config"]["shrinking"]
+    (tmp_path / CHECKPOINT_JSON).write_text(json.dumps(meta))
+    with pytest.warns(HydroIlqrWarning) as caught:
+        resumed = run_mpc(tmp_path, resume=True)
+    assert len(caught) == 1
+    assert "predates config.shrinking, config.first_max_iterations; resuming with the " \
+           "defaults" in str(caught[0].message)
+    assert np.array_equal(resumed.xs, full.xs) and np.array_equal(resumed.gains, full.gains)
+    # An identity key the checkpoint lacks: its default if the caller gives one, else refused.
+    driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
+                             CONFIG)
+    with pytest.raises(KeyboardInterrupt):
+        driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=tmp_path,
+                   identity={"tiny": 1}, on_resolve=stop)
+    args = (np.zeros(2), np.zeros((6, 1)))
+    with pytest.raises(InputError, match="different identity"):
+        driver.run(*args, checkpoint_dir=tmp_path, resume=True, identity={"tiny": 1, "new": 2})
+    with pytest.raises(InputError, match="different identity"):
+        driver.run(*args, checkpoint_dir=tmp_path, resume=True, identity={"tiny": 1, "new": 2},
+                   identity_defaults={"new": 0})
+    with pytest.warns(HydroIlqrWarning, match="predates new; resuming with the default$"):
+        again = driver.run(*args, checkpoint_dir=tmp_path, resume=True,
+                           identity={"tiny": 1, "new": 0}, identity_defaults={"new": 0})
+    assert np.array_equal(again.xs, full.xs)
+    # A stored value that differs is refused, defaults or not.
+    meta = json.loads((tmp_path / CHECKPOINT_JSON).read_text())
+    meta["config"]["max_iterations"] = 7
+    (tmp_path / CHECKPOINT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="different config"):
+        run_mpc(tmp_path, resume=True)

@@ -21,6 +21,10 @@ class DynamicsError(HydroIlqrError, RuntimeError):
     """Drake failed to advance the system (e.g. the contact solver did not converge)."""
 
 
+class HydroIlqrWarning(UserWarning):
+    """Something the user should know that is not an error (the CLI prints it as one line)."""
+
+
 def one_line(exc: BaseException, limit: int = 300) -> str:
     """An exception's message folded onto one line (Drake's messages span several)."""
     text = " ".join(str(exc).split()) or type(exc).__name__
@@ -85,6 +89,17 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
             f"{name} must be positive semi-definite (smallest eigenvalue {eig_min:.3g})"
         )
     return arr
+
+
+def positive_int(name: str, value) -> int:
+    """``value`` as an int >= 1 (a numpy integer too, never a bool); else a one-line error.
+
+    Raises:
+        InputError: ``"<name> must be a positive integer, got <value>"``.
+    """
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value < 1:
+        raise InputError(f"{name} must be a positive integer, got {brief(value)}")
+    return int(value)
 
 
 def check_choice(name: str, value: str, choices) -> str:
