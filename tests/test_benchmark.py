@@ -64,7 +64,7 @@ def test_one_timed_solve_record_for_benchmark_and_robustness(monkeypatch):
     problem = Problem(dynamics, np.array([0.5, 0.0]), 6,
                       QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), np.zeros(2)),
                       QuadraticTerminalCost(space, 10 * np.eye(2), np.zeros(2)))
-    options = SolverOptions(derivative_method="forward", max_iterations=3)
+    options = SolverOptions(derivative_method="forward", max_iterations=3, strategy="single")
     us0 = np.zeros((6, 1))
     record, result = solve_record("tiny", "default", problem, us0, options, None)
     assert record == {"case": "tiny", "solver": "default", "kind": "solve", "cost": result.cost,

@@ -56,7 +56,8 @@ def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOp
 
     The record (shared by this module and the robustness suite) holds case, solver (``label``),
     kind, cost, status, iterations, wall seconds (``time_s``, solver construction excluded),
-    the derivative method used and the worker count (1 without ``pool``).
+    the derivative method used and the worker count (1 without ``pool``); for a portfolio, the
+    winning member and every member's outcome.
     """
     solver = ILQR(options, pool=pool)
     start = time.perf_counter()
@@ -68,6 +69,7 @@ def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOp
         # ``auto`` picks its method by timing, so under load it can pick (and end) otherwise.
         "derivative_method": result.derivative_method,
         "workers": pool.size if pool is not None else 1,
+        **({"member": result.member, "members": list(result.members)} if result.member else {}),
     }, result
 
 
