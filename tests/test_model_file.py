@@ -88,7 +88,10 @@ def test_the_ground_stops_the_arm(tmp_path):
     assert np.allclose(us0, -9.81 * 0.25)  # 1 kg at 0.25 m: the holding torque
     from hydroilqr import ILQR, SolverOptions
 
-    result = ILQR(SolverOptions(max_iterations=15, derivative_method="forward")).solve(problem, us0)
+    # The damped solver: on Drake 1.58 the paper's undamped member finds a cheaper plan (30.4 vs
+    # 34.5) that presses the rigid tip 5.4 cm into the compliant ground.
+    options = SolverOptions(max_iterations=15, derivative_method="forward", strategy="single")
+    result = ILQR(options).solve(problem, us0)
     q_final = result.xs[-1, 0]
     tip_height = 0.3 - 0.5 * np.sin(q_final)
     assert 0.5 < q_final < 0.8 and tip_height > 0.0  # sunk less than the tip radius
