@@ -26,9 +26,7 @@ def forward_solve():
     # depending on Drake's version (1.51 yes, 1.58 no). A 1000 weight pulls the ball towards
     # the target from the first iterations on both.
     problem = make_problem(scenario="forward", horizon=20, target_weight=1000.0)
-    # The damped solver alone: on Drake 1.58 the portfolio's paper member wins with a harder
-    # push (ball +18 cm) whose policy misses the plan by 7.8 cm at 1 ms steps.
-    options = SolverOptions(max_iterations=20, derivative_method="autodiff", strategy="single")
+    options = SolverOptions(max_iterations=20, derivative_method="autodiff")
     result = ILQR(options).solve(problem, gravity_compensation(problem))
     return problem, result
 
