@@ -227,7 +227,10 @@ def worker_scaling(max_workers: int, emit: Callable[[dict], None] = print) -> li
 def run_all(workers: int, cases=EXAMPLE_CASES, mpc_resolves: int = 10, scaling: bool = True,
             emit: Callable[[dict], None] = print) -> list[dict]:
     """Every case; the default solver uses ``workers`` processes (started once, reused)."""
-    options = replace(SolverOptions(), workers=1)  # the shared pool below carries the workers
+    # The pool below carries the workers. One solver, not the default portfolio: these are the
+    # paper's per-iteration figures (a portfolio member's iterations run serially side by side;
+    # the portfolio against the paper's algorithm is the robustness suite's job).
+    options = replace(SolverOptions(), workers=1, strategy="single")
     records = []
     with WorkerPool(workers) if workers > 1 else nullcontext() as pool:
         records += solve_cases(options, pool, cases, emit)
