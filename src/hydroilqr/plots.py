@@ -60,15 +60,23 @@ def readable_log_axis(axis) -> None:
 
 def convergence_png(results: Mapping[str, SolveResult], title: str = "",
                     fmt: str = "png") -> bytes:
-    """Cost after each iteration (log scale) for one or more labelled solves."""
+    """Cost after each iteration (log scale) for one or more labelled solves; of a portfolio,
+    the winning member's curve and where each other member ended (its own seconds)."""
     fig, (ax_cost, ax_time) = _figure(1, 2, figsize=(10, 3.8))
     for label, result in results.items():
         h = result.history_arrays()
         iterations = np.concatenate([[0], h["iteration"]])
         costs = np.concatenate([[result.initial_cost], h["cost"]])
-        ax_cost.semilogy(iterations, costs, marker=".", label=f"{label} ({result.cost:.4g})")
+        name = f"{label}: {result.member}" if result.member else label
+        ax_cost.semilogy(iterations, costs, marker=".", label=f"{name} ({result.cost:.4g})")
         elapsed = np.concatenate([[0.0], np.cumsum(result.iteration_times())])
-        ax_time.semilogy(elapsed, costs, marker=".", label=label)
+        ax_time.semilogy(elapsed, costs, marker=".", label=name)
+        for other in result.members:
+            if other.get("chosen"):
+                continue
+            text = f"{label}: {other['name']} ({other['cost']:.4g}, {other['status']})"
+            ax_cost.semilogy([other["iterations"]], [other["cost"]], "x", label=text)
+            ax_time.semilogy([other["time_s"]], [other["cost"]], "x", label=text)
     ax_cost.set_xlabel("iteration")
     ax_cost.set_ylabel("cost")
     ax_time.set_xlabel("solver time [s]")
