@@ -26,7 +26,9 @@ def forward_solve():
     # depending on Drake's version (1.51 yes, 1.58 no). A 1000 weight pulls the ball towards
     # the target from the first iterations on both.
     problem = make_problem(scenario="forward", horizon=20, target_weight=1000.0)
-    options = SolverOptions(max_iterations=20, derivative_method="autodiff")
+    # 30 iterations: the unconverged plan at 20 happened, on Drake 1.58 with numpy 2.5, to be
+    # one whose policy misses it by 7.8 cm at 1 ms steps (15: 0.6 cm, 30: 0.4 cm; 1.51: 1.1 cm).
+    options = SolverOptions(max_iterations=30, derivative_method="autodiff")
     result = ILQR(options).solve(problem, gravity_compensation(problem))
     return problem, result
 
