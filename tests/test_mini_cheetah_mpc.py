@@ -9,11 +9,13 @@ from hydroilqr.examples.mini_cheetah import (
     MiniCheetahTask,
     foot_contacts,
     gait_metrics,
+    push_metrics,
 )
-from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
+from hydroilqr.mpc import Push, RecedingHorizon, RecedingHorizonConfig
 
 WINDOW = 10
 OPTIONS = SolverOptions(derivative_method="forward")
+LATERAL = 4  # the floating base's world y velocity in v = (angular, linear, joints)
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +46,10 @@ def test_derivatives_with_feet_in_contact(task, rng):
     assert np.abs(B - Bc).max() <= 3e-3 * np.abs(Bc).max()
 
 
-def run(task, resolves, checkpoint=None, resume=False, stop_after=None, plant=None, solved=None):
-    config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=resolves, max_iterations=2)
+def run(task, resolves, checkpoint=None, resume=False, stop_after=None, plant=None, solved=None,
+        push=None, iterations=2):
+    config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=resolves,
+                                   max_iterations=iterations)
 
     def on_resolve(stats):
         if solved is not None:
@@ -53,7 +57,7 @@ def run(task, resolves, checkpoint=None, resume=False, stop_after=None, plant=No
         if stop_after is not None and stats.resolve == stop_after:
             raise KeyboardInterrupt  # the run is killed right after this resolve's checkpoint
 
-    driver = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config, plant)
+    driver = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config, plant, push)
     return driver.run(task.x0, task.initial_guess(), checkpoint_dir=checkpoint, resume=resume,
                       on_resolve=on_resolve, identity={"v_des": 1.0})
 
@@ -94,6 +98,80 @@ def test_resume_refuses_a_different_run(task, tmp_path):
     with pytest.raises(InputError, match="different identity"):
         driver.run(task.x0, task.initial_guess(), checkpoint_dir=tmp_path, resume=True,
                    identity={"v_des": 0.5})
+    pushed = RecedingHorizon(ILQR(OPTIONS), task.window_problem, config,
+                             push=Push(0.0, (0.0,) * task.dynamics.state_space.nv))
+    with pytest.raises(InputError, match="different push"):
+        pushed.run(task.x0, task.initial_guess(), checkpoint_dir=tmp_path, resume=True,
+                   identity={"v_des": 1.0})
+
+
+def test_push_changes_the_executed_state_from_its_knot_on(task):
+    """A push acts on the executed system only, at its knot; a zero push changes nothing."""
+    nq, nv = task.dynamics.state_space.nq, task.dynamics.state_space.nv
+    plain = run(task, 1, iterations=1)
+    assert np.array_equal(run(task, 1, push=Push(0.005, (0.0,) * nv), iterations=1).xs,
+                          plain.xs)
+    dv = np.zeros(nv)
+    dv[LATERAL] = 0.5
+    pushed = run(task, 1, push=Push(0.005, tuple(dv)), iterations=1)  # at knot 1
+    assert np.array_equal(pushed.xs[:2], plain.xs[:2])
+    assert abs(plain.xs[2, nq + LATERAL]) < 0.01
+    assert 0.3 < pushed.xs[2, nq + LATERAL] <= 0.5  # the shove, a step of ground friction later
+    with pytest.raises(InputError, match="push time"):
+        Push(-1.0, tuple(dv))
+
+
+def _trotting_states(task, n, push_knot, lateral):
+    """n + 1 states moving at v_des with a lateral velocity that decays after the push."""
+    nq = task.dynamics.state_space.nq
+    xs = np.tile(task.x0, (n + 1, 1))
+    xs[:, nq + 3] = task.params.v_des
+    k = np.arange(n + 1)
+    xs[:, nq + 4] = np.where(k >= push_knot, lateral * np.exp(-(k - push_knot) / 10.0), 0.0)
+    xs[:, 5] = np.cumsum(xs[:, nq + 4]) * task.params.time_step
+    phase = (k[:-1] // 20) % 2 == 0
+    contacts = np.column_stack([phase, ~phase, ~phase, phase])
+    return xs, contacts
+
+
+def test_push_metrics_on_synthetic_recoveries(task):
+    xs, contacts = _trotting_states(task, 200, 50, 0.5)
+    good = push_metrics(task, xs, contacts, 0.25, 0.5)
+    assert good["recovered"] and good["gait_resumed"] and good["lateral_decayed"]
+    assert good["peak_lateral_velocity_after_push"] == pytest.approx(0.5)
+    assert good["max_roll_deg_after_push"] == pytest.approx(0.0, abs=1e-9)
+    assert good["correlation_diagonal_end"] == pytest.approx(1.0)
+    standing = contacts.copy()
+    standing[-60:] = True  # all feet down over the last 0.3 s: no gait
+    assert not push_metrics(task, xs, standing, 0.25, 0.5)["gait_resumed"]
+    drifting = xs.copy()
+    drifting[:, 19 + 4] = np.where(np.arange(201) >= 50, 0.4, 0.0)
+    assert not push_metrics(task, drifting, contacts, 0.25, 0.5)["lateral_decayed"]
+    tipped = xs.copy()
+    tipped[100:, :4] = [np.cos(0.5), np.sin(0.5), 0.0, 0.0]  # rolled by 1 rad = 57 deg
+    tipped_metrics = push_metrics(task, tipped, contacts, 0.25, 0.5)
+    assert tipped_metrics["max_roll_deg_after_push"] == pytest.approx(np.degrees(1.0))
+    assert not tipped_metrics["upright_after_push"] and not tipped_metrics["recovered"]
+    with pytest.raises(InputError, match="recover in"):
+        push_metrics(task, xs, contacts, 0.9, 0.5)
+
+
+def test_cli_refuses_a_push_it_cannot_score(tmp_path, capsys):
+    from hydroilqr.cli import main
+
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
+              "--no-progress")
+    out = tmp_path / "late"
+    code = main([*common, "--push", "0.01,0.5", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "recover in" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+    for push in ("0.5", "-1,0.5", "1,nan"):
+        with pytest.raises(SystemExit) as exc:  # argparse's own usage error
+            main([*common, f"--push={push}", "-o", str(out)])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and "T,VY" in err and len(err.strip().splitlines()) == 1
+        assert not out.exists()
 
 
 def test_warm_start_reaches_the_cold_cost_in_fewer_iterations(task):

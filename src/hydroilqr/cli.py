@@ -75,6 +75,17 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _push(text: str) -> tuple[float, float]:
+    try:
+        values = [float(t) for t in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 2 or not all(np.isfinite(values)) or values[0] < 0:
+        raise argparse.ArgumentTypeError(f"expected T,VY (time >= 0 s, velocity m/s), got "
+                                         f"{text!r}")
+    return values[0], values[1]
+
+
 def _float_list(text: str) -> list[float]:
     return [_positive_float(t) for t in text.split(",") if t.strip()]
 
@@ -299,6 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "simulated at DT s (e.g. 0.001; must divide the planning step), "
                           "controller at the planning rate: MPC in the loop against a finer "
                           "simulation (default: the planning model)")
+        ex_p.add_argument("--push", type=_push, default=None, metavar="T,VY",
+                          help="at T s add VY m/s to the base's sideways (world y) velocity in "
+                          "the executed simulation, unknown to the planner; mpc.json reports "
+                          "the recovery (default: no push)")
         _add_solver_arguments(ex_p)
         ex_p.add_argument("--output", "-o", type=Path, default=None,
                           help=f"output directory (default results/{example.name}-mpc)")
@@ -621,6 +636,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     )
     from .mpc import (
         STATS_FIELDS,
+        Push,
         RecedingHorizon,
         RecedingHorizonConfig,
         clear_checkpoint,
@@ -640,19 +656,34 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
                 "execute_time_step": args.execute_time_step}
+    push = None
+    if args.push is not None:
+        if setup.summarize_push is None or setup.lateral_velocity_index is None:
+            raise InputError(f"example {example.name!r} takes no --push")
+        t_push, vy = args.push
+        run_time = config.resolves * config.shift * setup.dynamics.time_step
+        if t_push + setup.push_recovery_time > run_time + 1e-9:
+            raise InputError(f"--push at {t_push:g} s leaves less than "
+                             f"{setup.push_recovery_time:g} s of the {run_time:g} s run to "
+                             "recover in")
+        delta_v = np.zeros(setup.dynamics.state_space.nv)
+        delta_v[setup.lateral_velocity_index] = vy
+        push = Push(t_push, tuple(delta_v.tolist()))
     plant = None
     if args.execute_time_step is not None:
         _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     # Everything that can be refused is checked before the progress bar starts.
-    done = resolves_done(out, config, identity) if args.resume else 0
+    done = resolves_done(out, config, identity, push) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
         bar.update(task, completed=done)
-        driver = RecedingHorizon(solver, setup.make_problem, config, plant)
+        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
                             identity=identity, on_resolve=lambda st: bar.advance(task))
     summary = setup.summarize(result.xs, result.us) if setup.summarize else {}
+    if push is not None:
+        summary.update(setup.summarize_push(result.xs, result.us, push))
     contacts = np.array(summary.pop("contacts", []), dtype=bool)
     times = np.arange(len(result.xs)) * result.time_step
     stats = [dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True))
@@ -662,6 +693,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
         "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
         "execute_time_step": args.execute_time_step,
+        "push": None if push is None else {"time": push.time, "lateral_velocity": args.push[1]},
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
         "iterations_per_resolve_mean": float(np.mean(iterations)),
         "seconds_per_iteration_mean": float(np.mean(result.iteration_times)),

@@ -20,6 +20,9 @@ state the plant reached: model predictive control in the loop against a differen
 With ``shrinking`` the windows share one final knot instead (resolve r plans the remaining
 window - r * shift steps, warm-started from the rest of the previous plan): shrinking-horizon
 MPC for a task with a fixed end time, such as replanning a Kinova plan while it is executed.
+A :class:`Push` adds a velocity change to the executed state at one knot (a shove the planner
+does not know about; the next window starts from its effect), on ``plant`` or, without one, on
+the planning model running the plan's policy.
 
 After every resolve the driver can write a checkpoint; a run resumed from it computes
 exactly the same trajectory as an uninterrupted one (the checkpoint stores the warm start and the
@@ -128,6 +131,31 @@ STATS_FIELDS = tuple(f.name for f in fields(ResolveStats))
 
 
 @dataclass(frozen=True)
+class Push:
+    """A disturbance of the executed system: ``delta_v`` added to v at time ``time``.
+
+    Attributes:
+        time: Seconds from the start (>= 0); it acts at the nearest planning knot, before that
+            knot's input is computed.
+        delta_v: (nv,) change of the generalized velocities (e.g. a floating base's world-frame
+            linear velocity).
+    """
+
+    time: float
+    delta_v: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.time) and self.time >= 0):
+            raise InputError(f"the push time must be finite and >= 0 s, got {self.time!r}")
+        if not np.all(np.isfinite(self.delta_v)):
+            raise InputError(f"the push velocity must be finite, got {self.delta_v!r}")
+
+    def knot(self, time_step: float) -> int:
+        """The planning knot the push acts at."""
+        return round(self.time / time_step)
+
+
+@dataclass(frozen=True)
 class RecedingHorizonResult:
     """The stitched trajectory.
 
@@ -165,14 +193,17 @@ class RecedingHorizon:
         config: Window settings.
         plant: The executed system, if not the planning model: same state layout, a time step
             that divides the planning step (see module docstring).
+        push: A disturbance of the executed system, if any.
     """
 
     def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
-                 config: RecedingHorizonConfig, plant: DrakeDynamics | None = None) -> None:
+                 config: RecedingHorizonConfig, plant: DrakeDynamics | None = None,
+                 push: Push | None = None) -> None:
         self.solver = solver
         self.make_problem = make_problem
         self.config = config
         self.plant = plant
+        self.push = push
 
     def run(
         self,
@@ -195,7 +226,7 @@ class RecedingHorizon:
                 a checkpoint written by a run with a different identity or config.
         """
         cfg = self.config
-        meta = {"config": asdict(cfg), "identity": identity or {}}
+        meta = _meta(cfg, identity, self.push)
         state = _State.start(np.asarray(x0, dtype=float), np.asarray(us0, dtype=float))
         if resume:
             if checkpoint_dir is None:
@@ -214,13 +245,22 @@ class RecedingHorizon:
             result = self.solver.solve(problem, state.guess, mu0=mu0,
                                        max_iterations=cfg.iterations(r))
             steps = cfg.executed(r)
-            executed = None if self.plant is None else execute(self.plant, result, steps)
+            kick = self._kick(k0, steps, result.time_step)
+            plant = self.plant if self.plant is not None or kick is None else problem.dynamics
+            executed = None if plant is None else execute(plant, result, steps, kick)
             state.advance(r, result, cfg, self.solver.differentiator, executed)
             if checkpoint_dir is not None:
                 state.save(Path(checkpoint_dir), meta)
             if on_resolve is not None:
                 on_resolve(state.stats[-1])
         return state.result()
+
+    def _kick(self, k0: int, steps: int, time_step: float) -> tuple[int, np.ndarray] | None:
+        """(knot within this resolve's executed steps, delta_v) of the push, if it falls there."""
+        if self.push is None:
+            return None
+        local = self.push.knot(time_step) - k0
+        return (local, np.asarray(self.push.delta_v, float)) if 0 <= local < steps else None
 
     def _restore_method(self, method: str) -> None:
         """Makes an ``auto`` differentiator keep the method the interrupted run had chosen."""
@@ -229,8 +269,14 @@ class RecedingHorizon:
             base.chosen = make_differentiator(method)
 
 
+def _meta(config: RecedingHorizonConfig, identity: dict | None, push: Push | None) -> dict:
+    """What a checkpoint must match to be resumed (a run without a push stores None)."""
+    return {"config": asdict(config), "identity": identity or {},
+            "push": None if push is None else asdict(push)}
+
+
 def resolves_done(checkpoint_dir: str | Path, config: RecedingHorizonConfig,
-                  identity: dict | None = None) -> int:
+                  identity: dict | None = None, push: Push | None = None) -> int:
     """Checks the checkpoint a resume would read and returns how many resolves it holds.
 
     For a caller that wants every refusal before it starts work (e.g. a progress bar).
@@ -238,24 +284,31 @@ def resolves_done(checkpoint_dir: str | Path, config: RecedingHorizonConfig,
     Raises:
         InputError: No checkpoint, a damaged one, or one from another run.
     """
-    meta = {"config": asdict(config), "identity": identity or {}}
-    return _State.load(Path(checkpoint_dir), meta).next_resolve
+    return _State.load(Path(checkpoint_dir), _meta(config, identity, push)).next_resolve
 
 
-def execute(plant: DrakeDynamics, plan: SolveResult, steps: int
-            ) -> tuple[np.ndarray, np.ndarray]:
+def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
+            kick: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Runs the first ``steps`` knots of ``plan``'s policy on ``plant`` from ``plan.xs[0]``.
 
-    Returns the plant's states at the knot times (steps, nx) and the commands (steps, nu).
+    ``kick = (j, delta_v)`` adds delta_v to the plant's velocities at knot j, before the
+    policy reads the state there. Returns the plant's states at the knot times (steps, nx) and
+    the commands (steps, nu).
     """
     if plant.nx != plan.xs.shape[1] or plant.nu != plan.us.shape[1]:
         raise InputError("the executed plant's state/input sizes differ from the plan's")
+    nq = plant.state_space.nq
+    if kick is not None and len(kick[1]) != plant.nx - nq:
+        raise InputError(f"the push has {len(kick[1])} velocities, the plant {plant.nx - nq}")
     sub = _substeps(plant, plan.time_step)
     # The plant's actuators saturate, whatever bounds the plan was solved with.
     policy = replace(plan.policy(), u_lower=plant.u_lower, u_upper=plant.u_upper)
     x = plan.xs[0]
     xs, us = np.empty((steps, plant.nx)), np.empty((steps, plant.nu))
     for k in range(steps):
+        if kick is not None and k == kick[0]:
+            x = x.copy()
+            x[nq:] += kick[1]
         u = policy(k, x)
         for _ in range(sub):
             x = plant.step(x, u)
@@ -342,7 +395,7 @@ class _State:
         a, info = read_bundle(directory, CHECKPOINT_NPZ, CHECKPOINT_JSON, remedy=remedy,
                               required=("x", "guess", "xs", "us", "gains", "iteration_times",
                                         "stats"))
-        for key in ("config", "identity"):
+        for key in ("config", "identity", "push"):
             if info.get(key) != json.loads(json_bytes(meta[key])):
                 raise InputError(f"the checkpoint in {directory} is from a run with a different "
                                  f"{key}; remove it or use another output directory")

@@ -24,6 +24,11 @@ class RecedingHorizonSetup:
         dynamics: The system. window: Steps per window.
         identity: JSON-able parameters (a resumed run must match them).
         summarize: ``summarize(xs, us)`` -> task metrics of the stitched trajectory.
+        summarize_push: ``summarize_push(xs, us, push)`` -> recovery metrics after a
+            :class:`~hydroilqr.mpc.Push` (None: the example takes no push).
+        lateral_velocity_index: Index in v of the velocity a sideways push changes.
+        push_recovery_time: Seconds a push must leave before the run's end (its metrics look
+            at them).
     """
 
     make_problem: Callable[[int, np.ndarray], Problem]
@@ -33,6 +38,9 @@ class RecedingHorizonSetup:
     window: int
     identity: dict = field(default_factory=dict)
     summarize: Callable[[np.ndarray, np.ndarray], dict] | None = None
+    summarize_push: Callable | None = None
+    lateral_velocity_index: int | None = None
+    push_recovery_time: float = 0.0
 
 
 class Example(ABC):

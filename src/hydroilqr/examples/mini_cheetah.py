@@ -426,6 +426,83 @@ def base_metrics(task: MiniCheetahTask, xs: np.ndarray, last_seconds: float = 1.
     }
 
 
+#: After a push: the last ``PUSH_TAIL`` s are where the gait must have resumed, the lateral
+#: velocity decayed below ``PUSH_LATERAL_DECAY`` of the push and the forward velocity be back
+#: within :data:`VELOCITY_TOLERANCE` of v_des.
+PUSH_TAIL = 0.3
+PUSH_LATERAL_DECAY = 0.2
+PUSH_CRITERION = (
+    f"after the push the body stays upright (body z axis's world z > 0.7, base above 0.12 m); "
+    f"over the last {PUSH_TAIL} s every foot is both loaded and unloaded, |mean lateral "
+    f"velocity| <= {PUSH_LATERAL_DECAY} |push| and the mean forward velocity is within "
+    f"{VELOCITY_TOLERANCE:.0%} of v_des"
+)
+
+
+def roll_pitch(quaternions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch (rad) of (n, 4) unit quaternions (w, x, y, z), z-y-x Euler angles."""
+    w, x, y, z = np.asarray(quaternions, float).T
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    return roll, pitch
+
+
+def push_metrics(task: MiniCheetahTask, xs: np.ndarray, contacts: np.ndarray, push_time: float,
+                 push_lateral: float) -> dict:
+    """Recovery from a sideways push of ``push_lateral`` m/s at ``push_time`` s.
+
+    Args:
+        task: The gait run's task. xs: (n + 1, nx) executed states at the knots.
+        contacts: (n, 4) foot contacts (:func:`foot_contacts`).
+        push_time: When the push acted, s. push_lateral: The lateral velocity it added, m/s.
+
+    Returns:
+        Peak roll/pitch (deg) and the lowest base height after the push, the peak and final
+        (last :data:`PUSH_TAIL` s mean) lateral velocity, the final forward velocity, the gait
+        metrics of the last :data:`PUSH_TAIL` s and the verdicts of :data:`PUSH_CRITERION`
+        (``recovered`` is all of them).
+    """
+    dt = task.params.time_step
+    nq = task.dynamics.state_space.nq
+    k = min(round(push_time / dt), len(xs) - 1)
+    tail = round(PUSH_TAIL / dt)
+    if len(xs) - 1 - k < tail:
+        raise InputError(f"a push at {push_time} s leaves less than {PUSH_TAIL} s of the run "
+                         f"({(len(xs) - 1) * dt:g} s) to recover in")
+    after = xs[k:]
+    roll, pitch = roll_pitch(after[:, :4])
+    up = 1.0 - 2.0 * (after[:, 1] ** 2 + after[:, 2] ** 2)
+    upright = bool(np.min(up) > 0.7 and np.min(after[:, 6]) > 0.12)
+    vy, vx = xs[:, nq + 4], xs[:, nq + 3]
+    lateral_end = float(np.mean(vy[-tail - 1 :]))
+    forward_end = float(np.mean(vx[-tail - 1 :]))
+    v_des = task.params.v_des
+    forward_error = abs(forward_end - v_des) / abs(v_des) if v_des != 0 else abs(forward_end)
+    last = _contact_array(contacts)[-tail:]
+    resumed = bool(np.all(last.any(axis=0) & ~last.all(axis=0)))
+    decayed = bool(abs(lateral_end) <= PUSH_LATERAL_DECAY * abs(push_lateral))
+    forward = bool(forward_error <= VELOCITY_TOLERANCE)
+    tail_gait = gait_metrics(last, dt)
+    return {
+        "push_time": push_time, "push_lateral_velocity": push_lateral,
+        "max_roll_deg_after_push": float(np.degrees(np.max(np.abs(roll)))),
+        "max_pitch_deg_after_push": float(np.degrees(np.max(np.abs(pitch)))),
+        "min_base_height_after_push": float(np.min(after[:, 6])),
+        "peak_lateral_velocity_after_push": float(vy[k:][np.argmax(np.abs(vy[k:]))]),
+        "lateral_velocity_end": lateral_end,
+        "lateral_drift_after_push": float(xs[-1, 5] - xs[k, 5]),
+        "forward_velocity_end": forward_end,
+        "forward_error_end": float(forward_error),
+        "correlation_diagonal_end": tail_gait["correlation_diagonal"],
+        "correlation_lateral_end": tail_gait["correlation_lateral"],
+        "correlation_front_back_end": tail_gait["correlation_front_back"],
+        "duty_factor_end": tail_gait["duty_factor"],
+        "upright_after_push": upright, "gait_resumed": resumed, "lateral_decayed": decayed,
+        "forward_recovered": forward, "recovered": upright and resumed and decayed and forward,
+        "push_criterion": PUSH_CRITERION,
+    }
+
+
 def gait_summary(task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray,
                  start_seconds: float = 0.5) -> dict:
     """Everything ``mpc`` reports of a gait: base, footfall and slip metrics, the contacts."""
@@ -482,8 +559,16 @@ class MiniCheetahExample(Example):
         def summarize(xs: np.ndarray, us: np.ndarray) -> dict:
             return gait_summary(task, xs, us)
 
+        def summarize_push(xs: np.ndarray, us: np.ndarray, push) -> dict:
+            lateral = push.delta_v[lateral_index]
+            return push_metrics(task, xs, foot_contacts(task.dynamics, xs, us), push.time,
+                                lateral)
+
+        # The floating base's v = (angular, linear) velocity in the world frame; y is lateral.
+        lateral_index = task.dynamics.state_space.rotation_starts[0] + 4
         return RecedingHorizonSetup(task.window_problem, task.x0, task.initial_guess(),
-                                    task.dynamics, params.window, asdict(params), summarize)
+                                    task.dynamics, params.window, asdict(params), summarize,
+                                    summarize_push, lateral_index, PUSH_TAIL)
 
     def rebuild(self, params: dict) -> Problem:
         task = MiniCheetahTask(params_from_dict(params))
