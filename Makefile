@@ -121,7 +121,7 @@ kinova: $(STAMP)
 gaits: $(STAMP)
 	for v in 0.5 1.0; do \
 		$(BIN)/hydroilqr mpc mini-cheetah --v-des $$v --workers 2 -o results/mini-cheetah-v$$v && \
-		$(BIN)/hydroilqr view results/mini-cheetah-v$$v || exit 1; \
+		$(BIN)/hydroilqr view results/mini-cheetah-v$$v --filmstrip 6 || exit 1; \
 	done
 	$(BIN)/hydroilqr figure base-velocity results/mini-cheetah-v0.5 results/mini-cheetah-v1.0 \
 		-o results/base-velocity.png

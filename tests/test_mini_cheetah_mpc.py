@@ -232,8 +232,13 @@ def test_cli_mpc_reports_gait_metrics_by_its_stated_criterion(tmp_path, capsys):
     out = tmp_path / "ramp"
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
               "--max-iterations", "1", "--derivatives", "forward", "--no-progress")
-    assert main([*common, "--ramp", "0.02", "-o", str(out)]) == 0
+    assert main([*common, "--ramp", "0.02", "--filmstrip", "3", "-o", str(out)]) == 0
     capsys.readouterr()
+    from PIL import Image
+
+    with Image.open(out / "filmstrip.png") as strip:  # three panels side by side
+        assert strip.width > 2.5 * strip.height
+    assert (out / "gait.png").is_file() and (out / "velocity.png").is_file()
     meta = json.loads((out / "mpc.json").read_text())
     summary = meta["summary"]
     assert meta["params"]["ramp_time"] == 0.02

@@ -310,6 +310,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "simulated at DT s (e.g. 0.001; must divide the planning step), "
                           "controller at the planning rate: MPC in the loop against a finer "
                           "simulation (default: the planning model)")
+        ex_p.add_argument("--filmstrip", type=_positive_int, default=None, metavar="K",
+                          help="also write filmstrip.png beside gait.png and velocity.png: K "
+                          "knots evenly spaced over the run, side by side (the paper's Fig. 3; "
+                          "needs Drake's VTK renderer; default: none, 'view --filmstrip' "
+                          "writes one later)")
         ex_p.add_argument("--push", type=_push, default=None, metavar="T,VY",
                           help="at T s add VY m/s to the base's sideways (world y) velocity in "
                           "the executed simulation, unknown to the planner; mpc.json reports "
@@ -673,6 +678,8 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     if args.execute_time_step is not None:
         _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
+    if args.filmstrip:
+        _check_renderer()
     # Everything that can be refused is checked before the progress bar starts.
     done = resolves_done(out, config, identity, push) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
@@ -712,6 +719,11 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     if contacts.size:
         files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
                                                    title=f"{example.name}: foot contact")
+    if args.filmstrip:
+        files[out / "filmstrip.png"] = _filmstrip(
+            example, setup.dynamics, result.xs, result.time_step, _even_knots(len(result.xs),
+                                                                            args.filmstrip),
+            title=f"{example.name}: v_des {setup.identity.get('v_des', 0.0):g} m/s")
     write_files_atomically(files)
     clear_checkpoint(out)
     print(_json_line({"example": example.name, "resolves": config.resolves,
@@ -720,6 +732,30 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
                       "seconds_per_iteration": round(meta["seconds_per_iteration_mean"], 4),
                       "output": str(out), **summary}))
     return 0
+
+
+def _check_renderer() -> None:
+    from .viewer import kHasRenderEngineVtk
+
+    if not kHasRenderEngineVtk:
+        raise InputError("--filmstrip needs Drake's VTK renderer, which this build lacks")
+
+
+def _even_knots(n: int, k: int) -> list[int]:
+    """k knot indices evenly spaced over 0..n-1."""
+    return np.linspace(0, n - 1, k).round().astype(int).tolist()
+
+
+def _filmstrip(example, dynamics, xs: np.ndarray, dt: float, knots: list[int], title: str,
+               fmt: str = "png", camera=None, target=None) -> bytes:
+    """The knots rendered side by side (each snapshot is labelled with its time)."""
+    from .plots import filmstrip
+    from .viewer import CameraView, snapshot_images
+
+    camera = camera or CameraView.parse(example.view_camera)
+    images = snapshot_images(dynamics, xs, knots, width=480, height=360, camera=camera,
+                             time_step=dt, target=target)
+    return filmstrip(images, title=title, fmt=fmt)
 
 
 def _json_line(data: dict) -> str:
@@ -754,7 +790,7 @@ def _task_title(example, meta: dict) -> str:
 
 def _cmd_view(args: argparse.Namespace) -> int:
     from .io import check_output_dir, check_output_file, write_files_atomically
-    from .plots import filmstrip, video_bytes
+    from .plots import video_bytes
     from .viewer import CameraView, play_live, record_html, snapshot_images, snapshot_pngs
 
     example, problem, xs, dt, meta = _load_trajectory(args.result)
@@ -787,11 +823,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
             snapshots.append(str(path))
     filmstrip_path = None
     if args.filmstrip:
-        strip = knots or np.linspace(0, len(xs) - 1, args.filmstrip).round().astype(int).tolist()
-        images = snapshot_images(problem.dynamics, xs, strip, width=480, height=360, **common)
+        strip = knots or _even_knots(len(xs), args.filmstrip)
         filmstrip_path = args.result / f"filmstrip.{args.format}"
-        # Each snapshot is labelled with its time already.
-        files[filmstrip_path] = filmstrip(images, title=title, fmt=args.format)
+        files[filmstrip_path] = _filmstrip(example, problem.dynamics, xs, dt, strip, title,
+                                           args.format, camera, target)
     if args.video is not None:
         frames = snapshot_images(problem.dynamics, xs, range(len(xs)), **common)
         files[args.video] = video_bytes(frames, fps=min(30.0, 1.0 / dt), suffix=args.video.suffix)
