@@ -1,0 +1,140 @@
+"""What governs the Mini Cheetah's gait: one setting changed at a time (issue 13, item 1).
+
+Each row runs ``hydroilqr mpc mini-cheetah`` through the library (some settings, such as the time
+step and friction, have no CLI flag) for --resolves windows and prints one JSON line: pair
+correlations, duty factors, mean stride frequency, longest flight, mean foot slip at the contact
+point, the velocity over the last second, ``trot_like``, iterations per resolve and solver
+seconds (not comparable between rows when the machine is shared).
+
+Every row keeps the simulated time (resolves x shift x dt) of the baseline, 60 x 4 x 5 ms = 1.2 s
+by default: the 4 ms row executes 5 steps per resolve and plans 50-step (0.2 s) windows.
+
+A receding-horizon run is causal, so the first R resolves of a longer run with the same settings
+are this run bit for bit: ``--from DIR`` scores the first --resolves resolves of a saved ``mpc``
+result instead of solving (its row name is taken from --rows).
+
+Usage:
+    python benchmarks/bench_gait_study.py --rows baseline,dt-4ms [--resolves 60] [--v-des 1.0]
+    python benchmarks/bench_gait_study.py --rows baseline --from results/mini-cheetah-v1.0
+    python benchmarks/bench_gait_study.py --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from hydroilqr import ILQR, SolverOptions
+from hydroilqr.examples.mini_cheetah import (
+    MiniCheetahBuilder,
+    MiniCheetahParams,
+    MiniCheetahTask,
+    gait_summary,
+    params_from_dict,
+)
+from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
+
+#: name -> (what changes, params changes, config changes, option changes)
+ROWS: dict[str, tuple[str, dict, dict, dict]] = {
+    "baseline": ("defaults: dt 5 ms, window 40, shift 4, 5 iterations, lagged, mu 0.5/0.6, "
+                 "halfspace, ramp 0.4 s", {}, {}, {}),
+    "dt-4ms": ("dt 4 ms (authors' code), window 50, shift 5", {"time_step": 0.004, "window": 50},
+               {"shift": 5}, {}),
+    "friction-1.0": ("ground friction mu 1.0/1.0",
+                     {"builder": MiniCheetahBuilder(mu_dynamic=1.0, mu_static=1.0)}, {}, {}),
+    "iterations-rule": ("up to 20 iterations per resolve (the stopping rule ends them)", {}, {},
+                        {"max_iterations": 20}),
+    "window-0.3s": ("window 60 steps (0.3 s)", {"window": 60}, {}, {}),
+    "shift-2": ("shift 2 (twice the resolves)", {}, {"shift": 2}, {}),
+    "similar": ("contact approximation similar", {"contact_approximation": "similar"}, {}, {}),
+    "sap": ("contact approximation sap", {"contact_approximation": "sap"}, {}, {}),
+    "ground-box": ("the paper's 25 x 25 x 1 m ground box", {"builder": MiniCheetahBuilder(
+        ground="box")}, {}, {}),
+    "ramp-0": ("the paper's step target (no ramp)", {"ramp_time": 0.0}, {}, {}),
+    "prior-1000": ("optional trot prior W = 1000", {"trot_prior": 1000.0}, {}, {}),
+}
+
+
+def run_row(name: str, resolves: int, v_des: float, workers: int) -> dict:
+    _, param_changes, config_changes, option_changes = ROWS[name]
+    params = replace(MiniCheetahParams(v_des=v_des), **param_changes)
+    task = MiniCheetahTask(params)
+    shift = config_changes.get("shift", 4)
+    # The same simulated time as the baseline's resolves x 4 steps x 5 ms.
+    resolves = round(resolves * 4 * 0.005 / (shift * params.time_step))
+    config = RecedingHorizonConfig(window=params.window, shift=shift, resolves=resolves,
+                                   max_iterations=option_changes.get("max_iterations", 5))
+    start = time.perf_counter()
+    with ILQR(SolverOptions(workers=workers)) as solver:
+        result = RecedingHorizon(solver, task.window_problem, config).run(
+            task.x0, task.initial_guess())
+    elapsed = time.perf_counter() - start
+    iterations = [s.iterations for s in result.stats]
+    return row_metrics(name, task, result.xs, result.us, resolves, iterations, elapsed)
+
+
+def from_result(name: str, directory: Path, resolves: int) -> dict:
+    meta = json.loads((directory / "mpc.json").read_text())
+    data = np.load(directory / "mpc.npz")
+    task = MiniCheetahTask(params_from_dict(meta["params"]))
+    shift = meta["config"]["shift"]
+    if meta.get("execute_time_step") is not None or meta.get("push") is not None:
+        raise SystemExit(f"{directory} was executed on another plant or pushed")
+    if len(meta["stats"]) < resolves:
+        raise SystemExit(f"{directory} holds {len(meta['stats'])} resolves, not {resolves}")
+    steps = resolves * shift
+    iterations = [s["iterations"] for s in meta["stats"][:resolves]]
+    elapsed = sum(s["solve_time"] for s in meta["stats"][:resolves])
+    return row_metrics(name, task, data["xs"][: steps + 1], data["us"][:steps], resolves,
+                       iterations, elapsed, source=str(directory))
+
+
+def row_metrics(name: str, task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray,
+                resolves: int, iterations: list[int], elapsed: float, source: str = "") -> dict:
+    s = gait_summary(task, xs, us)
+    loaded = list(s["foot_slip_speed"].values())
+    return {
+        "row": name, "change": ROWS[name][0], "v_des": task.params.v_des, "resolves": resolves,
+        "simulated_s": round((len(xs) - 1) * task.params.time_step, 4),
+        "corr_diagonal": s["correlation_diagonal"], "corr_lateral": s["correlation_lateral"],
+        "corr_front_back": s["correlation_front_back"], "duty_factor": s["duty_factor"],
+        "stride_hz_mean": s["stride_frequency_mean_hz"], "longest_flight_s": s["longest_flight_s"],
+        "slip_mean_m_s": float(np.mean(loaded)),
+        "v_mean_last_s": s["mean_forward_velocity_last_s"],
+        "v_error_last_s": s["velocity_error_last_s"], "upright": s["upright"],
+        "trot_like": s["trot_like"], "iterations_mean": float(np.mean(iterations)),
+        "iterations_total": int(np.sum(iterations)), "solver_s": round(elapsed, 1),
+        **({"from": source} if source else {}),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", default="baseline", help="comma-separated row names")
+    parser.add_argument("--resolves", type=int, default=60,
+                        help="baseline resolves (others keep its simulated time)")
+    parser.add_argument("--v-des", type=float, default=1.0)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--from", dest="source", type=Path, default=None,
+                        help="score the first --resolves resolves of this mpc result")
+    parser.add_argument("--list", action="store_true", help="list the rows and exit")
+    args = parser.parse_args()
+    if args.list:
+        for name, (change, *_) in ROWS.items():
+            print(f"{name:16s} {change}")
+        return
+    for name in args.rows.split(","):
+        if name not in ROWS:
+            raise SystemExit(f"unknown row {name!r}; --list shows them")
+        row = (from_result(name, args.source, args.resolves) if args.source is not None
+               else run_row(name, args.resolves, args.v_des, args.workers))
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
