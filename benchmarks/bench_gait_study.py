@@ -37,6 +37,7 @@ from hydroilqr.examples.mini_cheetah import (
     gait_summary,
     params_from_dict,
 )
+from hydroilqr.io import clean_json
 from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
 
 #: name -> (what changes, params changes, config changes, option changes)
@@ -133,7 +134,7 @@ def main() -> None:
             raise SystemExit(f"unknown row {name!r}; --list shows them")
         row = (from_result(name, args.source, args.resolves) if args.source is not None
                else run_row(name, args.resolves, args.v_des, args.workers))
-        print(json.dumps(row), flush=True)
+        print(json.dumps(clean_json(row)), flush=True)  # NaN correlations as null
 
 
 if __name__ == "__main__":
