@@ -38,7 +38,13 @@ from hydroilqr.examples.mini_cheetah import (
     params_from_dict,
 )
 from hydroilqr.io import clean_json
-from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
+from hydroilqr.mpc import (
+    CHECKPOINT_JSON,
+    CHECKPOINT_NPZ,
+    STATS_FIELDS,
+    RecedingHorizon,
+    RecedingHorizonConfig,
+)
 
 #: name -> (what changes, params changes, config changes, option changes)
 ROWS: dict[str, tuple[str, dict, dict, dict]] = {
@@ -80,19 +86,28 @@ def run_row(name: str, resolves: int, v_des: float, workers: int) -> dict:
 
 
 def from_result(name: str, directory: Path, resolves: int) -> dict:
-    meta = json.loads((directory / "mpc.json").read_text())
-    data = np.load(directory / "mpc.npz")
-    task = MiniCheetahTask(params_from_dict(meta["params"]))
-    shift = meta["config"]["shift"]
+    """The row from a finished ``mpc`` result, or from the checkpoint of an unfinished one."""
+    if (directory / "mpc.json").is_file():
+        meta = json.loads((directory / "mpc.json").read_text())
+        data = np.load(directory / "mpc.npz")
+        params, stats = meta["params"], meta["stats"]
+        iterations = [s["iterations"] for s in stats]
+        seconds = [s["solve_time"] for s in stats]
+    else:
+        meta = json.loads((directory / CHECKPOINT_JSON).read_text())
+        data = np.load(directory / CHECKPOINT_NPZ)
+        params, stats = meta["identity"]["params"], data["stats"]
+        iterations = [int(row[STATS_FIELDS.index("iterations")]) for row in stats]
+        seconds = [float(row[STATS_FIELDS.index("solve_time") - 1]) for row in stats]
+        meta["execute_time_step"] = meta["identity"].get("execute_time_step")
     if meta.get("execute_time_step") is not None or meta.get("push") is not None:
         raise SystemExit(f"{directory} was executed on another plant or pushed")
-    if len(meta["stats"]) < resolves:
-        raise SystemExit(f"{directory} holds {len(meta['stats'])} resolves, not {resolves}")
-    steps = resolves * shift
-    iterations = [s["iterations"] for s in meta["stats"][:resolves]]
-    elapsed = sum(s["solve_time"] for s in meta["stats"][:resolves])
+    if len(iterations) < resolves:
+        raise SystemExit(f"{directory} holds {len(iterations)} resolves, not {resolves}")
+    task = MiniCheetahTask(params_from_dict(params))
+    steps = resolves * meta["config"]["shift"]
     return row_metrics(name, task, data["xs"][: steps + 1], data["us"][:steps], resolves,
-                       iterations, elapsed, source=str(directory))
+                       iterations[:resolves], sum(seconds[:resolves]), source=str(directory))
 
 
 def row_metrics(name: str, task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray,
