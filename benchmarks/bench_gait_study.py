@@ -24,7 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +67,8 @@ ROWS: dict[str, tuple[str, dict, dict, dict]] = {
 }
 
 
-def run_row(name: str, resolves: int, v_des: float, workers: int) -> dict:
+def run_row(name: str, resolves: int, v_des: float, workers: int,
+            checkpoint: Path | None = None) -> dict:
     _, param_changes, config_changes, option_changes = ROWS[name]
     params = replace(MiniCheetahParams(v_des=v_des), **param_changes)
     task = MiniCheetahTask(params)
@@ -79,7 +80,8 @@ def run_row(name: str, resolves: int, v_des: float, workers: int) -> dict:
     start = time.perf_counter()
     with ILQR(SolverOptions(workers=workers)) as solver:
         result = RecedingHorizon(solver, task.window_problem, config).run(
-            task.x0, task.initial_guess())
+            task.x0, task.initial_guess(), checkpoint_dir=checkpoint,
+            identity={"params": asdict(params)})
     elapsed = time.perf_counter() - start
     iterations = [s.iterations for s in result.stats]
     return row_metrics(name, task, result.xs, result.us, resolves, iterations, elapsed)
@@ -96,7 +98,7 @@ def from_result(name: str, directory: Path, resolves: int) -> dict:
     else:
         meta = json.loads((directory / CHECKPOINT_JSON).read_text())
         data = np.load(directory / CHECKPOINT_NPZ)
-        params, stats = meta["identity"]["params"], data["stats"]
+        params, stats = meta["identity"]["params"], data["stats"]  # CLI or this script
         iterations = [int(row[STATS_FIELDS.index("iterations")]) for row in stats]
         seconds = [float(row[STATS_FIELDS.index("solve_time") - 1]) for row in stats]
         meta["execute_time_step"] = meta["identity"].get("execute_time_step")
@@ -138,6 +140,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--from", dest="source", type=Path, default=None,
                         help="score the first --resolves resolves of this mpc result")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="write a checkpoint per resolve here (a killed row can then be "
+                        "scored with --from)")
     parser.add_argument("--list", action="store_true", help="list the rows and exit")
     args = parser.parse_args()
     if args.list:
@@ -148,7 +153,8 @@ def main() -> None:
         if name not in ROWS:
             raise SystemExit(f"unknown row {name!r}; --list shows them")
         row = (from_result(name, args.source, args.resolves) if args.source is not None
-               else run_row(name, args.resolves, args.v_des, args.workers))
+               else run_row(name, args.resolves, args.v_des, args.workers,
+                            args.checkpoint and args.checkpoint / name))
         print(json.dumps(clean_json(row)), flush=True)  # NaN correlations as null
 
 
