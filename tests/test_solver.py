@@ -147,7 +147,9 @@ def test_box_qp_matches_a_general_bounded_solver(rng):
 @pytest.fixture(scope="module")
 def cart_pole_solves():
     problem = make_problem()
-    default = ILQR(SolverOptions()).solve(problem)
+    # Forward differences, which ``auto`` picks here on a quiet machine: under load it can
+    # pick autodiff (4.791150 in 17 iterations), and a test must not depend on the clock.
+    default = ILQR(SolverOptions(derivative_method="forward")).solve(problem)
     vanilla = ILQR(SolverOptions.vanilla()).solve(problem)
     return problem, default, vanilla
 

@@ -76,6 +76,17 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _push(text: str) -> tuple[float, float]:
+    try:
+        values = [float(t) for t in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 2 or not all(np.isfinite(values)) or values[0] < 0:
+        raise argparse.ArgumentTypeError(f"expected T,VY (time >= 0 s, velocity m/s), got "
+                                         f"{text!r}")
+    return values[0], values[1]
+
+
 def _float_list(text: str) -> list[float]:
     return [_positive_float(t) for t in text.split(",") if t.strip()]
 
@@ -309,6 +320,15 @@ def build_parser() -> argparse.ArgumentParser:
                           "simulated at DT s (e.g. 0.001; must divide the planning step), "
                           "controller at the planning rate: MPC in the loop against a finer "
                           "simulation (default: the planning model)")
+        ex_p.add_argument("--filmstrip", type=_positive_int, default=None, metavar="K",
+                          help="also write filmstrip.png beside gait.png and velocity.png: K "
+                          "knots evenly spaced over the run, side by side (the paper's Fig. 3; "
+                          "needs Drake's VTK renderer; default: none, 'view --filmstrip' "
+                          "writes one later)")
+        ex_p.add_argument("--push", type=_push, default=None, metavar="T,VY",
+                          help="at T s add VY m/s to the base's sideways (world y) velocity in "
+                          "the executed simulation, unknown to the planner; mpc.json reports "
+                          "the recovery (default: no push)")
         _add_solver_arguments(ex_p)
         ex_p.add_argument("--output", "-o", type=Path, default=None,
                           help=f"output directory (default results/{example.name}-mpc)")
@@ -635,6 +655,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     )
     from .mpc import (
         STATS_FIELDS,
+        Push,
         RecedingHorizon,
         RecedingHorizonConfig,
         clear_checkpoint,
@@ -658,20 +679,37 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     identity_defaults = {"params": setup.identity_defaults,
                          "options": SolverOptions().to_dict(),
                          "execute_time_step": None}
+    push = None
+    if args.push is not None:
+        if setup.summarize_push is None or setup.lateral_velocity_index is None:
+            raise InputError(f"example {example.name!r} takes no --push")
+        t_push, vy = args.push
+        run_time = config.resolves * config.shift * setup.dynamics.time_step
+        if t_push + setup.push_recovery_time > run_time + 1e-9:
+            raise InputError(f"--push at {t_push:g} s leaves less than "
+                             f"{setup.push_recovery_time:g} s of the {run_time:g} s run to "
+                             "recover in")
+        delta_v = np.zeros(setup.dynamics.state_space.nv)
+        delta_v[setup.lateral_velocity_index] = vy
+        push = Push(t_push, tuple(delta_v.tolist()))
     plant = None
     if args.execute_time_step is not None:
         _check_divides("--execute-time-step", args.execute_time_step, setup.dynamics.time_step)
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
+    if args.filmstrip:
+        _check_renderer()
     # Everything that can be refused is checked before the progress bar starts.
-    done = resolves_done(out, config, identity, identity_defaults) if args.resume else 0
+    done = resolves_done(out, config, identity, identity_defaults, push) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
         bar.update(task, completed=done)
-        driver = RecedingHorizon(solver, setup.make_problem, config, plant)
+        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
                             identity=identity, identity_defaults=identity_defaults,
                             on_resolve=lambda st: bar.advance(task))
     summary = setup.summarize(result.xs, result.us) if setup.summarize else {}
+    if push is not None:
+        summary.update(setup.summarize_push(result.xs, result.us, push))
     contacts = np.array(summary.pop("contacts", []), dtype=bool)
     times = np.arange(len(result.xs)) * result.time_step
     stats = [dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True))
@@ -681,6 +719,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
         "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
         "execute_time_step": args.execute_time_step,
+        "push": None if push is None else {"time": push.time, "lateral_velocity": args.push[1]},
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
         "iterations_per_resolve_mean": float(np.mean(iterations)),
         "seconds_per_iteration_mean": float(np.mean(result.iteration_times)),
@@ -699,6 +738,11 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     if contacts.size:
         files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
                                                    title=f"{example.name}: foot contact")
+    if args.filmstrip:
+        files[out / "filmstrip.png"] = _filmstrip(
+            example, setup.dynamics, result.xs, result.time_step, _even_knots(len(result.xs),
+                                                                            args.filmstrip),
+            title=f"{example.name}: v_des {setup.identity.get('v_des', 0.0):g} m/s")
     write_files_atomically(files)
     clear_checkpoint(out)
     print(_json_line({"example": example.name, "resolves": config.resolves,
@@ -707,6 +751,30 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
                       "seconds_per_iteration": round(meta["seconds_per_iteration_mean"], 4),
                       "output": str(out), **summary}))
     return 0
+
+
+def _check_renderer() -> None:
+    from .viewer import kHasRenderEngineVtk
+
+    if not kHasRenderEngineVtk:
+        raise InputError("--filmstrip needs Drake's VTK renderer, which this build lacks")
+
+
+def _even_knots(n: int, k: int) -> list[int]:
+    """k knot indices evenly spaced over 0..n-1."""
+    return np.linspace(0, n - 1, k).round().astype(int).tolist()
+
+
+def _filmstrip(example, dynamics, xs: np.ndarray, dt: float, knots: list[int], title: str,
+               fmt: str = "png", camera=None, target=None) -> bytes:
+    """The knots rendered side by side (each snapshot is labelled with its time)."""
+    from .plots import filmstrip
+    from .viewer import CameraView, snapshot_images
+
+    camera = camera or CameraView.parse(example.view_camera)
+    images = snapshot_images(dynamics, xs, knots, width=480, height=360, camera=camera,
+                             time_step=dt, target=target)
+    return filmstrip(images, title=title, fmt=fmt)
 
 
 def _json_line(data: dict) -> str:
@@ -741,7 +809,7 @@ def _task_title(example, meta: dict) -> str:
 
 def _cmd_view(args: argparse.Namespace) -> int:
     from .io import check_output_dir, check_output_file, write_files_atomically
-    from .plots import filmstrip, video_bytes
+    from .plots import video_bytes
     from .viewer import CameraView, play_live, record_html, snapshot_images, snapshot_pngs
 
     example, problem, xs, dt, meta = _load_trajectory(args.result)
@@ -774,11 +842,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
             snapshots.append(str(path))
     filmstrip_path = None
     if args.filmstrip:
-        strip = knots or np.linspace(0, len(xs) - 1, args.filmstrip).round().astype(int).tolist()
-        images = snapshot_images(problem.dynamics, xs, strip, width=480, height=360, **common)
+        strip = knots or _even_knots(len(xs), args.filmstrip)
         filmstrip_path = args.result / f"filmstrip.{args.format}"
-        # Each snapshot is labelled with its time already.
-        files[filmstrip_path] = filmstrip(images, title=title, fmt=args.format)
+        files[filmstrip_path] = _filmstrip(example, problem.dynamics, xs, dt, strip, title,
+                                           args.format, camera, target)
     if args.video is not None:
         frames = snapshot_images(problem.dynamics, xs, range(len(xs)), **common)
         files[args.video] = video_bytes(frames, fps=min(30.0, 1.0 / dt), suffix=args.video.suffix)

@@ -26,6 +26,11 @@ class RecedingHorizonSetup:
         summarize: ``summarize(xs, us)`` -> task metrics of the stitched trajectory.
         identity_defaults: What each (nested) key of ``identity`` meant before it existed, for
             resuming older checkpoints (a key without an entry there refuses them).
+        summarize_push: ``summarize_push(xs, us, push)`` -> recovery metrics after a
+            :class:`~hydroilqr.mpc.Push` (None: the example takes no push).
+        lateral_velocity_index: Index in v of the velocity a sideways push changes.
+        push_recovery_time: Seconds a push must leave before the run's end (its metrics look
+            at them).
     """
 
     make_problem: Callable[[int, np.ndarray], Problem]
@@ -36,6 +41,9 @@ class RecedingHorizonSetup:
     identity: dict = field(default_factory=dict)
     summarize: Callable[[np.ndarray, np.ndarray], dict] | None = None
     identity_defaults: dict = field(default_factory=dict)
+    summarize_push: Callable | None = None
+    lateral_velocity_index: int | None = None
+    push_recovery_time: float = 0.0
 
 
 class Example(ABC):
