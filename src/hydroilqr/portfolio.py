@@ -3,8 +3,8 @@
 On contact problems the first steps decide the basin: strongly damped steps (the default's
 ``mu_init``) stay near the initial guess, the paper's undamped steps jump elsewhere, and which is
 better depends on the problem, not on a setting one can pick beforehand (issue 10: on the
-robustness suite the damped solver alone ended up to 70x above the paper's cost on 7 of 33
-cases and 10-1000x below it on 12). A :class:`Portfolio` runs its members in rounds, one
+robustness suite the damped solver alone ended up to 70x above the paper's cost on 6 of 33
+cases and 4-1000x below it on 12). A :class:`Portfolio` runs its members in rounds, one
 :meth:`ILQR.iterate` each per round, and returns the member with the lowest final cost, with
 the feedback policy of its trajectory. This is the default (``SolverOptions.strategy``).
 
