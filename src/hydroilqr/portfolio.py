@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
-from .errors import InputError
+from .errors import InputError, positive_int
 from .problem import Problem
 from .result import IterationRecord, SolveResult, SolveStatus
 
@@ -82,6 +82,7 @@ class _Running:
     state: object  # SolverState
     cancelled: bool = False
     stalled: bool = False  # stopped by the portfolio while best: see the module docstring
+    _remote: tuple | None = None
 
     @property
     def running(self) -> bool:
@@ -90,10 +91,16 @@ class _Running:
     def remote(self) -> tuple:
         """(options, differentiator) for :func:`_iterate_remote`: the member's own chain made
         serial, with ``auto`` derivatives resolved here, once, on the current trajectory (as a
-        local step would); the options no longer wrap it in keypoints, the chain does."""
-        state = self.state
-        chain = _serial(self.solver.differentiator, state.problem.dynamics, state.xs, state.us)
-        return replace(self.solver.options, workers=1, strategy="single", keypoints="off"), chain
+        local step would); the options no longer wrap it in keypoints, the chain does. Made
+        once per solve: the choice of ``auto`` is fixed after its first call."""
+        if self._remote is None:
+            state = self.state
+            chain = _serial(self.solver.differentiator, state.problem.dynamics, state.xs,
+                            state.us)
+            options = replace(self.solver.options, workers=1, strategy="single",
+                              keypoints="off")
+            self._remote = (options, chain)
+        return self._remote
 
 
 _DERIVATIVE_FIELDS = ("derivative_method", "keypoints", "keypoint_interval", "keypoint_tolerance")
@@ -172,8 +179,7 @@ class Portfolio:
             raise InputError(f"portfolio member names must be distinct, got {names}")
         if not prune_progress >= 0.0:
             raise InputError(f"prune_progress must be >= 0, got {prune_progress!r}")
-        if not (isinstance(prune_window, int) and prune_window >= 1):
-            raise InputError(f"prune_window must be a positive integer, got {prune_window!r}")
+        prune_window = positive_int("prune_window", prune_window)
         self.solver = solver
         self.members = members
         self.prune_progress = prune_progress
