@@ -225,3 +225,27 @@ class _Counting(Differentiator):
     def knot(self, dynamics, x, u, x_next):
         self.knots += 1
         return self.inner.knot(dynamics, x, u, x_next)
+
+
+def test_auto_chooses_by_system_size_not_by_timing(cart_pole, floating, monkeypatch):
+    import time as time_module
+
+    from hydroilqr.derivatives import AUTODIFF_FROM_PARTIALS, AutoSelect
+
+    # A clock that would make any timing-based choice flip: autodiff looks free, forward costly.
+    ticks = iter(range(0, 10**9, 10**6))
+    monkeypatch.setattr(time_module, "perf_counter", lambda: next(ticks))
+    x, u = np.array([0.0, np.pi + 0.3, 0.0, 0.0]), np.zeros(1)
+    xs, us = np.stack([x, cart_pole.step(x, u)]), u[None]
+    small = AutoSelect()
+    A, B = small.jacobians(cart_pole, xs, us)
+    assert cart_pole.ndx + cart_pole.nu < AUTODIFF_FROM_PARTIALS
+    assert small.chosen.name == "forward"
+    expected = make_differentiator("forward").jacobians(cart_pole, xs, us)
+    np.testing.assert_array_equal(A, expected[0])
+    np.testing.assert_array_equal(B, expected[1])
+    # The floating body (12 partials) is above the threshold; one above its size switches it.
+    assert AutoSelect().choose(floating).name == "autodiff"
+    assert AutoSelect(autodiff_from=floating.ndx + floating.nu).choose(floating).name == "autodiff"
+    assert AutoSelect(autodiff_from=floating.ndx + floating.nu + 1).choose(
+        floating).name == "forward"

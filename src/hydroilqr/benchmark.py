@@ -66,7 +66,6 @@ def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOp
     return {
         "case": case, "solver": label, "kind": "solve", "cost": result.cost,
         "status": result.status.value, "iterations": result.iterations, "time_s": wall,
-        # ``auto`` picks its method by timing, so under load it can pick (and end) otherwise.
         "derivative_method": result.derivative_method,
         "workers": pool.size if pool is not None else 1,
         **({"member": result.member, "members": list(result.members)} if result.member else {}),

@@ -110,8 +110,8 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
         "--derivatives",
         choices=DERIVATIVE_METHODS,
         default=None,
-        help="dynamics Jacobians (default: auto, the faster of autodiff and forward "
-        "differences measured on the first trajectory; vanilla: autodiff)",
+        help="dynamics Jacobians (default: auto, forward differences below 10 partials "
+        "ndx + nu and autodiff from there on; vanilla: autodiff)",
     )
     g.add_argument(
         "--regularization",

@@ -11,17 +11,15 @@ Methods, chosen by name (:data:`DERIVATIVE_METHODS`):
 - ``forward``: one-sided differences, ndx + nu double steps per knot; reuses x_{k+1} from the
   rollout. O(h) truncation error, poor in stiff contact.
 - ``central``: two-sided differences, 2 (ndx + nu) double steps per knot; O(h^2) error.
-- ``auto``: times ``autodiff`` and ``forward`` on a few knots of the first trajectory it sees and
-  keeps the faster (differences win with few partials, autodiff from roughly 15 on). The choice
-  rests on a timing, so set the method explicitly for runs that must repeat bit for bit on
-  other machines.
+- ``auto``: ``forward`` for systems with fewer than :data:`AUTODIFF_FROM_PARTIALS` partials
+  (ndx + nu), ``autodiff`` from there on: a fixed rule, so a run repeats bit for bit whatever the
+  machine's load (``benchmarks/bench_auto_rule.py`` measures both on the suite's systems).
 """
 
 from __future__ import annotations
 
 import copy
 import itertools
-import time
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Literal, get_args
 
@@ -166,56 +164,45 @@ class CentralDifference(_FiniteDifference):
         super().__init__(relative_step)
 
 
-class AutoSelect(Differentiator):
-    """Picks ``autodiff`` or ``forward`` by their measured cost on the first trajectory.
+#: ``auto`` uses autodiff from this many partials (ndx + nu) on. Measured in contact
+#: (``benchmarks/bench_auto_rule.py``, Drake 1.51 / 1.58): forward differences 1.6x / 1.8x
+#: faster on the cart-pole (5), autodiff 1.3x / 1.03x on the pusher (12), 3-5x / 3x on the arm
+#: + ball (33), 4-6x / 4x on the quadruped (48).
+AUTODIFF_FROM_PARTIALS = 10
 
-    The choice is made once, in the process that first calls :meth:`jacobians`, on
-    ``probe_knots`` evenly spaced knots (both methods on the same knots), and then kept, so every
-    later call (and every worker it is shipped to) uses the same method.
+
+class AutoSelect(Differentiator):
+    """``forward`` below ``autodiff_from`` partials (ndx + nu), ``autodiff`` from there on.
+
+    A rule on the system's size rather than a timing: an earlier version timed both methods on
+    the first trajectory and, on a loaded machine, chose (and so ended) differently from run to
+    run where the two cost about the same. The choice is made once, by the first call, and
+    kept, so every later call (and every worker it is shipped to) uses the same method.
 
     Attributes:
         chosen: The chosen differentiator (None until the first call).
-        timings: Seconds per knot measured for each candidate.
     """
 
     name = "auto"
 
-    def __init__(self, probe_knots: int = 4, margin: float = 1.25) -> None:
-        self.probe_knots = probe_knots
-        self.margin = margin
+    def __init__(self, autodiff_from: int = AUTODIFF_FROM_PARTIALS) -> None:
+        self.autodiff_from = positive_int("autodiff_from", autodiff_from)
         self.chosen: Differentiator | None = None
-        self.timings: dict[str, float] = {}
 
-    def choose(self, dynamics, xs, us) -> Differentiator:
-        """Times the candidates (once) and returns the faster.
-
-        Forward differences are kept unless autodiff is faster by ``margin``, so that a noisy
-        timing near the break-even size does not flip the choice from run to run.
-        """
+    def choose(self, dynamics, xs=None, us=None) -> Differentiator:
+        """The method for ``dynamics`` (decided on the first call; the trajectory is unused)."""
+        del xs, us
         if self.chosen is None:
-            n = us.shape[0]
-            knots = np.unique(np.linspace(0, n - 1, min(self.probe_knots, n)).round().astype(int))
-            candidates = (ForwardDifference(), AutodiffJacobian())
-            for candidate in candidates:
-                candidate.jacobians(dynamics, xs, us, knots[:1])  # first-use set-up untimed
-                best = np.inf
-                for _ in range(2):
-                    start = time.perf_counter()
-                    candidate.jacobians(dynamics, xs, us, knots)
-                    best = min(best, (time.perf_counter() - start) / len(knots))
-                self.timings[candidate.name] = best
-            forward, autodiff = candidates
-            faster = self.timings["autodiff"] * self.margin < self.timings["forward"]
-            self.chosen = autodiff if faster else forward
+            partials = dynamics.state_space.ndx + dynamics.nu
+            self.chosen = (AutodiffJacobian() if partials >= self.autodiff_from
+                           else ForwardDifference())
         return self.chosen
 
     def knot(self, dynamics, x, u, x_next):
-        if self.chosen is None:
-            raise RuntimeError("AutoSelect.knot called before a trajectory was seen")
-        return self.chosen.knot(dynamics, x, u, x_next)
+        return self.choose(dynamics).knot(dynamics, x, u, x_next)
 
     def jacobians(self, dynamics, xs, us, knots=None):
-        return self.choose(dynamics, xs, us).jacobians(dynamics, xs, us, knots)
+        return self.choose(dynamics).jacobians(dynamics, xs, us, knots)
 
     def __repr__(self) -> str:
         return f"AutoSelect(chosen={self.chosen!r})"

@@ -66,8 +66,9 @@ class SolverOptions:
 
     Attributes:
         max_iterations: Iterations at most (>= 1); a rejected step counts as an iteration.
-        derivative_method: ``auto`` (the faster of autodiff and forward differences, measured
-            on the first trajectory), ``autodiff``, ``forward`` or ``central``.
+        derivative_method: ``auto`` (forward differences for small systems, autodiff from 10
+            partials ndx + nu on: see ``derivatives``), ``autodiff``, ``forward`` or
+            ``central``.
         armijo: Fraction of the model's expected reduction a step must achieve, in [0, 1);
             0 accepts any decrease (the paper's plain backtracking).
         step_decrease: Factor eps is multiplied by after a rejected trial, in (0, 1).
