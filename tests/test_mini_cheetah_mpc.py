@@ -299,3 +299,31 @@ def test_trot_prior_prices_the_feet_of_the_clock():
     # Later windows read the clock at their own absolute knots.
     later = prior.window_problem(7, prior.x0).running_cost.terms[-4]
     assert later.target[0, 2] == pytest.approx(trot_foot_heights(params, np.array([7]))[0, 0])
+
+
+def test_cli_contact_flags_reach_the_model_and_bad_ones_are_one_line(tmp_path, capsys):
+    import json
+
+    from hydroilqr.cli import main
+
+    common = ("mpc", "mini-cheetah", "--window", "4", "--resolves", "1", "--shift", "2",
+              "--max-iterations", "1", "--derivatives", "forward", "--no-progress")
+    out = tmp_path / "grippy"
+    assert main([*common, "--friction", "0.9,1.0", "--body-modulus", "2e4", "--foot-mesh",
+                 "0.02", "-o", str(out)]) == 0
+    capsys.readouterr()
+    builder = json.loads((out / "mpc.json").read_text())["params"]["builder"]
+    assert (builder["mu_dynamic"], builder["mu_static"]) == (0.9, 1.0)
+    assert builder["robot_friction"] == [0.9, 1.0]
+    assert (builder["body_modulus"], builder["foot_resolution_hint"]) == (2e4, 0.02)
+    for flags, message in ((("--friction", "0.7,0.5"), "friction"),
+                           (("--body-modulus", "nan"), "body modulus"),
+                           (("--foot-mesh", "-0.01"), "foot resolution hint")):
+        bad = tmp_path / "bad"
+        code = main([*common, *flags, "-o", str(bad)])
+        err = capsys.readouterr().err
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+        assert not bad.exists()
+    with pytest.raises(SystemExit) as exc:
+        main([*common, "--friction", "0.5", "-o", str(tmp_path / "bad")])
+    assert exc.value.code == 2 and "MU_D,MU_S" in capsys.readouterr().err

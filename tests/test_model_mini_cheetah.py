@@ -323,3 +323,74 @@ def test_halfspace_ground_still_catches_the_compliant_body() -> None:
     x = standing_state(dynamics.plant, base_height=0.04)
     pairs = {(a, b) for a, b, *_ in dynamics.contact_forces(x, np.zeros(dynamics.nu))}
     assert ("body", "world") in pairs or ("world", "body") in pairs
+
+
+def _robot_properties(dynamics):
+    """{body name: (modulus or None, resolution hint, (mu_dynamic, mu_static))}."""
+    plant, inspector = dynamics.plant, dynamics.scene_graph.model_inspector()
+    model = plant.GetModelInstanceByName("mini_cheetah")
+    found = {}
+    for index in plant.GetBodyIndices(model):
+        body = plant.get_body(index)
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            props = inspector.GetProximityProperties(geometry)
+            friction = props.GetProperty("material", "coulomb_friction")
+            modulus = (props.GetProperty("hydroelastic", "hydroelastic_modulus")
+                       if props.HasProperty("hydroelastic", "hydroelastic_modulus") else None)
+            found[body.name()] = (modulus, props.GetProperty("hydroelastic", "resolution_hint"),
+                                  (friction.dynamic_friction(), friction.static_friction()))
+    return found
+
+
+def test_contact_properties_replace_the_urdfs_and_act() -> None:
+    """Body modulus, foot mesh and robot friction: the defaults are the URDF's; changed ones
+    replace them, and the friction reaches the contact forces."""
+    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+
+    default = DrakeDynamics(MiniCheetahBuilder(), DynamicsConfig(DT))
+    props = _robot_properties(default)
+    assert props["body"][0] == 1e4 and props["body"][2] == (0.5, 0.6)
+    assert {props[f"shank_{leg}"][1] for leg in ("fl", "fr", "hl", "hr")} == {FOOT_RADIUS}
+    changed = DrakeDynamics(MiniCheetahBuilder(body_modulus=2e5, foot_resolution_hint=0.03,
+                                               robot_friction=(0.9, 1.0), mu_dynamic=0.9,
+                                               mu_static=1.0), DynamicsConfig(DT))
+    props = _robot_properties(changed)
+    assert props["body"][0] == 2e5 and props["shank_fl"][1] == 0.03
+    assert {p[2] for p in props.values()} == {(0.9, 1.0)}
+    # Feet 4 mm in, sliding forward: more friction per unit normal force with the ground's
+    # friction raised, and more again with the feet's too (Drake combines the two).
+    ground_only = DrakeDynamics(MiniCheetahBuilder(mu_dynamic=0.9, mu_static=1.0),
+                                DynamicsConfig(DT))
+    ratios = []
+    for dynamics in (default, ground_only, changed):
+        x = standing_state(dynamics.plant)
+        x[6] -= 0.004
+        x[dynamics.state_space.nq + 3] = 0.5  # base sliding at 0.5 m/s
+        f = np.array([f for *_, f in dynamics.contact_forces(x, np.zeros(dynamics.nu))])
+        ratios.append(np.abs(f[:, 0]).sum() / f[:, 2].sum())
+    assert ratios[0] < ratios[1] < 0.7 * ratios[2]
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("body_modulus", -1.0, "body modulus"), ("body_modulus", float("inf"), "body modulus"),
+    ("foot_resolution_hint", 0.0, "foot resolution hint"),
+    ("robot_friction", (0.7, 0.5), "robot friction"), ("robot_friction", 0.5, "robot friction"),
+    ("robot_friction", (True, 1.0), "robot friction")])
+def test_bad_contact_properties_are_input_errors(field, value, message) -> None:
+    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+
+    with pytest.raises(InputError, match=message):
+        MiniCheetahBuilder(**{field: value})
+
+
+def test_body_clearance_is_the_lowest_box_corner() -> None:
+    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder, body_clearance
+
+    dynamics = DrakeDynamics(MiniCheetahBuilder(), DynamicsConfig(DT))
+    x = standing_state(dynamics.plant, base_height=0.29)
+    low = standing_state(dynamics.plant, base_height=0.03)
+    # The URDF's body box is 0.1 m tall about the body origin.
+    assert body_clearance(dynamics, x[None]) == pytest.approx(0.24)
+    assert body_clearance(dynamics, np.stack([x, low])) == pytest.approx(-0.02)

@@ -27,12 +27,18 @@ from ..errors import InputError, check_choice
 from ..frame_costs import FramePositionTerm
 from ..models.ground import GROUND_SHAPES, add_ground
 from ..models.mini_cheetah import (
+    BASE_BODY,
+    BODY_MODULUS,
     FOOT_FRAMES,
     FOOT_RADIUS,
+    FOOT_RESOLUTION_HINT,
     LEGS,
+    ROBOT_FRICTION,
     STANDING_BASE_HEIGHT,
     STANDING_LEG_ANGLES,
     add_mini_cheetah,
+    check_contact_properties,
+    set_contact_properties,
     standing_state,
 )
 from ..problem import Problem
@@ -46,8 +52,18 @@ QF_GROUPS = (10.0, 5.0, 0.1, 1.0, 1.0, 0.01)
 
 @dataclass(frozen=True)
 class MiniCheetahBuilder:
-    """Robot + ground (picklable). Attributes are the ground's contact parameters and shape
-    (``halfspace``, or the paper's ``box``: the same pressure field, see ``models.mini_cheetah``).
+    """Robot + ground (picklable).
+
+    Attributes:
+        ground_modulus, ground_dissipation, mu_dynamic, mu_static: the ground's contact
+            parameters (Pa, s/m, friction).
+        ground: ``halfspace``, or the paper's ``box`` (the same pressure field, see
+            ``models.mini_cheetah``).
+        body_modulus: Modulus of the robot's compliant body box, Pa (the paper's 1e4).
+        foot_resolution_hint: Mesh size of the rigid foot spheres, m (the radius, 0.0175).
+        robot_friction: (dynamic, static) friction of the feet and body (0.5, 0.6). Drake
+            combines two coefficients as 2 a b / (a + b): set it equal to the ground's for a
+            contact with the ground's coefficients.
     """
 
     ground_modulus: float = 5e6
@@ -55,12 +71,22 @@ class MiniCheetahBuilder:
     mu_dynamic: float = 0.5
     mu_static: float = 0.6
     ground: str = "halfspace"
+    body_modulus: float = BODY_MODULUS
+    foot_resolution_hint: float = FOOT_RESOLUTION_HINT
+    robot_friction: tuple[float, float] = ROBOT_FRICTION
 
     def __post_init__(self) -> None:
         check_choice("ground shape", self.ground, GROUND_SHAPES)
+        check_contact_properties(self.body_modulus, self.foot_resolution_hint,
+                                 self.robot_friction)
+        # From JSON a pair comes back as a list; a tuple keeps the builder hashable.
+        object.__setattr__(self, "robot_friction", tuple(self.robot_friction))
 
     def __call__(self, plant, scene_graph) -> None:
-        add_mini_cheetah(plant)
+        model = add_mini_cheetah(plant)
+        set_contact_properties(plant, scene_graph, model, body_modulus=self.body_modulus,
+                               foot_resolution_hint=self.foot_resolution_hint,
+                               friction=self.robot_friction)
         add_ground(plant, self.ground_modulus, self.ground_dissipation, self.mu_dynamic,
                    self.mu_static, self.ground, scene_graph)
 
@@ -258,6 +284,27 @@ def foot_slip(dynamics: DrakeDynamics, xs: np.ndarray, contacts: np.ndarray,
             speed[k, j] = np.linalg.norm(v[:2])
     return {leg: float(speed[contacts[:, j], j].mean()) if contacts[:, j].any() else 0.0
             for j, leg in enumerate(LEGS)}
+
+
+def body_clearance(dynamics: DrakeDynamics, xs: np.ndarray) -> float:
+    """Lowest height (m) of the body box's corners above the ground's top (z = 0) over ``xs``.
+
+    Positive: the compliant body box never reached the ground, so its modulus had no effect
+    on the run.
+    """
+    plant, inspector = dynamics.plant, dynamics.scene_graph.model_inspector()
+    body = plant.GetBodyByName(BASE_BODY)
+    (geometry,) = plant.GetCollisionGeometriesForBody(body)
+    half = np.array(inspector.GetShape(geometry).size()) / 2
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners_B = inspector.GetPoseInFrame(geometry).multiply((signs * half).T)  # (3, 8)
+    context = plant.CreateDefaultContext()
+    lowest = np.inf
+    for x in xs:
+        plant.SetPositionsAndVelocities(context, x)
+        X_WB = plant.EvalBodyPoseInWorld(context, body)
+        lowest = min(lowest, float(X_WB.multiply(corners_B)[2].min()))
+    return lowest
 
 
 def contact_point_velocity(v_center: np.ndarray, omega: np.ndarray,
@@ -513,6 +560,7 @@ def gait_summary(task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray,
             "longest_flight_start_s": longest_flight(contacts[: round(start_seconds / dt)], dt),
             "foot_slip_speed": foot_slip(task.dynamics, xs, contacts),
             "foot_centre_speed": foot_slip(task.dynamics, xs, contacts, at="centre"),
+            "body_clearance_min_m": body_clearance(task.dynamics, xs),
             "contacts": contacts.astype(int).tolist()}
 
 
@@ -520,6 +568,7 @@ class MiniCheetahExample(Example):
     """``hydroilqr solve mini-cheetah``: one window from standing (the gait needs ``mpc``)."""
 
     name = "mini-cheetah"
+    filmstrip_follow = True
     description = "Mini Cheetah: one 0.2 s window from standing (use 'hydroilqr mpc' for gaits)"
     mpc_description = ("Mini Cheetah gait discovery: windows (0.2 s by default) solved one "
                        "after another, each shifted and warm-started (--resolves of them)")
@@ -530,6 +579,15 @@ class MiniCheetahExample(Example):
         parser.add_argument("--ground", choices=GROUND_SHAPES, default="halfspace",
                             help="compliant ground: halfspace (default, ~2x faster) or the "
                                  "paper's 25 x 25 x 1 m box (same pressure field)")
+        parser.add_argument("--friction", type=_friction_pair, default=None,
+                            metavar="MU_D,MU_S",
+                            help="dynamic,static Coulomb friction of the ground and the feet "
+                                 "(the paper's 0.5,0.6)")
+        parser.add_argument("--body-modulus", type=float, default=BODY_MODULUS, metavar="PA",
+                            help="hydroelastic modulus of the compliant body box (1e4 Pa)")
+        parser.add_argument("--foot-mesh", type=float, default=FOOT_RESOLUTION_HINT,
+                            metavar="M", help="mesh resolution hint of the rigid foot spheres "
+                                              "(0.0175 m, the radius; finer is slower)")
         parser.add_argument("--ramp", type=float, default=0.4, metavar="SECONDS",
                             help="raise the target speed linearly from 0 to --v-des over "
                                  "SECONDS (0.4; 0: the paper's step to v_des at t = 0, which "
@@ -545,15 +603,14 @@ class MiniCheetahExample(Example):
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
             v_des=args.v_des, contact_approximation=args.contact_approximation,
-            builder=MiniCheetahBuilder(ground=args.ground), ramp_time=args.ramp,
-            **_prior_args(args)))
+            builder=_builder(args), ramp_time=args.ramp, **_prior_args(args)))
         return task.window_problem(0, task.x0), task.initial_guess()
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         params = MiniCheetahParams(v_des=args.v_des, window=args.window,
                                    contact_approximation=args.contact_approximation,
-                                   builder=MiniCheetahBuilder(ground=args.ground),
-                                   ramp_time=args.ramp, **_prior_args(args))
+                                   builder=_builder(args), ramp_time=args.ramp,
+                                   **_prior_args(args))
         task = MiniCheetahTask(params)
 
         def summarize(xs: np.ndarray, us: np.ndarray) -> dict:
@@ -579,6 +636,25 @@ class MiniCheetahExample(Example):
 
     def tracked_point(self, problem: Problem, xs: np.ndarray) -> np.ndarray:
         return xs[:, 4:7]
+
+
+def _friction_pair(text: str) -> tuple[float, float]:
+    try:
+        pair = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        pair = ()
+    if len(pair) != 2:
+        raise argparse.ArgumentTypeError(f"expected MU_D,MU_S (two numbers), got {text!r}")
+    return pair
+
+
+def _builder(args: argparse.Namespace) -> MiniCheetahBuilder:
+    """The robot and ground of the CLI's flags (the friction is the ground's and the feet's)."""
+    friction = {} if args.friction is None else {
+        "mu_dynamic": args.friction[0], "mu_static": args.friction[1],
+        "robot_friction": args.friction}
+    return MiniCheetahBuilder(ground=args.ground, body_modulus=args.body_modulus,
+                              foot_resolution_hint=args.foot_mesh, **friction)
 
 
 def _prior_args(args: argparse.Namespace) -> dict:

@@ -15,9 +15,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import ProximityProperties, RoleAssign, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
 from ..errors import InputError
@@ -38,6 +39,10 @@ LEG_JOINTS: dict[str, tuple[str, str, str]] = {
 FOOT_FRAMES: tuple[str, ...] = ("LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT")
 FOOT_RADIUS = 0.0175
 BASE_BODY = "body"
+#: Contact properties written in ``mini_cheetah.urdf`` (the paper's).
+BODY_MODULUS = 1e4
+FOOT_RESOLUTION_HINT = 0.0175
+ROBOT_FRICTION = (0.5, 0.6)  # (dynamic, static)
 
 STANDING_LEG_ANGLES = (0.0, -0.8, 1.6)
 STANDING_BASE_HEIGHT = 0.29
@@ -53,6 +58,66 @@ def add_mini_cheetah(plant: MultibodyPlant) -> ModelInstanceIndex:
         The new model instance (named ``mini_cheetah``).
     """
     return Parser(plant).AddModels(str(MINI_CHEETAH_URDF))[0]
+
+
+def check_contact_properties(body_modulus: float, foot_resolution_hint: float,
+                             friction: tuple[float, float]) -> None:
+    """Raises InputError naming the first contact property :func:`set_contact_properties`
+    would refuse."""
+    def number(value) -> bool:
+        return isinstance(value, int | float | np.number) and not isinstance(value, bool) \
+            and bool(np.isfinite(value))
+
+    if not (number(body_modulus) and body_modulus > 0):
+        raise InputError(f"body modulus must be a positive number of Pa, got {body_modulus!r}")
+    if not (number(foot_resolution_hint) and foot_resolution_hint > 0):
+        raise InputError(f"foot resolution hint must be a positive length in m, got "
+                         f"{foot_resolution_hint!r}")
+    pair = tuple(friction) if isinstance(friction, list | tuple) else ()
+    if not (len(pair) == 2 and all(number(v) for v in pair) and 0 <= pair[0] <= pair[1]):
+        raise InputError(f"robot friction must be (mu_dynamic, mu_static) with 0 <= mu_dynamic "
+                         f"<= mu_static, got {friction!r}")
+
+
+def set_contact_properties(
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    model: ModelInstanceIndex,
+    *,
+    body_modulus: float = BODY_MODULUS,
+    foot_resolution_hint: float = FOOT_RESOLUTION_HINT,
+    friction: tuple[float, float] = ROBOT_FRICTION,
+) -> None:
+    """Replaces the URDF's contact properties of a (not yet finalized) Mini Cheetah.
+
+    Args:
+        body_modulus: Hydroelastic modulus of the compliant body box, Pa (> 0).
+        foot_resolution_hint: Mesh size of the rigid foot spheres, m (> 0; Drake refines the
+            sphere's mesh as it shrinks, so smaller is finer and slower).
+        friction: (dynamic, static) Coulomb friction of the feet and body. Drake combines it
+            with the other geometry's as 2 a b / (a + b), so the contact's coefficient equals
+            this only where the ground's is the same.
+    """
+    check_contact_properties(body_modulus, foot_resolution_hint, friction)
+    mu_dynamic, mu_static = (float(v) for v in friction)
+    if (body_modulus, foot_resolution_hint, (mu_dynamic, mu_static)) == (
+            BODY_MODULUS, FOOT_RESOLUTION_HINT, ROBOT_FRICTION):
+        return  # the URDF's own: keep its geometry exactly as parsed
+    inspector = scene_graph.model_inspector()
+    for index in plant.GetBodyIndices(model):
+        body = plant.get_body(index)
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            properties = ProximityProperties(inspector.GetProximityProperties(geometry))
+            if body.name() == BASE_BODY:
+                properties.UpdateProperty("hydroelastic", "hydroelastic_modulus",
+                                          float(body_modulus))
+            else:
+                properties.UpdateProperty("hydroelastic", "resolution_hint",
+                                          float(foot_resolution_hint))
+            properties.UpdateProperty("material", "coulomb_friction",
+                                      CoulombFriction(mu_static, mu_dynamic))
+            scene_graph.AssignRole(plant.get_source_id(), geometry, properties,
+                                   RoleAssign.kReplace)
 
 
 def standing_state(
