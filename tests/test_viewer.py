@@ -585,3 +585,26 @@ def test_view_command_prints_every_path_it_wrote(tmp_path, capsys):
     assert line["filmstrip"].endswith("filmstrip.svg") and line["video"] == str(video)
     assert all(os.path.isfile(p) for p in written)
     assert "<title>cart-pole-wall</title>" in (result / "view.html").read_text()
+
+
+def test_following_camera_keeps_a_travelling_robot_centred_and_large(cart_pole):
+    dynamics, xs, _ = cart_pole
+    far = xs[[0, 0]].copy()
+    far[1, 0] += 3.0  # the same pose, the cart 3 m further along
+    scene = viewer._build_scene(dynamics)
+    view = viewer.CameraView.parse("iso")
+    eye, target, shifts = viewer._following_frame(scene, far, [0, 1], view, 4 / 3)
+    np.testing.assert_allclose(shifts[1] - shifts[0], [3.0, 0.0, 0.0], atol=1e-9)
+    centre = [0.5 * (s[:, :3].min(axis=0) + s[:, :3].max(axis=0))
+              for s in (viewer._scene_spheres(scene, far[i : i + 1]) for i in range(2))]
+    pixels = [viewer._project(viewer._look_at(eye + shift, target + shift), c[:, None], 480,
+                              360)[0][0] for shift, c in zip(shifts, centre, strict=True)]
+    np.testing.assert_allclose(pixels[0], pixels[1], atol=1e-6)
+    # A fixed view framing both knots stands further back than the following one.
+    fixed_eye, fixed_target = viewer._frame(viewer._scene_spheres(scene, far), view,
+                                            viewer.CAMERA_FOV_Y, 4 / 3)
+    assert np.linalg.norm(fixed_eye - fixed_target) > 1.5 * np.linalg.norm(eye - target)
+    if kHasRenderEngineVtk:
+        images = viewer.snapshot_images(dynamics, far, [0, 1], width=160, height=120,
+                                        camera="iso", follow=True, show_contact=False)
+        assert [image.shape for image in images] == [(120, 160, 3)] * 2

@@ -767,13 +767,15 @@ def _even_knots(n: int, k: int) -> list[int]:
 
 def _filmstrip(example, dynamics, xs: np.ndarray, dt: float, knots: list[int], title: str,
                fmt: str = "png", camera=None, target=None) -> bytes:
-    """The knots rendered side by side (each snapshot is labelled with its time)."""
+    """The knots rendered side by side (each snapshot is labelled with its time); the camera
+    travels with the robot where the example asks for it (``filmstrip_follow``)."""
     from .plots import filmstrip
     from .viewer import CameraView, snapshot_images
 
     camera = camera or CameraView.parse(example.view_camera)
     images = snapshot_images(dynamics, xs, knots, width=480, height=360, camera=camera,
-                             time_step=dt, target=target)
+                             time_step=dt, target=target,
+                             follow=example.filmstrip_follow and isinstance(camera, CameraView))
     return filmstrip(images, title=title, fmt=fmt)
 
 

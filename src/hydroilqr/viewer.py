@@ -742,6 +742,7 @@ def snapshot_pngs(
     time_step: float | None = None,
     show_contact: bool = True,
     target: Sequence[float] | None = None,
+    follow: bool = False,
 ) -> list[bytes]:
     """PNG images of chosen knots, rendered offscreen with Drake's VTK renderer.
 
@@ -760,6 +761,9 @@ def snapshot_pngs(
         time_step: Seconds between knots; labels each image with its time (else its knot).
         show_contact: Draw the knots' contact surfaces.
         target: The task's target position (3,), m, marked by a red cross; None: no marker.
+        follow: With a view, move the camera sideways with the moving bodies (their
+            bounding box's horizontal centre at each knot) and frame them as at any one knot,
+            so a robot that travels far stays large in every image.
 
     Returns:
         One PNG file's bytes per knot.
@@ -768,7 +772,8 @@ def snapshot_pngs(
         InputError: On bad input, or if VTK rendering is unavailable on this machine.
     """
     images = snapshot_images(dynamics, xs, knots, width=width, height=height, camera=camera,
-                             time_step=time_step, show_contact=show_contact, target=target)
+                             time_step=time_step, show_contact=show_contact, target=target,
+                             follow=follow)
     pngs = []
     for image in images:
         buffer = io.BytesIO()
@@ -788,6 +793,7 @@ def snapshot_images(
     time_step: float | None = None,
     show_contact: bool = True,
     target: Sequence[float] | None = None,
+    follow: bool = False,
 ) -> list[np.ndarray]:
     """The images of :func:`snapshot_pngs` as (height, width, 3) uint8 arrays."""
     xs = _check_inputs(dynamics, xs, time_step)
@@ -815,7 +821,10 @@ def snapshot_images(
     spheres = _scene_spheres(plain, xs)
     meshes = _contact_meshes(plain, xs) if show_contact else [None] * len(xs)
     peak = pressure_peak(meshes)
-    if not fixed:
+    shifts = np.zeros((len(knot_list), 3))
+    if not fixed and follow:
+        eye, look_at, shifts = _following_frame(plain, xs, knot_list, view, width / height)
+    elif not fixed:
         extra = [] if target_point is None else [target_point]
         eye, look_at = _frame(spheres, view, CAMERA_FOV_Y, width / height, extra)
     horizon_z = min(0.0, float(spheres[:, 2].min())) - 1e-3
@@ -829,10 +838,10 @@ def snapshot_images(
         RigidTransform(),
     )
     color_camera = ColorRenderCamera(core, False)
-    X_WC = _look_at(eye, look_at)
     world = scene.scene_graph.world_frame_id()
     images = []
-    for k in knot_list:
+    for k, shift in zip(knot_list, shifts, strict=True):
+        X_WC = _look_at(eye + shift, look_at + shift)
         scene.set_state(xs[k])
         try:
             image = scene.query().RenderColorImage(color_camera, world, X_WC)
@@ -945,6 +954,21 @@ def _scene_spheres(scene: _Scene, xs: np.ndarray, max_knots: int = 60) -> np.nda
             spheres.extend(query.GetPoseInWorld(geometry).multiply(corners).T)
     spheres = np.array(spheres) if spheres else np.zeros((1, 3))
     return np.column_stack([spheres, np.zeros(len(spheres))])
+
+
+def _following_frame(scene: _Scene, xs: np.ndarray, knots: Sequence[int], view: CameraView,
+                     aspect: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eye and target framing the moving bodies about their horizontal centre at any one of
+    ``knots``, and per knot the (len(knots), 3) shift (x, y of that centre, z 0) to add to both.
+    """
+    per_knot = [_scene_spheres(scene, xs[k : k + 1]) for k in knots]
+    shifts = np.zeros((len(per_knot), 3))
+    for i, spheres in enumerate(per_knot):
+        shifts[i, :2] = 0.5 * (spheres[:, :2].min(axis=0) + spheres[:, :2].max(axis=0))
+    relative = np.vstack([spheres - np.append(shift, 0.0)
+                          for spheres, shift in zip(per_knot, shifts, strict=True)])
+    eye, target = _frame(relative, view, CAMERA_FOV_Y, aspect)
+    return eye, target, shifts
 
 
 def _frame(spheres: np.ndarray, view: CameraView, fov_y: float, aspect: float,

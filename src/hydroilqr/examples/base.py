@@ -55,6 +55,8 @@ class Example(ABC):
     #: Default camera of ``view`` (a viewer.CameraView text: side, front, top, iso or
     #: "azimuth,elevation[,distance]").
     view_camera: str = "iso"
+    #: Whether a filmstrip's camera travels with the robot (for a robot that walks away).
+    filmstrip_follow: bool = False
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Adds the example's own CLI options (the common ones are added by the CLI)."""
