@@ -89,6 +89,29 @@ def test_execution_on_another_plant(task):
         run(task, 1, plant=task.dynamics.with_config(time_step=0.003))
 
 
+def test_feedback_at_every_plant_step_reads_the_state_between_knots(task):
+    """``step`` feedback: the same first command per knot, a different executed path, and each
+    plant step's command is the knot's policy at the state the plant reached."""
+    from hydroilqr.mpc import execute
+
+    plan = ILQR(OPTIONS).solve(task.window_problem(0, task.x0), task.initial_guess(),
+                               max_iterations=1)
+    fine = task.dynamics.with_config(time_step=0.001)
+    held_xs, held_us = execute(fine, plan, 2, feedback="knot")
+    step_xs, step_us = execute(fine, plan, 2, feedback="step")
+    np.testing.assert_array_equal(step_us[0], held_us[0])  # both read the plan's x_0
+    assert not np.array_equal(step_xs, held_xs)
+    policy = plan.policy()
+    x = plan.xs[0]
+    for _ in range(5):  # the first knot's five 1 ms steps, by hand
+        x = fine.step(x, np.clip(policy(0, x), fine.u_lower, fine.u_upper))
+    np.testing.assert_array_equal(x, step_xs[0])
+    same = execute(task.dynamics, plan, 2)  # one plant step per knot
+    np.testing.assert_array_equal(same[0], execute(task.dynamics, plan, 2, feedback="knot")[0])
+    with pytest.raises(InputError, match="feedback"):
+        execute(fine, plan, 2, feedback="fast")
+
+
 def test_resume_refuses_a_different_run(task, tmp_path):
     run(task, 1, checkpoint=tmp_path)
     config = RecedingHorizonConfig(window=WINDOW, shift=2, resolves=1, max_iterations=2)

@@ -317,9 +317,14 @@ def build_parser() -> argparse.ArgumentParser:
         ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
         ex_p.add_argument("--execute-time-step", type=_positive_float, default=None,
                           metavar="DT", help="execute each window's first steps on the scene "
-                          "simulated at DT s (e.g. 0.001; must divide the planning step), "
-                          "controller at the planning rate: MPC in the loop against a finer "
-                          "simulation (default: the planning model)")
+                          "simulated at DT s (e.g. 0.001; must divide the planning step): MPC "
+                          "in the loop against a finer simulation (default: the planning "
+                          "model)")
+        ex_p.add_argument("--feedback", choices=("step", "knot"), default="step",
+                          help="with --execute-time-step: the policy reads the state at every "
+                          "simulated step (step, default: a controller at the simulation's "
+                          "rate) or at each planning knot, holding its command in between "
+                          "(knot; what runs before this option did)")
         ex_p.add_argument("--filmstrip", type=_positive_int, default=None, metavar="K",
                           help="also write filmstrip.png beside gait.png and velocity.png: K "
                           "knots evenly spaced over the run, side by side (the paper's Fig. 3; "
@@ -674,11 +679,11 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
-                "execute_time_step": args.execute_time_step}
+                "execute_time_step": args.execute_time_step, "feedback": args.feedback}
     # A checkpoint older than an options field (or example parameter) resumes with its default.
     identity_defaults = {"params": setup.identity_defaults,
                          "options": SolverOptions().to_dict(),
-                         "execute_time_step": None}
+                         "execute_time_step": None, "feedback": "knot"}
     push = None
     if args.push is not None:
         if setup.summarize_push is None or setup.lateral_velocity_index is None:
@@ -703,7 +708,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
         task = bar.add_task(f"{example.name} resolves", total=config.resolves)
         bar.update(task, completed=done)
-        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push)
+        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback)
         result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
                             identity=identity, identity_defaults=identity_defaults,
                             on_resolve=lambda st: bar.advance(task))
@@ -718,7 +723,7 @@ def _cmd_mpc(args: argparse.Namespace) -> int:
     meta = {
         "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
-        "execute_time_step": args.execute_time_step,
+        "execute_time_step": args.execute_time_step, "feedback": args.feedback,
         "push": None if push is None else {"time": push.time, "lateral_velocity": args.push[1]},
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
         "iterations_per_resolve_mean": float(np.mean(iterations)),

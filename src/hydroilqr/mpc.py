@@ -14,9 +14,10 @@ after a rejected step). ``None`` carries the previous resolve's final mu instead
 
 With the planning model as the executed model, step 3 is exactly the plan's first ``shift``
 states. Given a separate ``plant`` (e.g. the same scene at 1 ms), step 3 instead runs the plan's
-policy u_k = clip(u_bar_k - K_k diff(x(t_k), x_bar_k)) as a controller at the planning rate,
-each u_k held over the plant's finer steps of that knot, and the next window starts from the
-state the plant reached: model predictive control in the loop against a different simulator.
+policy u = clip(u_bar_k - K_k diff(x(t), x_bar_k)) as a controller at the plant's rate (the
+state read at every plant step between knots k and k + 1; ``feedback="knot"`` reads it at the
+knots only and holds u_k in between), and the next window starts from the state the plant
+reached: model predictive control in the loop against a different simulator.
 With ``shrinking`` the windows share one final knot instead (resolve r plans the remaining
 window - r * shift steps, warm-started from the rest of the previous plan): shrinking-horizon
 MPC for a task with a fixed end time, such as replanning a Kinova plan while it is executed.
@@ -46,7 +47,7 @@ import numpy as np
 
 from .derivatives import AutoSelect, innermost, make_differentiator, method_name
 from .dynamics import DrakeDynamics
-from .errors import HydroIlqrWarning, InputError, positive_int
+from .errors import HydroIlqrWarning, InputError, check_choice, positive_int
 from .io import bundle_files, json_bytes, read_bundle, recover, write_files_atomically
 from .problem import Problem
 from .result import SolveResult
@@ -54,6 +55,8 @@ from .solver import ILQR
 
 CHECKPOINT_NPZ = "checkpoint.npz"
 CHECKPOINT_JSON = "checkpoint.json"
+#: How often an executed plant's controller reads its state (see :class:`RecedingHorizon`).
+FEEDBACK_RATES = ("knot", "step")
 
 
 @dataclass(frozen=True)
@@ -197,11 +200,17 @@ class RecedingHorizon:
         plant: The executed system, if not the planning model: same state layout, a time step
             that divides the planning step (see module docstring).
         push: A disturbance of the executed system, if any.
+        feedback: How often the executed plant's controller reads its state: ``step`` (at
+            every plant step, against the knot's reference: a controller running at the
+            plant's rate, as ``playback --controller ilqr`` does) or ``knot`` (at the planning
+            knots, the command held over the plant steps in between; what runs before this
+            option existed did).
     """
 
     def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
                  config: RecedingHorizonConfig, plant: DrakeDynamics | None = None,
-                 push: Push | None = None) -> None:
+                 push: Push | None = None, feedback: str = "step") -> None:
+        check_choice("feedback", feedback, FEEDBACK_RATES)
         if solver.options.strategy != "single":
             # Each resolve is warm-started from the last: one solver, not a portfolio.
             solver = solver.with_options(replace(solver.options, strategy="single"))
@@ -210,6 +219,7 @@ class RecedingHorizon:
         self.config = config
         self.plant = plant
         self.push = push
+        self.feedback = feedback
 
     def run(
         self,
@@ -257,7 +267,8 @@ class RecedingHorizon:
             steps = cfg.executed(r)
             kick = self._kick(k0, steps, result.time_step)
             plant = self.plant if self.plant is not None or kick is None else problem.dynamics
-            executed = None if plant is None else execute(plant, result, steps, kick)
+            executed = None if plant is None else execute(plant, result, steps, kick,
+                                                          self.feedback)
             state.advance(r, result, cfg, self.solver.differentiator, executed)
             if checkpoint_dir is not None:
                 state.save(Path(checkpoint_dir), meta)
@@ -326,13 +337,17 @@ def _fill_missing(stored, current, defaults, prefix: str = "") -> tuple[object, 
 
 
 def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
-            kick: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+            kick: tuple[int, np.ndarray] | None = None,
+            feedback: str = "step") -> tuple[np.ndarray, np.ndarray]:
     """Runs the first ``steps`` knots of ``plan``'s policy on ``plant`` from ``plan.xs[0]``.
 
     ``kick = (j, delta_v)`` adds delta_v to the plant's velocities at knot j, before the
-    policy reads the state there. Returns the plant's states at the knot times (steps, nx) and
-    the commands (steps, nu).
+    policy reads the state there. ``feedback``: ``step`` recomputes the command from the state
+    at every plant step (u_bar_k - K_k diff(x, x_bar_k) between knots k and k + 1); ``knot``
+    holds each knot's command over the plant steps to the next knot. Returns the plant's states at
+    the knot times (steps, nx) and the commands at the knots (steps, nu).
     """
+    check_choice("feedback", feedback, FEEDBACK_RATES)
     if plant.nx != plan.xs.shape[1] or plant.nu != plan.us.shape[1]:
         raise InputError("the executed plant's state/input sizes differ from the plan's")
     nq = plant.state_space.nq
@@ -347,10 +362,12 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
         if kick is not None and k == kick[0]:
             x = x.copy()
             x[nq:] += kick[1]
-        u = policy(k, x)
-        for _ in range(sub):
+        us[k] = u = policy(k, x)
+        for i in range(sub):
+            if i and feedback == "step":
+                u = policy(k, x)
             x = plant.step(x, u)
-        xs[k], us[k] = x, u
+        xs[k] = x
     return xs, us
 
 
