@@ -165,9 +165,9 @@ class CentralDifference(_FiniteDifference):
 
 
 #: ``auto`` uses autodiff from this many partials (ndx + nu) on. Measured in contact
-#: (``benchmarks/bench_auto_rule.py``, Drake 1.51 / 1.58): forward differences 1.6x / 1.8x
-#: faster on the cart-pole (5), autodiff 1.3x / 1.03x on the pusher (12), 3-5x / 3x on the arm
-#: + ball (33), 4-6x / 4x on the quadruped (48).
+#: (``benchmarks/bench_auto_rule.py``, Drake 1.51 / 1.58, quiet machine): forward differences
+#: 1.5x / 1.9x faster on the cart-pole (5), autodiff 1.2x / 1.2x on the pusher (12), 3.8x /
+#: 3.4x on the arm + ball (33), 4.2x / 4.6x on the quadruped (48).
 AUTODIFF_FROM_PARTIALS = 10
 
 
