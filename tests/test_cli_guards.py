@@ -253,6 +253,17 @@ def test_mpc_resumes_a_checkpoint_older_than_its_options(tmp_path, capsys, monke
     assert_one_line(code, err, "different identity")
     code, _, err = run_cli(capsys, *common, "--resume", "--ramp", "0")
     assert code == 0 and "predates params.ramp_time; resuming with the default" in err, err
+    # Runs before --feedback held each knot's command; older builders had the URDF's contact.
+    def before_feedback(meta):
+        del meta["identity"]["feedback"]
+        for key in ("body_modulus", "foot_resolution_hint", "robot_friction"):
+            del meta["identity"]["params"]["builder"][key]
+
+    write_old(before_feedback)
+    code, _, err = run_cli(capsys, *common, "--resume")
+    assert_one_line(code, err, "different identity")
+    code, _, err = run_cli(capsys, *common, "--resume", "--feedback", "knot")
+    assert code == 0 and "feedback" in err and "params.builder.robot_friction" in err, err
     # Stored values that differ are refused as before.
     write_old(lambda meta: meta["identity"]["options"].update(mu_init=123.0))
     code, _, err = run_cli(capsys, *common, "--resume")
