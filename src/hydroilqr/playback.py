@@ -6,7 +6,8 @@ The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepp
     pd:    u = u_bar - Kp (q_J - q_bar_J) - Kd (v_J - s v_bar_J)     (PD+, joints only)
     ilqr:  u = u_bar - K diff(x, x_ref),  x_ref = [q_bar; s v_bar]   (the plan's local policy)
     mpc:   the ilqr law, replanned every ``replan_every`` knots from the state reached
-           (shrinking-horizon MPC towards the plan's final time, warm-started from the plan)
+           (shrinking-horizon MPC towards the plan's final time, warm-started from the plan),
+           each knot's command held over its finer steps
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
@@ -208,7 +209,11 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         return replace(problem, x0=x_start, horizon=n - k0)
 
     start = plan.xs[0] if x0 is None else x0
-    result = RecedingHorizon(solver, window_problem, mpc_config, system).run(start, plan.us)
+    # Between replans each knot's command is held over its 1 ms steps: reading the state at
+    # every step instead missed the Kinova left target by 2.0 cm, holding by 0.8 cm (measured,
+    # 10 ms plan); the quadruped's ``mpc`` loop is the other way round, so it defaults to step.
+    result = RecedingHorizon(solver, window_problem, mpc_config, system,
+                             feedback="knot").run(start, plan.us)
     saturated = np.any((result.us >= system.u_upper) | (result.us <= system.u_lower), axis=1)
     return PlaybackResult(
         times=np.arange(n + 1) * plan.time_step,
