@@ -51,6 +51,10 @@ def make(dyn, Q=None, R=None, Qf=None, x0=(0.0, 0.0), horizon=5, **kw):
         ({"Q": np.diag([1.0, -1.0])}, ["Q", "positive semi-definite"]),
         ({"R": np.array([[-1.0]])}, ["R", "positive semi-definite"]),
         ({"Qf": np.diag([np.inf, 1.0])}, ["Qf", "NaN or inf"]),
+        # Finite but so large that symmetrizing overflowed and LAPACK raised (found by the fuzz
+        # test on numpy 2.5); a large but sane weight is still accepted below.
+        ({"Q": np.diag([8.98846567e307] * 2)}, ["Q", "at most 1e+150"]),
+        ({"R": np.array([[-1e149]])}, ["R", "positive semi-definite"]),
         ({"horizon": 0}, ["horizon"]),
         ({"u_lower": 1.0, "u_upper": -1.0}, ["u_lower"]),
         ({"u_lower": np.zeros(3)}, ["u_lower", "shape"]),
@@ -60,6 +64,13 @@ def test_problem_validation(dyn, kwargs, words):
     with pytest.raises(InputError) as err:
         make(dyn, **kwargs)
     one_line(err, *words)
+
+
+def test_large_finite_weights_are_accepted(dyn):
+    problem = make(dyn, Q=np.diag([1e149, 1.0]), R=np.array([[1e-300]]))
+    xs, us = np.array([[1e-60, 2.0]]), np.array([[3.0]])
+    np.testing.assert_allclose(problem.running_cost.values(xs, us),
+                               [1e149 * 1e-120 + 4.0 + 1e-300 * 9.0], rtol=1e-12)
 
 
 def test_initial_guess_validation(dyn):

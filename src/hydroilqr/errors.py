@@ -61,6 +61,10 @@ def as_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+#: Largest magnitude of a weight entry :func:`as_weight` accepts.
+MAX_WEIGHT = 1e150
+
+
 def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndarray:
     """Returns a symmetric positive semi-definite (or definite) ``size`` x ``size`` weight.
 
@@ -78,10 +82,17 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
         arr = np.diag(arr)
     arr = as_array(name, arr, (size, size))
     scale = max(1.0, float(np.max(np.abs(arr)))) if arr.size else 1.0
+    if scale > MAX_WEIGHT:
+        # Beyond this a cost dx' W dx (and its sum over knots) overflows to inf.
+        raise InputError(f"{name} entries must be at most {MAX_WEIGHT:.0e} in magnitude, got "
+                         f"{scale:.3g}")
     if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-12 * scale):
         raise InputError(f"{name} must be symmetric")
     arr = 0.5 * (arr + arr.T)
-    eig_min = float(np.min(np.linalg.eigvalsh(arr))) if size else 0.0
+    try:
+        eig_min = float(np.min(np.linalg.eigvalsh(arr / scale))) * scale if size else 0.0
+    except np.linalg.LinAlgError as exc:
+        raise InputError(f"{name}: its eigenvalues could not be computed ({exc})") from exc
     if definite and eig_min <= 0.0:
         raise InputError(f"{name} must be positive definite (smallest eigenvalue {eig_min:.3g})")
     if eig_min < -1e-10 * scale:
