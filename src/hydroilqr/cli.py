@@ -28,6 +28,7 @@ from .dynamics import CONTACT_APPROXIMATIONS
 from .errors import HydroIlqrError, HydroIlqrWarning, InputError, check_choice, one_line
 from .examples import EXAMPLES, get_example
 from .examples.base import Example
+from .mpc import FEEDBACK_RATES
 from .solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, STRATEGIES, SolverOptions
 
 # Results are identical for any worker count, so the command uses the cores it has.
@@ -320,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "simulated at DT s (e.g. 0.001; must divide the planning step): MPC "
                           "in the loop against a finer simulation (default: the planning "
                           "model)")
-        ex_p.add_argument("--feedback", choices=("step", "knot"), default="step",
+        ex_p.add_argument("--feedback", choices=FEEDBACK_RATES, default="step",
                           help="with --execute-time-step: the policy reads the state at every "
                           "simulated step (step, default: a controller at the simulation's "
                           "rate) or at each planning knot, holding its command in between "
