@@ -34,7 +34,8 @@ chromium:
 ## version from SUPPORTED_PYTHONS on PATH or under pyenv (e.g. 3.12 and 3.13, where pip brings a
 ## newer Drake), each in its own venv (.venv-3.12, ...); an absent interpreter is skipped
 SUPPORTED_PYTHONS ?= 3.11 3.12 3.13 3.14
-PYENV_ROOT ?= /root/.pyenv
+# pyenv's own answer, else $PYENV_ROOT, else its default place
+PYENV_ROOT ?= $(shell pyenv root 2>/dev/null || echo $${HOME}/.pyenv)
 test-matrix: $(STAMP)
 	$(BIN)/ruff check .
 	@set -e; own=$$($(BIN)/python -c 'import sys; print("%d.%d" % sys.version_info[:2])'); \

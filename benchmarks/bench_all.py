@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 
-from hydroilqr.cli import main
+from hydroilqr.cli.app import main
 
 if __name__ == "__main__":
     sys.exit(main(["benchmark", *sys.argv[1:]]))

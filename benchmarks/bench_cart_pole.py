@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from hydroilqr import ILQR, SolverOptions, make_differentiator
-from hydroilqr.derivatives import DERIVATIVE_METHODS
-from hydroilqr.examples.cart_pole_wall import make_problem, wall_overlap
+from hydroilqr.derivatives.methods import DERIVATIVE_METHODS
+from hydroilqr.tasks.cart_pole_wall import make_problem, wall_overlap
 
 
 def solve_case(problem, name: str, options: SolverOptions, repeat: int) -> dict:

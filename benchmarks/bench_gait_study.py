@@ -30,20 +30,20 @@ from pathlib import Path
 import numpy as np
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr.examples.mini_cheetah import (
-    MiniCheetahBuilder,
-    MiniCheetahParams,
-    MiniCheetahTask,
-    gait_summary,
-    params_from_dict,
-)
-from hydroilqr.io import clean_json
-from hydroilqr.mpc import (
+from hydroilqr.control.receding import (
     CHECKPOINT_JSON,
     CHECKPOINT_NPZ,
     STATS_FIELDS,
     RecedingHorizon,
     RecedingHorizonConfig,
+)
+from hydroilqr.storage.bundles import clean_json
+from hydroilqr.tasks.mini_cheetah import (
+    MiniCheetahBuilder,
+    MiniCheetahParams,
+    MiniCheetahTask,
+    gait_summary,
+    params_from_dict,
 )
 
 #: name -> (what changes, params changes, config changes, option changes)

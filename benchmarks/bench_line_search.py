@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from hydroilqr import solver as solver_module
-from hydroilqr.examples import kinova_ball
-from hydroilqr.examples.cart_pole_wall import make_problem as cart_pole_problem
-from hydroilqr.parallel import WorkerPool
+from hydroilqr.ilqr import solver as solver_module
+from hydroilqr.parallel.pool import WorkerPool
+from hydroilqr.tasks import kinova_ball
+from hydroilqr.tasks.cart_pole_wall import make_problem as cart_pole_problem
 
 
 def problems(names):

@@ -17,8 +17,8 @@ import os
 import statistics
 import time
 
-from hydroilqr.examples.cart_pole_wall import make_problem
-from hydroilqr.parallel import WorkerPool
+from hydroilqr.parallel.pool import WorkerPool
+from hydroilqr.tasks.cart_pole_wall import make_problem
 
 
 def one_start(method: str, workers: int, dynamics) -> dict:

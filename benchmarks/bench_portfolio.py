@@ -18,9 +18,9 @@ import time
 import numpy as np
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr.parallel import WorkerPool
-from hydroilqr.portfolio import Portfolio
-from hydroilqr.robustness import select_cases
+from hydroilqr.ilqr.portfolio import Portfolio
+from hydroilqr.parallel.pool import WorkerPool
+from hydroilqr.tasks.robustness import select_cases
 
 DEFAULT_CASES = "cart-pole-06,cart-pole-11,pusher-right-y+0.06,kinova-right"
 

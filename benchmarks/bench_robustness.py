@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 
-from hydroilqr.cli import main
+from hydroilqr.cli.app import main
 
 if __name__ == "__main__":
     sys.exit(main(["benchmark", "--suite", "robustness", *sys.argv[1:]]))

@@ -18,9 +18,9 @@ import time
 from dataclasses import replace
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr import solver as solver_module
-from hydroilqr.diagnostics import contact_seeking_problem, diagnose
-from hydroilqr.robustness import pusher_problem
+from hydroilqr.ilqr import solver as solver_module
+from hydroilqr.ilqr.diagnosis import contact_seeking_problem, diagnose
+from hydroilqr.tasks.robustness import pusher_problem
 
 SHORT_X = -0.1405  # sphere (r 0.04) centre: 0.5 mm short of the face at x = -0.1
 

@@ -19,9 +19,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, SpatialInertia
 
-from hydroilqr.derivatives import Differentiator
-from hydroilqr.errors import DynamicsError
-from hydroilqr.state import StateSpace
+from hydroilqr.core.errors import DynamicsError
+from hydroilqr.core.state import StateSpace
+from hydroilqr.derivatives.methods import Differentiator
 
 
 @dataclass(frozen=True)

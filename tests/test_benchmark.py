@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from hydroilqr.benchmark import _time_to_cost
-from hydroilqr.result import IterationRecord, SolveResult, SolveStatus
-from hydroilqr.state import StateSpace
+from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
+from hydroilqr.core.state import StateSpace
+from hydroilqr.tasks.benchmark import _time_to_cost
 
 
 def result_with_costs(costs, initial=10.0):
@@ -26,7 +26,7 @@ def test_time_to_cost():
 def test_comparison_table_lists_every_comparison():
     from rich.console import Console
 
-    from hydroilqr.progress import comparison_table
+    from hydroilqr.viz.progress import comparison_table
 
     records = [
         {"case": "a", "kind": "solve"},
@@ -55,9 +55,9 @@ def test_one_timed_solve_record_for_benchmark_and_robustness(monkeypatch):
         QuadraticRunningCost,
         QuadraticTerminalCost,
         SolverOptions,
-        robustness,
     )
-    from hydroilqr.benchmark import _solve_record, solve_record
+    from hydroilqr.tasks import robustness
+    from hydroilqr.tasks.benchmark import _solve_record, solve_record
 
     dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
     space = dynamics.state_space

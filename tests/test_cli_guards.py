@@ -8,9 +8,9 @@ import tempfile
 import pytest
 from test_io_cli import run_cli
 
-from hydroilqr import cli
-from hydroilqr.cli import main
-from hydroilqr.io import load_result, save_result
+from hydroilqr.cli import app as cli
+from hydroilqr.cli.app import main
+from hydroilqr.storage.results import load_result, save_result
 
 
 def assert_one_line(code, err, *words, status=2):
@@ -24,7 +24,7 @@ def assert_one_line(code, err, *words, status=2):
 def saved(tmp_path_factory):
     """A short cart-pole result saved as the CLI would."""
     from hydroilqr import ILQR, SolverOptions
-    from hydroilqr.examples.cart_pole_wall import make_problem
+    from hydroilqr.tasks.cart_pole_wall import make_problem
 
     directory = tmp_path_factory.mktemp("saved") / "cart-pole"
     problem = make_problem(horizon=10)
@@ -40,8 +40,8 @@ def no_solving(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("work started before the output location was checked")
 
-    monkeypatch.setattr("hydroilqr.solver.ILQR.solve", refuse)
-    monkeypatch.setattr("hydroilqr.benchmark.run_all", refuse)
+    monkeypatch.setattr("hydroilqr.ilqr.solver.ILQR.solve", refuse)
+    monkeypatch.setattr("hydroilqr.tasks.benchmark.run_all", refuse)
 
 
 def output_commands(saved, out):
@@ -102,7 +102,7 @@ def test_os_errors_are_one_line_and_leave_no_partial_file(tmp_path, capsys, monk
     def disk_full(path, data, mode):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
-    monkeypatch.setattr("hydroilqr.io._write_temp", disk_full)
+    monkeypatch.setattr("hydroilqr.storage.atomic._write_temp", disk_full)
     out = tmp_path / "run"
     code, _, err = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "10",
                            "--max-iterations", "1", "--derivatives", "central", "-o", str(out))
@@ -168,7 +168,7 @@ def test_mpc_refusals_come_before_the_progress_bar(tmp_path, capsys):
 
 
 def test_mpc_resumes_with_another_worker_count(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("hydroilqr.mpc.clear_checkpoint", lambda directory: None)
+    monkeypatch.setattr("hydroilqr.control.receding.clear_checkpoint", lambda directory: None)
     out = str(tmp_path / "run")
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--shift", "2",
               "--max-iterations", "1", "--derivatives", "forward", "--no-progress", "-o", out)
@@ -189,14 +189,14 @@ def test_saved_result_loads_after_checks(saved):
 
 def test_figure_formats_are_the_plots_formats():
     # cli keeps its own copy so that --help needs no matplotlib; the two must not drift apart.
-    from hydroilqr import plots
+    from hydroilqr.viz import plots
 
     assert cli.FIGURE_FORMATS == plots.FORMATS
 
 
 def test_the_solve_line_is_strict_json_when_a_metric_is_not_finite(tmp_path, capsys, monkeypatch):
     # json.dumps writes NaN, which JSON readers (jq, JSON.parse) refuse; every line is _json_line.
-    from hydroilqr.examples.cart_pole_wall import CartPoleWallExample
+    from hydroilqr.tasks.cart_pole_wall import CartPoleWallExample
 
     original = CartPoleWallExample.summarize
     monkeypatch.setattr(CartPoleWallExample, "summarize", lambda self, problem, xs, us: {
@@ -214,7 +214,7 @@ def test_the_solve_line_is_strict_json_when_a_metric_is_not_finite(tmp_path, cap
 
 
 def test_mpc_resumes_a_checkpoint_older_than_its_options(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("hydroilqr.mpc.clear_checkpoint", lambda directory: None)
+    monkeypatch.setattr("hydroilqr.control.receding.clear_checkpoint", lambda directory: None)
     run = tmp_path / "run"
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--shift", "2",
               "--max-iterations", "1", "--derivatives", "forward", "--no-progress", "-o", str(run))

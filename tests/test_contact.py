@@ -15,15 +15,15 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
-from hydroilqr.contact import (
+from hydroilqr.core.errors import InputError
+from hydroilqr.model.contact import (
     ContactProperties,
     add_hydroelastic_properties,
     add_primitive_body,
     check_hydroelastic,
     primitive_shape,
 )
-from hydroilqr.errors import InputError
-from hydroilqr.meshes import convert_mesh, prepare_model_file
+from hydroilqr.model.meshes import convert_mesh, prepare_model_file
 
 
 def plant_and_scene_graph():

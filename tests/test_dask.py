@@ -5,8 +5,9 @@ import pytest
 from systems import FloatingBodyOnGround
 
 from hydroilqr import DrakeDynamics, DynamicsConfig, SolverOptions, make_differentiator
-from hydroilqr.parallel import ParallelDifferentiator, WorkerPool
-from hydroilqr.sweeps import modulus_sweep, open_executor
+from hydroilqr.derivatives.parallel import ParallelDifferentiator
+from hydroilqr.parallel.pool import WorkerPool
+from hydroilqr.tasks.sweeps import modulus_sweep, open_executor
 
 distributed = pytest.importorskip("distributed")
 

@@ -7,9 +7,9 @@ import pytest
 from systems import FloatingBodyOnGround
 
 from hydroilqr import DrakeDynamics, DynamicsConfig, make_differentiator
-from hydroilqr.derivatives import Differentiator
-from hydroilqr.examples.cart_pole_wall import CartPoleWallBuilder, make_problem
-from hydroilqr.state import quat_exp
+from hydroilqr.core.state import quat_exp
+from hydroilqr.derivatives.methods import Differentiator
+from hydroilqr.tasks.cart_pole_wall import CartPoleWallBuilder, make_problem
 
 # (method, relative tolerance on the Jacobian's max entry). Forward differences carry an O(h)
 # error that is large in stiff contact. On the floating body, Drake's autodiff through the contact
@@ -120,7 +120,7 @@ def test_trajectory_jacobians_select_knots(cart_pole):
 
 
 def test_keypoints_exact_at_keypoints_and_interpolated_between(cart_pole):
-    from hydroilqr.derivatives import KeypointDifferentiator
+    from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 
     us = np.sin(np.arange(30))[:, None] * 20
     xs = cart_pole.rollout(np.array([0.0, np.pi + 0.6, 0.0, 0.0]), us)
@@ -164,7 +164,7 @@ FAKE = SimpleNamespace(ndx=2, nu=1)  # all a KeypointDifferentiator asks of the 
 
 
 def _adaptive(f, n=17, interval=8, tolerance=0.05):
-    from hydroilqr.derivatives import KeypointDifferentiator
+    from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 
     inner = _KnotFunction(f)
     keypoints = KeypointDifferentiator(inner, interval=interval, adaptive=True,
@@ -195,7 +195,7 @@ def test_adaptive_keypoints_keep_a_steep_change_that_interpolates_exactly():
 
 
 def test_interval_keypoints_are_every_interval_and_the_last():
-    from hydroilqr.derivatives import KeypointDifferentiator
+    from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 
     inner = _KnotFunction(lambda k: float(k * k))
     A, _ = KeypointDifferentiator(inner, interval=5).jacobians(FAKE, np.zeros((13, 2)),
@@ -230,7 +230,7 @@ class _Counting(Differentiator):
 def test_auto_chooses_by_system_size_not_by_timing(cart_pole, floating, monkeypatch):
     import time as time_module
 
-    from hydroilqr.derivatives import AUTODIFF_FROM_PARTIALS, AutoSelect
+    from hydroilqr.derivatives.methods import AUTODIFF_FROM_PARTIALS, AutoSelect
 
     # A clock that would make any timing-based choice flip: autodiff looks free, forward costly.
     ticks = iter(range(0, 10**9, 10**6))

@@ -9,12 +9,12 @@ import pytest
 from test_io_cli import run_cli
 
 from hydroilqr import ILQR, CostSum, FramePositionTerm, SolverOptions
-from hydroilqr.diagnostics import closest_approach, contact_seeking_problem
-from hydroilqr.errors import InputError
-from hydroilqr.examples.cart_pole_wall import make_problem, wall_overlap
-from hydroilqr.io import load_result
-from hydroilqr.result import SolveStatus
-from hydroilqr.robustness import pusher_problem, pusher_spec_path
+from hydroilqr.core.errors import InputError
+from hydroilqr.core.result import SolveStatus
+from hydroilqr.ilqr.diagnosis import closest_approach, contact_seeking_problem
+from hydroilqr.storage.results import load_result
+from hydroilqr.tasks.cart_pole_wall import make_problem, wall_overlap
+from hydroilqr.tasks.robustness import pusher_problem, pusher_spec_path
 
 SHORT_X = -0.1405  # the pusher sphere (r 0.04) 0.5 mm short of the box face at x = -0.1
 
@@ -142,7 +142,7 @@ def test_nothing_to_touch_keeps_the_solver_status():
     from systems import DoubleIntegrator
 
     from hydroilqr import DrakeDynamics, DynamicsConfig, Problem
-    from hydroilqr.costs import QuadraticRunningCost, QuadraticTerminalCost
+    from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
 
     dyn = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.1))
     x = np.array([0.3, 0.0])  # at its target, so the cost cannot fall; no geometry at all

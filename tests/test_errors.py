@@ -16,8 +16,8 @@ from hydroilqr import (
     QuadraticTerminalCost,
     SolverOptions,
 )
-from hydroilqr.examples import get_example
-from hydroilqr.resources import model_file
+from hydroilqr.model.resources import model_file
+from hydroilqr.tasks import get_example
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +146,7 @@ def test_unsupported_geometry_pair_is_reported_not_crashed():
 
 @pytest.mark.parametrize("bad", [0, -3, True, np.bool_(True), 2.0, "2", None, np.int64(0)])
 def test_positive_int_refuses_in_one_line(bad):
-    from hydroilqr.errors import brief, positive_int
+    from hydroilqr.core.errors import brief, positive_int
 
     with pytest.raises(InputError) as err:
         positive_int("window", bad)
@@ -154,17 +154,18 @@ def test_positive_int_refuses_in_one_line(bad):
 
 
 def test_positive_int_accepts_numpy_integers():
-    from hydroilqr.errors import positive_int
+    from hydroilqr.core.errors import positive_int
 
     value = positive_int("window", np.int64(7))
     assert value == 7 and type(value) is int
 
 
 def test_every_positive_integer_check_keeps_its_message(dyn):
-    from hydroilqr.derivatives import KeypointDifferentiator, make_differentiator
-    from hydroilqr.mpc import RecedingHorizonConfig
-    from hydroilqr.parallel import WorkerPool
-    from hydroilqr.playback import PlaybackConfig
+    from hydroilqr.control.playback import PlaybackConfig
+    from hydroilqr.control.receding import RecedingHorizonConfig
+    from hydroilqr.derivatives.keypoints import KeypointDifferentiator
+    from hydroilqr.derivatives.methods import make_differentiator
+    from hydroilqr.parallel.pool import WorkerPool
 
     space = dyn.state_space
     cost = QuadraticRunningCost(space, 1, np.eye(2), np.eye(1), np.zeros(2))

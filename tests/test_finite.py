@@ -22,8 +22,8 @@ from hydroilqr import (
     QuadraticTerminalCost,
     SolverOptions,
 )
-from hydroilqr.cli import main
-from hydroilqr.io import load_result, save_result
+from hydroilqr.cli.app import main
+from hydroilqr.storage.results import load_result, save_result
 
 
 @dataclass(frozen=True)

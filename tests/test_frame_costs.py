@@ -24,11 +24,11 @@ from hydroilqr import (
     StateTerm,
     TerminalCostSum,
 )
-from hydroilqr.errors import InputError
-from hydroilqr.examples.model_file import ModelFileBuilder, Weld
+from hydroilqr.core.errors import InputError
+from hydroilqr.core.state import StateSpace
+from hydroilqr.model.statics import gravity_compensation_input
 from hydroilqr.models.kinova import KINOVA_URDF
-from hydroilqr.state import StateSpace
-from hydroilqr.statics import gravity_compensation_input
+from hydroilqr.tasks.model_file import ModelFileBuilder, Weld
 
 EE = "end_effector_link"
 ARM_START = np.array([0.0, 0.3, 0.0, 1.5, 0.0, 0.8, 0.0])
@@ -270,7 +270,7 @@ def test_frame_costs_give_the_same_result_on_workers(reach):
 
 def test_a_fresh_process_rebuilds_the_plant_of_a_frame_cost(reach, rng):
     """What a line-search trial does in a worker: unpickle the problem, price a trajectory."""
-    from hydroilqr.parallel import WorkerPool
+    from hydroilqr.parallel.pool import WorkerPool
 
     problem, us0 = reach
     xs = problem.dynamics.rollout(problem.x0, us0 + rng.normal(size=us0.shape))
@@ -284,7 +284,7 @@ def test_a_fresh_process_rebuilds_the_plant_of_a_frame_cost(reach, rng):
 def test_receding_horizon_windows_track_a_moving_frame_target(kinova):
     """Every window reads the target line at its absolute knots (Problem.knot_offset); windows
     that all read it from knot 0 fall ever further behind."""
-    from hydroilqr.mpc import RecedingHorizon, RecedingHorizonConfig
+    from hydroilqr.control.receding import RecedingHorizon, RecedingHorizonConfig
 
     config = RecedingHorizonConfig(window=8, shift=2, resolves=6, max_iterations=4)
     dt, space = kinova.time_step, kinova.state_space

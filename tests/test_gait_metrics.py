@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hydroilqr import InputError
-from hydroilqr.examples.mini_cheetah import (
+from hydroilqr.tasks.mini_cheetah import (
     TROT_CRITERION,
     MiniCheetahParams,
     contact_point_velocity,
@@ -148,7 +148,7 @@ def test_trot_prior_clock_is_a_trot():
 def test_results_from_before_the_ramp_rebuild_with_the_step_target():
     from dataclasses import asdict
 
-    from hydroilqr.examples.mini_cheetah import params_from_dict
+    from hydroilqr.tasks.mini_cheetah import params_from_dict
 
     old = asdict(MiniCheetahParams())
     del old["ramp_time"], old["trot_prior"], old["trot_period"], old["swing_height"]

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from hydroilqr import ILQR, InputError, SolverOptions
-from hydroilqr.cli import _initial_inputs, _iteration_samples, main
-from hydroilqr.examples.cart_pole_wall import CartPoleWallParams, make_problem
-from hydroilqr.io import load_result, save_result, write_files_atomically
+from hydroilqr.cli.app import _initial_inputs, _iteration_samples, main
+from hydroilqr.storage.atomic import write_files_atomically
+from hydroilqr.storage.results import load_result, save_result
+from hydroilqr.tasks.cart_pole_wall import CartPoleWallParams, make_problem
 
 
 @pytest.fixture(scope="module")

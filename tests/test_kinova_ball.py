@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from hydroilqr import ILQR, SolverOptions, make_differentiator
-from hydroilqr.errors import InputError
-from hydroilqr.examples.kinova_ball import (
+from hydroilqr.control.playback import PlaybackConfig, play
+from hydroilqr.core.errors import InputError
+from hydroilqr.tasks.kinova_ball import (
     SCENARIOS,
     ball_positions,
     cost_weights,
@@ -16,7 +17,6 @@ from hydroilqr.examples.kinova_ball import (
     params_from_dict,
     summarize,
 )
-from hydroilqr.playback import PlaybackConfig, play
 
 
 @pytest.fixture(scope="module")
@@ -142,8 +142,8 @@ def test_mpc_playback_never_does_worse_than_its_plan_on_the_planning_model(forwa
 
 
 def test_cli_time_step_keeps_the_duration():
-    from hydroilqr.cli import build_parser
-    from hydroilqr.examples.kinova_ball import EXAMPLE
+    from hydroilqr.cli.app import build_parser
+    from hydroilqr.tasks.kinova_ball import EXAMPLE
 
     def built(*argv):
         args = build_parser().parse_args(["solve", "kinova-ball", *argv])
@@ -160,7 +160,7 @@ def test_cli_time_step_keeps_the_duration():
 
 def test_warm_start_stages():
     """Costs without a gradient from the initial guess are reached through a stage that has one."""
-    from hydroilqr.examples.kinova_ball import EXAMPLE
+    from hydroilqr.tasks.kinova_ball import EXAMPLE
 
     def stages(**changes):
         return [params_from_dict(p.metadata["params"])
@@ -181,7 +181,7 @@ def test_warm_start_stages():
 
 
 def test_cli_solve_runs_the_warm_start_stage(tmp_path, capsys):
-    from hydroilqr.cli import main
+    from hydroilqr.cli.app import main
 
     out = tmp_path / "left"
     argv = ["solve", "kinova-ball", "--scenario", "left", "--control-reference", "gravity",
@@ -217,7 +217,7 @@ def _materials(dynamics) -> dict[str, tuple[float, float, float]]:
 
 def test_mismatch_changes_the_ball_only():
     """``--mismatch modulus=..,friction=..,mass=..`` scales the ball's; the ground stays."""
-    from hydroilqr.examples.kinova_ball import BALL_BODY, EXAMPLE, KinovaBallBuilder
+    from hydroilqr.tasks.kinova_ball import BALL_BODY, EXAMPLE, KinovaBallBuilder
 
     problem = make_problem(scenario="forward", horizon=2)
     planned = _materials(problem.dynamics)

@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from hydroilqr import ILQR, InputError, SolverOptions, make_differentiator
-from hydroilqr.examples.mini_cheetah import (
+from hydroilqr.control.receding import Push, RecedingHorizon, RecedingHorizonConfig
+from hydroilqr.tasks.mini_cheetah import (
     MiniCheetahParams,
     MiniCheetahTask,
     foot_contacts,
     gait_metrics,
     push_metrics,
 )
-from hydroilqr.mpc import Push, RecedingHorizon, RecedingHorizonConfig
 
 WINDOW = 10
 OPTIONS = SolverOptions(derivative_method="forward")
@@ -92,7 +92,7 @@ def test_execution_on_another_plant(task):
 def test_feedback_at_every_plant_step_reads_the_state_between_knots(task):
     """``step`` feedback: the same first command per knot, a different executed path, and each
     plant step's command is the knot's policy at the state the plant reached."""
-    from hydroilqr.mpc import execute
+    from hydroilqr.control.receding import execute
 
     plan = ILQR(OPTIONS).solve(task.window_problem(0, task.x0), task.initial_guess(),
                                max_iterations=1)
@@ -180,7 +180,7 @@ def test_push_metrics_on_synthetic_recoveries(task):
 
 
 def test_cli_refuses_a_push_it_cannot_score(tmp_path, capsys):
-    from hydroilqr.cli import main
+    from hydroilqr.cli.app import main
 
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
               "--no-progress")
@@ -250,8 +250,8 @@ def test_ramped_target_starts_at_rest():
 def test_cli_mpc_reports_gait_metrics_by_its_stated_criterion(tmp_path, capsys):
     import json
 
-    from hydroilqr.cli import main
-    from hydroilqr.examples.mini_cheetah import TROT_CRITERION, trot_like
+    from hydroilqr.cli.app import main
+    from hydroilqr.tasks.mini_cheetah import TROT_CRITERION, trot_like
 
     out = tmp_path / "ramp"
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
@@ -297,7 +297,7 @@ def test_first_window_can_iterate_longer(task):
 
 
 def test_trot_prior_prices_the_feet_of_the_clock():
-    from hydroilqr.examples.mini_cheetah import trot_foot_heights
+    from hydroilqr.tasks.mini_cheetah import trot_foot_heights
 
     params = MiniCheetahParams(v_des=1.0, window=WINDOW, trot_prior=100.0, trot_period=0.2)
     prior = MiniCheetahTask(params)
@@ -327,7 +327,7 @@ def test_trot_prior_prices_the_feet_of_the_clock():
 def test_cli_contact_flags_reach_the_model_and_bad_ones_are_one_line(tmp_path, capsys):
     import json
 
-    from hydroilqr.cli import main
+    from hydroilqr.cli.app import main
 
     common = ("mpc", "mini-cheetah", "--window", "4", "--resolves", "1", "--shift", "2",
               "--max-iterations", "1", "--derivatives", "forward", "--no-progress")

@@ -32,7 +32,7 @@ from pydrake.multibody.tree import RevoluteJoint, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
 import hydroilqr.models
-from hydroilqr.errors import InputError
+from hydroilqr.core.errors import InputError
 from hydroilqr.models import generate
 from hydroilqr.models.kinova import (
     ARM_JOINTS,

@@ -14,7 +14,8 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.multibody.tree import JointActuatorIndex
 from pydrake.systems.framework import DiagramBuilder
 
-from hydroilqr.errors import InputError
+from hydroilqr.core.errors import InputError
+from hydroilqr.model.statics import holding_torques
 from hydroilqr.models import generate_mini_cheetah
 from hydroilqr.models.ground import add_ground
 from hydroilqr.models.mini_cheetah import (
@@ -24,7 +25,6 @@ from hydroilqr.models.mini_cheetah import (
     add_mini_cheetah,
     standing_state,
 )
-from hydroilqr.statics import holding_torques
 
 PARAMS_FILE = Path(generate_mini_cheetah.__file__).parent / "params" / "mini_cheetah_params.yaml"
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -292,8 +292,8 @@ def test_holding_torques_input_errors() -> None:
 
 def test_halfspace_ground_has_the_box_pressure_field() -> None:
     """Foot forces on the default half space equal those on the paper's box (to mesh clipping)."""
-    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
 
     forces = {}
     for shape in ("halfspace", "box"):
@@ -308,7 +308,7 @@ def test_halfspace_ground_has_the_box_pressure_field() -> None:
 
 
 def test_unknown_ground_shape_is_an_input_error() -> None:
-    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
 
     with pytest.raises(InputError, match="ground shape"):
         MiniCheetahBuilder(ground="sphere")
@@ -316,8 +316,8 @@ def test_unknown_ground_shape_is_an_input_error() -> None:
 
 def test_halfspace_ground_still_catches_the_compliant_body() -> None:
     """A falling robot's compliant body lands on the box part of the half-space ground."""
-    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
 
     dynamics = DrakeDynamics(MiniCheetahBuilder(ground="halfspace"), DynamicsConfig(DT))
     x = standing_state(dynamics.plant, base_height=0.04)
@@ -345,8 +345,8 @@ def _robot_properties(dynamics):
 def test_contact_properties_replace_the_urdfs_and_act() -> None:
     """Body modulus, foot mesh and robot friction: the defaults are the URDF's; changed ones
     replace them, and the friction reaches the contact forces."""
-    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
 
     default = DrakeDynamics(MiniCheetahBuilder(), DynamicsConfig(DT))
     props = _robot_properties(default)
@@ -378,15 +378,15 @@ def test_contact_properties_replace_the_urdfs_and_act() -> None:
     ("robot_friction", (0.7, 0.5), "robot friction"), ("robot_friction", 0.5, "robot friction"),
     ("robot_friction", (True, 1.0), "robot friction")])
 def test_bad_contact_properties_are_input_errors(field, value, message) -> None:
-    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
 
     with pytest.raises(InputError, match=message):
         MiniCheetahBuilder(**{field: value})
 
 
 def test_body_clearance_is_the_lowest_box_corner() -> None:
-    from hydroilqr.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.examples.mini_cheetah import MiniCheetahBuilder, body_clearance
+    from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
+    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder, body_clearance
 
     dynamics = DrakeDynamics(MiniCheetahBuilder(), DynamicsConfig(DT))
     x = standing_state(dynamics.plant, base_height=0.29)

@@ -8,8 +8,10 @@ import pytest
 from systems import FloatingBodyOnGround
 
 from hydroilqr import ILQR, DrakeDynamics, DynamicsConfig, SolverOptions, make_differentiator
-from hydroilqr.examples.cart_pole_wall import make_problem
-from hydroilqr.parallel import ParallelDifferentiator, WorkerPool, contiguous_chunks
+from hydroilqr.derivatives.parallel import ParallelDifferentiator
+from hydroilqr.parallel.chunks import contiguous_chunks
+from hydroilqr.parallel.pool import WorkerPool
+from hydroilqr.tasks.cart_pole_wall import make_problem
 
 
 def test_contiguous_chunks_cover_everything_in_order():
@@ -81,7 +83,7 @@ def test_solver_owns_and_closes_its_pool():
 def test_a_given_keypoint_differentiator_stays_outermost_with_workers(pools, method):
     """Keypoints chosen here, their Jacobians computed by the workers: as the serial keypoints
     (interpolated in between, not exact at every knot), and an inner ``auto`` decides once."""
-    from hydroilqr.derivatives import KeypointDifferentiator
+    from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 
     problem = make_problem(horizon=30)
     dyn = problem.dynamics

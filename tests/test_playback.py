@@ -5,8 +5,8 @@ import pytest
 from systems import DoubleIntegrator
 
 from hydroilqr import DrakeDynamics, DynamicsConfig
-from hydroilqr.playback import PlaybackConfig, play
-from hydroilqr.result import SolveResult, SolveStatus
+from hydroilqr.control.playback import PlaybackConfig, play
+from hydroilqr.core.result import SolveResult, SolveStatus
 
 DT, N, V, KD = 0.1, 10, 1.0, 8.0
 

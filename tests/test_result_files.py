@@ -22,16 +22,17 @@ from hydroilqr import (
     QuadraticTerminalCost,
     SolverOptions,
 )
-from hydroilqr.cli import main
-from hydroilqr.io import (
-    JOURNAL_PREFIX,
-    load_result,
-    read_bundle,
-    recover,
-    save_result,
-    write_files_atomically,
+from hydroilqr.cli.app import main
+from hydroilqr.control.receding import (
+    CHECKPOINT_JSON,
+    CHECKPOINT_NPZ,
+    RecedingHorizon,
+    RecedingHorizonConfig,
 )
-from hydroilqr.mpc import CHECKPOINT_JSON, CHECKPOINT_NPZ, RecedingHorizon, RecedingHorizonConfig
+from hydroilqr.storage.atomic import JOURNAL_PREFIX, recover, write_files_atomically
+from hydroilqr.storage.bundles import read_bundle
+from hydroilqr.storage.results import load_result, save_result
+from hydroilqr.tasks.saved import example_of, rebuild_problem
 
 TESTS = Path(__file__).parent
 
@@ -39,7 +40,7 @@ TESTS = Path(__file__).parent
 KILLED_WRITER = textwrap.dedent("""
     import os, signal, sys
     from pathlib import Path
-    import hydroilqr.io as hio
+    import hydroilqr.storage.atomic as hio
     directory, stage, index = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3])
     names = ("a.npz", "a.json", "b.png")
     hio.write_files_atomically({directory / n: b"old " + n.encode() for n in names})
@@ -96,7 +97,7 @@ def test_live_writers_temporaries_are_left_alone(tmp_path):
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     """Two cart-pole results of different horizons (as in issue 11's torn pair)."""
-    from hydroilqr.examples.cart_pole_wall import make_problem
+    from hydroilqr.tasks.cart_pole_wall import make_problem
 
     root = tmp_path_factory.mktemp("results")
     options = SolverOptions(max_iterations=1, derivative_method="central")
@@ -255,7 +256,7 @@ KILLED_MPC = textwrap.dedent("""
     import os, signal, sys
     from pathlib import Path
     sys.path.insert(0, sys.argv[4])
-    import hydroilqr.io as hio
+    import hydroilqr.storage.atomic as hio
     import test_result_files as t
     stage, index, writes = sys.argv[2], int(sys.argv[3]), []
     def hook(at, i):
@@ -273,7 +274,7 @@ KILLED_MPC = textwrap.dedent("""
     ("renamed", 0, 3),    # torn on disk (new npz, old json): rolled forward to resolve 2's
 ])
 def test_resume_after_a_kill_while_checkpointing_is_bit_exact(tmp_path, stage, index, done):
-    from hydroilqr.mpc import resolves_done
+    from hydroilqr.control.receding import resolves_done
 
     full = run_mpc()
     proc = subprocess.run([sys.executable, "-c", KILLED_MPC, str(tmp_path), stage, str(index),
@@ -348,7 +349,7 @@ def test_api_result_round_trip(tmp_path, rng):
         assert np.array_equal(policy(k, x), original(k, x))
     assert np.any(policy(0, np.array([50.0, 0.0])) == -3.0)  # the saved bounds clip
     with pytest.raises(InputError, match="not written by an example"):
-        loaded.rebuild_problem()
+        rebuild_problem(loaded)
     with pytest.raises(InputError, match="needs a SolveResult"):
         hydroilqr.save_result(result, tmp_path / "swapped")
     assert not (tmp_path / "swapped").exists()
@@ -359,15 +360,15 @@ def test_api_result_round_trip(tmp_path, rng):
 
 def test_an_example_result_rebuilds_its_problem(results):
     loaded = load_result(results / "short")
-    problem = loaded.rebuild_problem()
-    assert problem.horizon == 10 and loaded.example().name == "cart-pole-wall"
+    problem = rebuild_problem(loaded)
+    assert problem.horizon == 10 and example_of(loaded).name == "cart-pole-wall"
     assert np.allclose(problem.dynamics.rollout(problem.x0, loaded.result.us)[-1],
                        loaded.result.xs[-1], atol=1e-9)
 
 
 def test_a_reader_rolling_a_live_write_forward_does_not_break_it(tmp_path, monkeypatch):
     """A reader may recover() between the writer's commit and its renames."""
-    import hydroilqr.io as hio
+    import hydroilqr.storage.atomic as hio
 
     monkeypatch.setattr(hio, "_fault_hook",
                         lambda stage, i: recover(tmp_path) if stage == "committed" else None)
@@ -376,7 +377,7 @@ def test_a_reader_rolling_a_live_write_forward_does_not_break_it(tmp_path, monke
 
 
 def test_portfolio_bookkeeping_round_trips_and_old_files_load(tmp_path):
-    from hydroilqr.examples.cart_pole_wall import make_problem
+    from hydroilqr.tasks.cart_pole_wall import make_problem
 
     problem = make_problem(horizon=10)
     options = SolverOptions(derivative_method="forward", max_iterations=1, strategy="portfolio")
@@ -405,7 +406,7 @@ def test_portfolio_bookkeeping_round_trips_and_old_files_load(tmp_path):
 
 
 def test_a_checkpoint_older_than_the_config_resumes_with_defaults(tmp_path):
-    from hydroilqr.errors import HydroIlqrWarning
+    from hydroilqr.core.errors import HydroIlqrWarning
 
     full = run_mpc()
 

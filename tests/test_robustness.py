@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from test_io_cli import run_cli
 
-from hydroilqr.errors import InputError
-from hydroilqr.robustness import (
+from hydroilqr.core.errors import InputError
+from hydroilqr.tasks.robustness import (
     CART_POLE_RANGES,
     latin_hypercube,
     run_suite,
@@ -127,7 +127,7 @@ def test_a_diverged_state_is_an_error_not_an_abort():
 
 
 def test_a_holdout_seed_draws_other_cases_from_the_same_ranges():
-    from hydroilqr.robustness import CART_POLE_RANGES, select_cases
+    from hydroilqr.tasks.robustness import CART_POLE_RANGES, select_cases
 
     suite = select_cases(["cart-pole-*", "pusher-*"])
     held = select_cases(["cart-pole-*", "pusher-*"], holdout_seed=7)

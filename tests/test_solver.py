@@ -19,9 +19,9 @@ from hydroilqr import (
     SolverOptions,
     make_differentiator,
 )
-from hydroilqr.boxqp import solve_box_qp
-from hydroilqr.derivatives import Differentiator
-from hydroilqr.examples.cart_pole_wall import make_problem, summarize
+from hydroilqr.derivatives.methods import Differentiator
+from hydroilqr.ilqr.boxqp import solve_box_qp
+from hydroilqr.tasks.cart_pole_wall import make_problem, summarize
 
 DT, MASS, N = 0.1, 2.0, 20
 Q, R, QF = np.diag([1.0, 0.1]), np.array([[0.01]]), np.diag([50.0, 5.0])

@@ -20,8 +20,10 @@ from hydroilqr import (
     SolverOptions,
     SolveStatus,
 )
-from hydroilqr.parallel import WorkerPool, _jacobian_chunk, register_system
-from hydroilqr.solver import StepOutcome, _Trial, backward_pass
+from hydroilqr.derivatives.parallel import _jacobian_chunk
+from hydroilqr.ilqr.solver import StepOutcome, _Trial, backward_pass
+from hydroilqr.model.recipes import register_system
+from hydroilqr.parallel.pool import WorkerPool
 
 
 def Single(**fields):

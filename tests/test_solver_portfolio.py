@@ -11,7 +11,7 @@ from systems import FakeDynamics, FakeJacobian
 from test_solver_flow import NONLINEAR, fake_problem
 
 from hydroilqr import ILQR, InputError, SolverOptions, SolveStatus
-from hydroilqr.portfolio import DEFAULT_MEMBERS, PAPER_CHANGES, Member, Portfolio
+from hydroilqr.ilqr.portfolio import DEFAULT_MEMBERS, PAPER_CHANGES, Member, Portfolio
 
 
 def Single(**fields):
@@ -194,7 +194,7 @@ def test_side_by_side_rounds_equal_taking_turns(members):
 
 
 def test_side_by_side_on_drake_equals_taking_turns():
-    from hydroilqr.examples import cart_pole_wall
+    from hydroilqr.tasks import cart_pole_wall
 
     problem = cart_pole_wall.make_problem(horizon=25)
     with ILQR(SolverOptions(workers=2)) as s:  # the default: a portfolio
@@ -208,7 +208,7 @@ def test_side_by_side_on_drake_equals_taking_turns():
 def test_cli_strategy_flag_and_member_rows(tmp_path, capsys):
     import json
 
-    from hydroilqr.cli import main
+    from hydroilqr.cli.app import main
 
     base = ["solve", "cart-pole-wall", "--horizon", "5", "--workers", "1", "--verbose"]
     assert main([*base, "-o", str(tmp_path / "p")]) == 0

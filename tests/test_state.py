@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hydroilqr.state import StateSpace, quat_exp, quat_log
+from hydroilqr.core.state import StateSpace, quat_exp, quat_log
 
 SPACE = StateSpace(nq=8, nv=7, quaternion_starts=(0,), rotation_starts=(0,))
 

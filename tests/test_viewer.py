@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams, kHasRenderEngineVtk
 
-from hydroilqr import viewer
-from hydroilqr.errors import InputError
-from hydroilqr.examples.cart_pole_wall import make_problem
+from hydroilqr.core.errors import InputError
+from hydroilqr.tasks.cart_pole_wall import make_problem
+from hydroilqr.viz import viewer
 
 STEPS = 40  # the falling pole touches the wall at knots 29-35
 
@@ -412,8 +412,8 @@ def test_free_spheres_carry_rings(kinova_still):
 @pytest.fixture(scope="module")
 def kinova_still():
     """The Kinova forward scene held at one state for a few knots: (dynamics, xs)."""
-    from hydroilqr.examples.kinova_ball import PUSH_POSE, state_of
-    from hydroilqr.examples.kinova_ball import make_problem as make_kinova
+    from hydroilqr.tasks.kinova_ball import PUSH_POSE, state_of
+    from hydroilqr.tasks.kinova_ball import make_problem as make_kinova
 
     problem = make_kinova()
     # The ball pressed 1 cm into the ground: a ball-ground contact patch a few cm across.
@@ -452,7 +452,7 @@ def test_snapshots_show_contact_target_time_and_horizon(cart_pole):
 def test_filmstrip_and_gif(cart_pole):
     from PIL import Image
 
-    from hydroilqr.plots import filmstrip, video_bytes
+    from hydroilqr.viz.plots import filmstrip, video_bytes
 
     dynamics, xs, _ = cart_pole
     images = viewer.snapshot_images(dynamics, xs, [0, 10, 20], width=160, height=120,
@@ -469,7 +469,7 @@ def test_filmstrip_and_gif(cart_pole):
 def test_mp4_without_imageio_names_the_extra(monkeypatch):
     import builtins
 
-    from hydroilqr.plots import video_bytes
+    from hydroilqr.viz.plots import video_bytes
 
     real_import = builtins.__import__
 
@@ -505,7 +505,7 @@ def test_view_html_in_headless_chromium(kinova_still, tmp_path):
 
 # -- figures ----------------------------------------------------------------------------------
 def test_figures_are_150_dpi_png_or_vector(monkeypatch):
-    from hydroilqr import plots
+    from hydroilqr.viz import plots
 
     samples = {"a": [0.2, 0.3, 0.25], "b": [0.4, 0.5, 0.45]}
     png = plots.iteration_time_boxplot_png(samples)
@@ -530,7 +530,7 @@ def test_figures_are_150_dpi_png_or_vector(monkeypatch):
 
 
 def test_playback_figure_shares_scale_and_shows_saturation(monkeypatch):
-    from hydroilqr import plots
+    from hydroilqr.viz import plots
 
     figures = []
     monkeypatch.setattr(plots, "_save", lambda fig, fmt="png": figures.append(fig) or b"")
@@ -553,7 +553,7 @@ def test_playback_figure_shares_scale_and_shows_saturation(monkeypatch):
 
 # -- the view command ---------------------------------------------------------------------------
 def run_cli(capsys, *argv):
-    from hydroilqr.cli import main
+    from hydroilqr.cli.app import main
 
     try:
         code = main(list(argv))

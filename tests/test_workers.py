@@ -12,15 +12,15 @@ from pathlib import Path
 
 import pytest
 
-from hydroilqr.errors import InputError
-from hydroilqr.parallel import WorkerPool, default_start_method
+from hydroilqr.core.errors import InputError
+from hydroilqr.parallel.pool import WorkerPool, default_start_method
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
 # A solve that keeps its two workers busy until killed; says when they are up.
 SOLVER_SCRIPT = textwrap.dedent("""
     from hydroilqr import ILQR, SolverOptions
-    from hydroilqr.examples.cart_pole_wall import make_problem
+    from hydroilqr.tasks.cart_pole_wall import make_problem
 
     if __name__ == "__main__":
         problem = make_problem(horizon=60)
@@ -139,7 +139,7 @@ def test_pool_rejects_bad_sizes_and_methods():
 
 
 def test_cli_restores_the_callers_sigterm_handler(tmp_path):
-    from hydroilqr.cli import main
+    from hydroilqr.cli.app import main
 
     before = signal.getsignal(signal.SIGTERM)
     assert main(["solve", "cart-pole-wall", "--horizon", "3", "--workers", "1",
@@ -150,7 +150,7 @@ def test_cli_restores_the_callers_sigterm_handler(tmp_path):
 # A newcomer's script: no __main__ guard, two workers, a tiny cart-pole solve.
 UNGUARDED_SCRIPT = textwrap.dedent("""
     from hydroilqr import ILQR, SolverOptions
-    from hydroilqr.examples.cart_pole_wall import make_problem
+    from hydroilqr.tasks.cart_pole_wall import make_problem
 
     problem = make_problem(horizon=5)
     with ILQR(SolverOptions(workers=2, max_iterations=2)) as solver:
@@ -161,7 +161,7 @@ UNGUARDED_SCRIPT = textwrap.dedent("""
 # The same under a guard written the other way round, the solve inside a function.
 GUARDED_SCRIPT = textwrap.dedent("""
     from hydroilqr import ILQR, SolverOptions
-    from hydroilqr.examples.cart_pole_wall import make_problem
+    from hydroilqr.tasks.cart_pole_wall import make_problem
 
 
     def main():
@@ -205,7 +205,7 @@ def test_unguarded_script_gets_a_one_line_error_and_leaves_no_workers(tmp_path):
     proc, marker = _run_script(tmp_path, "newcomer.py", UNGUARDED_SCRIPT)
     assert proc.returncode == 1, proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
-    assert last.startswith("hydroilqr.errors.InputError: newcomer.py line 6 "), proc.stderr
+    assert last.startswith("hydroilqr.core.errors.InputError: newcomer.py line 6 "), proc.stderr
     assert "put the script's code under `if __name__ == '__main__':`" in last
     assert "BrokenProcessPool" not in proc.stderr and "RuntimeError" not in proc.stderr
     assert "solved" not in proc.stdout

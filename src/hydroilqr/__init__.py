@@ -1,6 +1,10 @@
 """hydroilqr: contact-implicit trajectory optimization with iLQR over hydroelastic contact."""
 
-from .costs import (
+from hydroilqr import _legacy
+from hydroilqr.core.errors import DynamicsError, HydroIlqrError, InputError
+from hydroilqr.core.result import IterationRecord, Policy, SolveResult, SolveStatus
+from hydroilqr.core.state import StateSpace
+from hydroilqr.costs.base import (
     CostSum,
     CostTerm,
     InputTerm,
@@ -14,21 +18,20 @@ from .costs import (
     TerminalCostSum,
     TerminalExpansion,
 )
-from .derivatives import (
+from hydroilqr.costs.frame import FrameOrientationTerm, FramePositionTerm
+from hydroilqr.derivatives.methods import (
     AutodiffJacobian,
     CentralDifference,
     Differentiator,
     ForwardDifference,
     make_differentiator,
 )
-from .dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
-from .errors import DynamicsError, HydroIlqrError, InputError
-from .frame_costs import FrameOrientationTerm, FramePositionTerm
-from .io import LoadedResult, load_result, save_result
-from .problem import Problem
-from .result import IterationRecord, Policy, SolveResult, SolveStatus
-from .solver import ILQR, SolverOptions, solve
-from .state import StateSpace
+from hydroilqr.ilqr.solver import ILQR, SolverOptions, solve
+from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
+from hydroilqr.problem import Problem
+from hydroilqr.storage.results import LoadedResult, load_result, save_result
+
+_legacy.install()  # hydroilqr.solver, hydroilqr.io, ... as before the layers
 
 __version__ = "0.1.0"
 

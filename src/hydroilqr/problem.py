@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .costs import CostSum, RunningCost, TerminalCost, TerminalCostSum
-from .dynamics import DrakeDynamics
-from .errors import InputError, as_vector, brief, normalized, positive_int
+from hydroilqr.core.errors import InputError, as_vector, brief, normalized, positive_int
+from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
+from hydroilqr.model.dynamics import DrakeDynamics
 
 
 @dataclass(frozen=True)

@@ -541,7 +541,7 @@ def kinova_gen3_2f85(arm: Mapping, gripper: Mapping) -> ET.Element:
 
 def outputs() -> dict[Path, str]:
     """Every generated model file (Kinova and Mini Cheetah) and its text."""
-    from . import generate_mini_cheetah  # it builds on this module's writers
+    from hydroilqr.models import generate_mini_cheetah  # it builds on this module's writers
 
     arm, gripper = load_params(KINOVA_PARAMS), load_params(GRIPPER_PARAMS)
     return {KINOVA_OUTPUT: render(kinova_gen3_2f85(arm, gripper)),

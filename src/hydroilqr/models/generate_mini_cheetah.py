@@ -21,7 +21,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from .generate import (
+from hydroilqr.models.generate import (
     Box,
     Cylinder,
     Primitive,

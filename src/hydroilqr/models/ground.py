@@ -26,8 +26,8 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 
-from ..contact import ContactProperties, has_hydroelastic
-from ..errors import InputError, check_choice
+from hydroilqr.core.errors import InputError, check_choice
+from hydroilqr.model.contact import ContactProperties, has_hydroelastic
 
 GROUND_SIZE = (25.0, 25.0, 1.0)
 GROUND_SHAPES: tuple[str, ...] = ("halfspace", "box")

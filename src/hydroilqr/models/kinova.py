@@ -16,8 +16,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from ..errors import InputError
-from ..resources import model_file
+from hydroilqr.core.errors import InputError
+from hydroilqr.model.resources import model_file
 
 KINOVA_URDF: Path = Path(__file__).resolve().parent / "kinova_gen3_2f85.urdf"
 ARM_JOINTS: tuple[str, ...] = tuple(f"Actuator{i}" for i in range(1, 8))

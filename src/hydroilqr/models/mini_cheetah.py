@@ -21,7 +21,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from ..errors import InputError
+from hydroilqr.core.errors import InputError
 
 MINI_CHEETAH_URDF: Path = Path(__file__).resolve().parent / "mini_cheetah.urdf"
 

@@ -1,0 +1,286 @@
+"""A portfolio of iLQR configurations advanced side by side; the cheapest final trajectory wins.
+
+On contact problems the first steps decide the basin: strongly damped steps (the default's
+``mu_init``) stay near the initial guess, the paper's undamped steps jump elsewhere, and which is
+better depends on the problem, not on a setting one can pick beforehand (issue 10: on the
+robustness suite the damped solver alone ended up to 70x above the paper's cost on 6 of 33
+cases and 4-1000x below it on 12). A :class:`Portfolio` runs its members in rounds, one
+:meth:`ILQR.iterate` each per round, and returns the member with the lowest final cost, with
+the feedback policy of its trajectory. This is the default (``SolverOptions.strategy``).
+
+With a pool of two or more workers the members of a round run *side by side*, each serially in
+its own worker (a lone solve leaves a core idle in its backward pass and first line-search
+trial); with one process they take turns. Either way the outcome is the same, bit for bit: a
+member's trajectory does not depend on where its steps run, and the pruning below is decided
+between rounds. When one member is left it continues on the whole pool.
+
+Once some member has stopped, a running member that has *stalled* (its last ``prune_window``
+iterations together lowered its cost by less than ``prune_progress`` of it) stops too: it is
+cancelled when a stopped member holds a lower cost (dominated), and otherwise ends as converged
+(the lowest cost so far, polished no further: the damped member otherwise creeps to its
+iteration cap at well under 1 % per iteration) -- unless it is the *reference* member (the
+paper's algorithm by default), which then runs to its own stop rule, so that the portfolio
+never ends above the paper's algorithm where that leads. Costs only decrease, so a member far
+above a finished one that still moves fast is left to run: contact can open a new descent at
+any iteration.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+from hydroilqr.core.errors import InputError, positive_int
+from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
+from hydroilqr.problem import Problem
+
+#: The paper's algorithm as a member, exactly ``SolverOptions.vanilla()`` (autodiff, plain
+#: backtracking, no regularization) except for the workers and the iteration cap, which is the
+#: portfolio's (vanilla's 1000 is never reached on the robustness suite, 82 at most): on the
+#: suite's undamped first steps it is the member that leaves the initial guess's basin.
+PAPER_CHANGES: dict = {
+    "derivative_method": "autodiff",
+    "armijo": 0.0,
+    "step_decrease": 0.5,
+    "min_step": 1e-8,
+    "regularization": "none",
+    "mu_init": 0.0,
+    "rel_cost_tolerance": 0.0,
+    "abs_cost_tolerance": 1e-2,
+    "expected_reduction_tolerance": 0.0,
+    "keypoints": "off",
+}
+
+
+@dataclass(frozen=True)
+class Member:
+    """One configuration of a portfolio.
+
+    Attributes:
+        name: Label (in ``SolveResult.members``).
+        changes: ``SolverOptions`` fields that differ from the portfolio's own options.
+        reference: Never stopped early while it holds the lowest cost: it runs to its own
+            stop rule then, so the portfolio's cost is never above this member's alone unless
+            it stalls above a finished member's cost (then it is cancelled).
+    """
+
+    name: str
+    changes: dict = field(default_factory=dict)
+    reference: bool = False
+
+
+#: The default members: the solver's own (damped) options and the paper's undamped algorithm,
+#: the reference (the default is never worse than the paper's algorithm where that leads).
+DEFAULT_MEMBERS: tuple[Member, ...] = (Member("damped"),
+                                       Member("paper", PAPER_CHANGES, reference=True))
+
+
+@dataclass
+class _Running:
+    member: Member
+    solver: object  # ILQR
+    state: object  # SolverState
+    cancelled: bool = False
+    stalled: bool = False  # stopped by the portfolio while best: see the module docstring
+    _remote: tuple | None = None
+
+    @property
+    def running(self) -> bool:
+        return self.state.status is None and not self.cancelled
+
+    def remote(self) -> tuple:
+        """(options, differentiator) for :func:`_iterate_remote`: the member's own chain made
+        serial, with ``auto`` derivatives resolved here, once, on the current trajectory (as a
+        local step would); the options no longer wrap it in keypoints, the chain does. Made
+        once per solve: the choice of ``auto`` is fixed after its first call."""
+        if self._remote is None:
+            state = self.state
+            chain = _serial(self.solver.differentiator, state.problem.dynamics, state.xs,
+                            state.us)
+            options = replace(self.solver.options, workers=1, strategy="single",
+                              keypoints="off")
+            self._remote = (options, chain)
+        return self._remote
+
+
+_DERIVATIVE_FIELDS = ("derivative_method", "keypoints", "keypoint_interval", "keypoint_tolerance")
+
+
+def _serial(differentiator, dynamics, xs, us):
+    """``differentiator`` without its worker-pool layer (and ``auto`` decided): what a worker
+    runs for a whole member step. The Jacobians are the same either way."""
+    from hydroilqr.derivatives.keypoints import KeypointDifferentiator
+    from hydroilqr.derivatives.methods import AutoSelect
+    from hydroilqr.derivatives.parallel import ParallelDifferentiator
+
+    if isinstance(differentiator, KeypointDifferentiator):
+        return differentiator.with_inner(_serial(differentiator.inner, dynamics, xs, us))
+    if isinstance(differentiator, ParallelDifferentiator):
+        return _serial(differentiator.inner, dynamics, xs, us)
+    if isinstance(differentiator, AutoSelect):
+        return differentiator.choose(dynamics, xs, us)
+    return differentiator
+
+
+def _iterate_remote(options, differentiator, state):
+    """One member's :meth:`ILQR.iterate` in a worker process (serial there); returns the state
+    without its problem, which the caller re-attaches."""
+    from hydroilqr.ilqr.solver import ILQR
+
+    ILQR(options, differentiator=differentiator).iterate(state, None)
+    state.problem = None
+    return state
+
+
+def _tell(callback, run: _Running) -> bool:
+    """Hands the run's latest record to ``callback`` (naming the member first if the callback
+    has a ``member`` attribute, as :class:`~hydroilqr.progress.IterationTable` does); True if
+    it asks to stop."""
+    if callback is None:
+        return False
+    if hasattr(callback, "member"):
+        callback.member = run.member.name
+    return callback(run.state.history[-1]) is True
+
+
+def _member_solver(solver, member: Member):
+    """The member's solver: the portfolio's differentiator unless the member changes the
+    derivative settings (then its own, on the same pool) and the caller gave none."""
+    from hydroilqr.ilqr.solver import ILQR
+
+    options = replace(solver.options, strategy="single", **member.changes)
+    if solver.custom_differentiator:  # the caller's Jacobians serve every member
+        options = replace(options, **{f: getattr(solver.options, f) for f in _DERIVATIVE_FIELDS})
+    if any(getattr(options, f) != getattr(solver.options, f) for f in _DERIVATIVE_FIELDS):
+        return ILQR(options, pool=solver.pool)
+    return solver.with_options(options)
+
+
+class Portfolio:
+    """Runs the members of a portfolio on one solver's pool and differentiator.
+
+    Args:
+        solver: The :class:`~hydroilqr.solver.ILQR` whose options, pool and differentiator the
+            members share (each member's options are the solver's with ``member.changes``).
+        members: The configurations (default :data:`DEFAULT_MEMBERS`), at least one, with
+            distinct names.
+        prune_progress: Relative cost reduction over the last ``prune_window`` iterations below
+            which a running member stops once another has (0: members run to their own end).
+        prune_window: Iterations (>= 1) that ``prune_progress`` is measured over.
+    """
+
+    def __init__(self, solver, members: Sequence[Member] | None = None,
+                 prune_progress: float = 1e-2, prune_window: int = 3,
+                 side_by_side: bool | None = None) -> None:
+        members = tuple(DEFAULT_MEMBERS if members is None else members)
+        if not members:
+            raise InputError("a portfolio needs at least one member")
+        names = [m.name for m in members]
+        if len(set(names)) != len(names):
+            raise InputError(f"portfolio member names must be distinct, got {names}")
+        if not prune_progress >= 0.0:
+            raise InputError(f"prune_progress must be >= 0, got {prune_progress!r}")
+        prune_window = positive_int("prune_window", prune_window)
+        self.solver = solver
+        self.members = members
+        self.prune_progress = prune_progress
+        self.prune_window = prune_window
+        pool = solver.pool
+        self.side_by_side = (pool is not None and pool.size >= 2) if side_by_side is None else (
+            bool(side_by_side) and pool is not None)
+        self._solvers = [_member_solver(solver, m) for m in members]
+
+    def solve(
+        self,
+        problem: Problem,
+        us0=None,
+        callback: Callable[[IterationRecord], object] | None = None,
+        *,
+        max_iterations: int | None = None,
+        final_policy: bool | None = None,
+    ) -> SolveResult:
+        """Solves ``problem`` with every member from ``us0``; returns the best member's result.
+
+        ``callback`` sees every member's records as they complete (after each round, in member
+        order, when side by side; a ``member`` attribute is set to the member's name first);
+        returning ``True`` stops all members (status ``stopped_by_callback``).
+        ``max_iterations`` caps each member.
+        ``SolveResult.members`` lists each member's outcome (its status, ``cancelled`` or
+        ``stalled``); ``solve_time`` is the whole portfolio's.
+        """
+        started = time.perf_counter()
+        runs = [
+            _Running(m, s, s.start(problem, us0, max_iterations=max_iterations))
+            for m, s in zip(self.members, self._solvers, strict=True)
+        ]
+        stopped = False
+        while not stopped and any(r.running for r in runs):
+            running = [r for r in runs if r.running]
+            if self.side_by_side and len(running) > 1:
+                self._round_side_by_side(problem, running)
+                stopped = any(_tell(callback, run) for run in running)
+            else:
+                for run in running:
+                    run.solver.iterate(run.state, None)
+                    if _tell(callback, run):
+                        stopped = True
+                        break
+            self._prune(runs)
+        if stopped:
+            for run in runs:
+                if run.running:
+                    run.state.status = SolveStatus.STOPPED_BY_CALLBACK
+        # The lowest cost wins; ties go to the earlier member.
+        best = min(runs, key=lambda r: r.state.cost)
+        result = best.solver.finish(best.state, final_policy)
+        summary = tuple(
+            {
+                "name": r.member.name,
+                "cost": float(r.state.cost),
+                "iterations": r.state.iteration,
+                "status": "cancelled" if r.cancelled else (
+                    "stalled" if r.stalled else r.state.status.value),
+                "time_s": sum(rec.time_total for rec in r.state.history) + r.state.policy_time,
+                "chosen": r is best,
+            }
+            for r in runs
+        )
+        return replace(result, solve_time=time.perf_counter() - started, members=summary,
+                       member=best.member.name)
+
+    def _round_side_by_side(self, problem: Problem, running: list[_Running]) -> None:
+        """One iteration of every running member at once, each serially in its own worker.
+
+        Each member's trajectory does not depend on where its steps run (the parallel paths
+        are bit-identical to the serial ones), so this gives the outcome of the round-robin
+        while both cores work: alone, a solve leaves a core idle in its backward pass and in
+        the first line-search trial.
+        """
+        executor = self.solver.pool.executor
+        futures = [executor.submit(_iterate_remote, *run.remote(), run.state) for run in running]
+        for run, future in zip(running, futures, strict=True):
+            state = future.result()
+            state.problem = problem
+            run.state = state
+
+    def _prune(self, runs: list[_Running]) -> None:
+        done = [r.state.cost for r in runs if r.state.status is not None and not r.cancelled]
+        if not done or self.prune_progress <= 0.0:
+            return
+        best_done = min(done)
+        for run in runs:
+            if run.running and self._stalled(run.state):
+                if run.state.cost > best_done:
+                    run.cancelled = True
+                elif not run.member.reference:
+                    run.state.status = SolveStatus.CONVERGED
+                    run.stalled = True
+
+    def _stalled(self, state) -> bool:
+        history = state.history
+        if len(history) < self.prune_window:
+            return False
+        recent = history[-self.prune_window :]
+        before = recent[0].cost + recent[0].actual_reduction
+        progress = sum(r.actual_reduction for r in recent)
+        return progress < self.prune_progress * abs(before)

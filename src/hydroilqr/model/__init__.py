@@ -1,0 +1,2 @@
+"""The discrete multibody model: Drake dynamics, system recipes, contact properties, statics,
+meshes and packaged resources."""

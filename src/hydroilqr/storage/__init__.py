@@ -1,0 +1,1 @@
+"""Result files: atomic batches of npz arrays and JSON metadata, written whole or not at all."""

@@ -1,0 +1,1 @@
+"""What a person sees: the Meshcat scene and HTML, snapshots, plots and terminal progress."""
