@@ -15,7 +15,33 @@ from pydrake.geometry import Meshcat, MeshcatParams, kHasRenderEngineVtk
 
 from hydroilqr.core.errors import InputError
 from hydroilqr.tasks.cart_pole_wall import make_problem
-from hydroilqr.viz import viewer
+from hydroilqr.viz import snapshots
+from hydroilqr.viz.camera import (
+    CAMERA_FOV_Y,
+    FRAME_FILL,
+    HTML_ASPECT,
+    MESHCAT_FOV_Y,
+    CameraView,
+    _following_frame,
+    _frame,
+    _look_at,
+    _project,
+    _scene_spheres,
+)
+from hydroilqr.viz.contact_surfaces import (
+    PRESSURE_COLORMAP,
+    PRESSURE_STEP,
+    _contact_meshes,
+    _ContactMesh,
+    _srgb_to_linear,
+    pressure_colours,
+    pressure_peak,
+    refine_for_colour,
+)
+from hydroilqr.viz.html_page import record_html
+from hydroilqr.viz.live import play_live
+from hydroilqr.viz.scene import SKY_RGB, _build_scene
+from hydroilqr.viz.snapshots import snapshot_images, snapshot_pngs
 
 STEPS = 40  # the falling pole touches the wall at knots 29-35
 
@@ -31,7 +57,7 @@ def cart_pole():
 @pytest.fixture(scope="module")
 def touching_html(cart_pole):
     dynamics, xs, _ = cart_pole
-    return viewer.record_html(dynamics, xs, dynamics.time_step, title="pole <wall>")
+    return record_html(dynamics, xs, dynamics.time_step, title="pole <wall>")
 
 
 def plant_contact_knots(dynamics, xs, us) -> list[int]:
@@ -138,7 +164,7 @@ def test_html_draws_each_contact_knot_and_shows_it_only_on_its_frame(cart_pole, 
 def test_html_still_scene_shows_the_last_knots_surface(cart_pole):
     dynamics, xs, us = cart_pole
     last = plant_contact_knots(dynamics, xs, us)[1]
-    cmds = commands(viewer.record_html(dynamics, xs[: last + 1], dynamics.time_step))
+    cmds = commands(record_html(dynamics, xs[: last + 1], dynamics.time_step))
     visible = {
         c["path"]: c["value"]
         for c in cmds
@@ -175,7 +201,7 @@ def test_html_is_offline(touching_html):
 def test_html_without_contact_has_no_surfaces(cart_pole):
     dynamics, xs, us = cart_pole
     first = plant_contact_knots(dynamics, xs, us)[0]
-    page = viewer.record_html(dynamics, xs[:first], dynamics.time_step)
+    page = record_html(dynamics, xs[:first], dynamics.time_step)
     cmds = commands(page)
     assert not contact_objects(cmds)
     assert not visibility_tracks(cmds)
@@ -183,7 +209,7 @@ def test_html_without_contact_has_no_surfaces(cart_pole):
         base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)", page)
     )
     # Switching contact off on a touching trajectory draws nothing either.
-    hidden = commands(viewer.record_html(dynamics, xs, dynamics.time_step, show_contact=False))
+    hidden = commands(record_html(dynamics, xs, dynamics.time_step, show_contact=False))
     assert not contact_objects(hidden)
 
 
@@ -191,7 +217,7 @@ def test_html_without_contact_has_no_surfaces(cart_pole):
 def test_play_live_draws_into_the_given_meshcat(cart_pole):
     dynamics, xs, us = cart_pole
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
-    url = viewer.play_live(dynamics, xs, dynamics.time_step, meshcat=meshcat, realtime_rate=50.0)
+    url = play_live(dynamics, xs, dynamics.time_step, meshcat=meshcat, realtime_rate=50.0)
     assert url == meshcat.web_url()
     first = plant_contact_knots(dynamics, xs, us)[0]
     assert meshcat.HasPath(f"contact/k{first}")
@@ -208,7 +234,7 @@ def png_size(png: bytes) -> tuple[int, int]:
 @pytest.mark.skipif(not kHasRenderEngineVtk, reason="Drake built without VTK")
 def test_snapshots_are_pngs_of_the_knots(cart_pole):
     dynamics, xs, _ = cart_pole
-    pngs = viewer.snapshot_pngs(dynamics, xs, [0, 32], width=160, height=120)
+    pngs = snapshot_pngs(dynamics, xs, [0, 32], width=160, height=120)
     assert len(pngs) == 2
     images = []
     for png in pngs:
@@ -220,7 +246,7 @@ def test_snapshots_are_pngs_of_the_knots(cart_pole):
         images.append(image)
     # The pole has swung into the wall between the two knots.
     assert np.mean(np.abs(images[0] - images[1]) > 0.05) > 0.002
-    moved = viewer.snapshot_pngs(
+    moved = snapshot_pngs(
         dynamics, xs, [0], width=160, height=120, camera=((0.0, -3.0, 0.5), (0.0, 0.0, 0.0))
     )[0]
     assert np.abs(matplotlib.image.imread(io.BytesIO(moved)) - images[0]).max() > 0.1
@@ -228,18 +254,18 @@ def test_snapshots_are_pngs_of_the_knots(cart_pole):
 
 def test_snapshots_report_missing_vtk(cart_pole, monkeypatch):
     dynamics, xs, _ = cart_pole
-    monkeypatch.setattr(viewer, "kHasRenderEngineVtk", False)
+    monkeypatch.setattr(snapshots, "kHasRenderEngineVtk", False)
     with pytest.raises(InputError, match="VTK"):
-        viewer.snapshot_pngs(dynamics, xs, [0])
+        snapshot_pngs(dynamics, xs, [0])
 
 
 # -- bad input ----------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     "call",
     [
-        lambda d, xs: viewer.record_html(d, xs, 0.01),
-        lambda d, xs: viewer.play_live(d, xs, 0.01, realtime_rate=1e6),
-        lambda d, xs: viewer.snapshot_pngs(d, xs, [0]),
+        lambda d, xs: record_html(d, xs, 0.01),
+        lambda d, xs: play_live(d, xs, 0.01, realtime_rate=1e6),
+        lambda d, xs: snapshot_pngs(d, xs, [0]),
     ],
     ids=["record_html", "play_live", "snapshot_pngs"],
 )
@@ -272,19 +298,19 @@ def test_bad_trajectories_are_input_errors(cart_pole, call):
 def test_bad_snapshot_arguments_are_input_errors(cart_pole, kwargs, message):
     dynamics, xs, _ = cart_pole
     with pytest.raises(InputError, match=message):
-        viewer.snapshot_pngs(dynamics, xs, **kwargs)
+        snapshot_pngs(dynamics, xs, **kwargs)
 
 
 def test_bad_playback_arguments_are_input_errors(cart_pole):
     dynamics, xs, _ = cart_pole
     with pytest.raises(InputError, match="time_step"):
-        viewer.record_html(dynamics, xs, 0.0)
+        record_html(dynamics, xs, 0.0)
     with pytest.raises(InputError, match="time_step"):
-        viewer.play_live(dynamics, xs, float("nan"))
+        play_live(dynamics, xs, float("nan"))
     with pytest.raises(InputError, match="realtime_rate"):
-        viewer.play_live(dynamics, xs, dynamics.time_step, realtime_rate=-1.0)
+        play_live(dynamics, xs, dynamics.time_step, realtime_rate=-1.0)
     with pytest.raises(InputError, match="loops"):
-        viewer.play_live(dynamics, xs, dynamics.time_step, loops=0)
+        play_live(dynamics, xs, dynamics.time_step, loops=0)
 
 
 # -- true colours, colour bar, target, camera (issue 14) ------------------------------------------
@@ -308,13 +334,13 @@ def test_html_contact_is_unlit_in_the_colormaps_colours(cart_pole, touching_html
     assert props["material.transparent"] is True and props["renderOrder"] > 0
     # The vertex colours are the colormap's at the vertex pressures (linear, as three.js reads
     # them), on a scale whose top is the trajectory's peak.
-    scene = viewer._build_scene(dynamics)
-    meshes = viewer._contact_meshes(scene, xs)
-    peak = viewer.pressure_peak(meshes)
+    scene = _build_scene(dynamics)
+    meshes = _contact_meshes(scene, xs)
+    peak = pressure_peak(meshes)
     attrs = objects[k]["object"]["geometries"][0]["data"]["attributes"]
     colours = np.frombuffer(attrs["color"]["array"], dtype=np.float32).reshape(-1, 3)
-    fine = viewer.refine_for_colour(meshes[k], peak)
-    expected = viewer._srgb_to_linear(viewer.pressure_colours(fine.pressure, peak))
+    fine = refine_for_colour(meshes[k], peak)
+    expected = _srgb_to_linear(pressure_colours(fine.pressure, peak))
     np.testing.assert_allclose(colours, expected, atol=1e-6)
 
 
@@ -325,25 +351,25 @@ def triangle_areas(mesh) -> np.ndarray:
 
 def test_contact_meshes_are_refined_until_colours_lie_on_the_colormap(cart_pole):
     dynamics, xs, us = cart_pole
-    meshes = viewer._contact_meshes(viewer._build_scene(dynamics), xs)
-    peak = viewer.pressure_peak(meshes)
+    meshes = _contact_meshes(_build_scene(dynamics), xs)
+    peak = pressure_peak(meshes)
     mesh = meshes[max(plant_contact_knots(dynamics, xs, us))]
-    fine = viewer.refine_for_colour(mesh, peak)
+    fine = refine_for_colour(mesh, peak)
     assert fine.faces.shape[1] > 4 * mesh.faces.shape[1]  # it needed splitting
     # The same surface (area) and pressure range, with small steps across every edge.
     assert triangle_areas(fine).sum() == pytest.approx(triangle_areas(mesh).sum(), rel=1e-9)
     assert fine.pressure.min() >= mesh.pressure.min() - 1e-9
     assert fine.pressure.max() <= mesh.pressure.max() + 1e-9
     p = fine.pressure[fine.faces.T]
-    assert np.max(np.abs(p - np.roll(p, 1, axis=1))) <= viewer.PRESSURE_STEP * peak * 1.001
+    assert np.max(np.abs(p - np.roll(p, 1, axis=1))) <= PRESSURE_STEP * peak * 1.001
     # A flat field needs no splitting.
-    flat = viewer._ContactMesh(mesh.vertices, mesh.faces, np.full_like(mesh.pressure, 5.0))
-    assert viewer.refine_for_colour(flat, peak) is flat
+    flat = _ContactMesh(mesh.vertices, mesh.faces, np.full_like(mesh.pressure, 5.0))
+    assert refine_for_colour(flat, peak) is flat
 
 
 def test_html_shows_a_pressure_colour_bar_and_the_target(cart_pole):
     dynamics, xs, _ = cart_pole
-    page = viewer.record_html(dynamics, xs, dynamics.time_step, target=(-0.4, 0.0, 0.3))
+    page = record_html(dynamics, xs, dynamics.time_step, target=(-0.4, 0.0, 0.3))
     assert 'id="hydroilqr-colorbar"' in page and "[kPa]" in page
     cmds = commands(page)
     marker = [c for c in cmds
@@ -353,7 +379,7 @@ def test_html_shows_a_pressure_colour_bar_and_the_target(cart_pole):
     assert np.allclose(pose["matrix"][12:15], (-0.4, 0.0, 0.3))
     # No contact, no colour bar; no target, no marker.
     first = plant_contact_knots(*cart_pole)[0]
-    free = viewer.record_html(dynamics, xs[:first], dynamics.time_step)
+    free = record_html(dynamics, xs[:first], dynamics.time_step)
     assert "hydroilqr-colorbar" not in free
     assert not any(c["path"].startswith("/drake/target") for c in commands(free)
                    if c["type"] == "set_object")
@@ -373,24 +399,24 @@ def camera_pose(page: str) -> tuple[np.ndarray, np.ndarray]:
 
 def test_html_camera_frames_the_scene_from_the_chosen_side(cart_pole):
     dynamics, xs, _ = cart_pole
-    side = viewer.record_html(dynamics, xs, dynamics.time_step, camera="side")
+    side = record_html(dynamics, xs, dynamics.time_step, camera="side")
     eye, target = camera_pose(side)
     direction = (eye - target) / np.linalg.norm(eye - target)
-    np.testing.assert_allclose(direction, viewer.CameraView.parse("side").direction(), atol=1e-6)
+    np.testing.assert_allclose(direction, CameraView.parse("side").direction(), atol=1e-6)
     # Framed: every corner of the moving geometry lies inside the (shrunk) field of view.
-    scene = viewer._build_scene(dynamics)
-    corners = viewer._scene_spheres(scene, xs)[:, :3]
-    R = viewer._look_at(eye, target).rotation().matrix()
+    scene = _build_scene(dynamics)
+    corners = _scene_spheres(scene, xs)[:, :3]
+    R = _look_at(eye, target).rotation().matrix()
     p_C = (corners - eye) @ R
     assert np.all(p_C[:, 2] > 0)
-    tan_y = np.tan(0.5 * viewer.MESHCAT_FOV_Y)
-    assert np.max(np.abs(p_C[:, 1] / p_C[:, 2])) <= viewer.FRAME_FILL * tan_y + 1e-9
-    assert np.max(np.abs(p_C[:, 0] / p_C[:, 2])) <= viewer.FRAME_FILL * tan_y * viewer.HTML_ASPECT
+    tan_y = np.tan(0.5 * MESHCAT_FOV_Y)
+    assert np.max(np.abs(p_C[:, 1] / p_C[:, 2])) <= FRAME_FILL * tan_y + 1e-9
+    assert np.max(np.abs(p_C[:, 0] / p_C[:, 2])) <= FRAME_FILL * tan_y * HTML_ASPECT
     # ... and tightly: some corner reaches the frame's edge.
     extent = max(np.max(np.abs(p_C[:, 1] / p_C[:, 2])) / tan_y,
-                 np.max(np.abs(p_C[:, 0] / p_C[:, 2])) / (tan_y * viewer.HTML_ASPECT))
-    assert extent > 0.8 * viewer.FRAME_FILL
-    top = viewer.record_html(dynamics, xs, dynamics.time_step, camera="0,60,5")
+                 np.max(np.abs(p_C[:, 0] / p_C[:, 2])) / (tan_y * HTML_ASPECT))
+    assert extent > 0.8 * FRAME_FILL
+    top = record_html(dynamics, xs, dynamics.time_step, camera="0,60,5")
     eye, target = camera_pose(top)
     assert np.linalg.norm(eye - target) == pytest.approx(5.0)
     assert (eye - target)[2] == pytest.approx(5.0 * np.sin(np.deg2rad(60.0)))
@@ -399,12 +425,12 @@ def test_html_camera_frames_the_scene_from_the_chosen_side(cart_pole):
 @pytest.mark.parametrize("spec", ["diagonal", "10", "1,2,3,4", "0,90", "0,10,-1", "a,b"])
 def test_bad_camera_views_are_input_errors(spec):
     with pytest.raises(InputError, match="camera"):
-        viewer.CameraView.parse(spec)
+        CameraView.parse(spec)
 
 
 def test_free_spheres_carry_rings(kinova_still):
     dynamics, xs = kinova_still
-    cmds = commands(viewer.record_html(dynamics, xs, dynamics.time_step))
+    cmds = commands(record_html(dynamics, xs, dynamics.time_step))
     rings = [c["path"] for c in cmds if c["type"] == "set_object" and "_ring" in c["path"]]
     assert len(rings) == 3 and all("/ball/" in path for path in rings)
 
@@ -423,7 +449,7 @@ def kinova_still():
 
 # -- snapshots: contact, target, time, horizon -----------------------------------------------------
 def colormap_pixels(image: np.ndarray, tolerance: float = 4.0) -> np.ndarray:
-    lut = (matplotlib.colormaps[viewer.PRESSURE_COLORMAP](np.linspace(0, 1, 256))[:, :3] * 255)
+    lut = (matplotlib.colormaps[PRESSURE_COLORMAP](np.linspace(0, 1, 256))[:, :3] * 255)
     d = np.linalg.norm(image.reshape(-1, 1, 3).astype(float) - lut[None], axis=2).min(axis=1)
     return (d < tolerance).reshape(image.shape[:2])
 
@@ -433,18 +459,18 @@ def test_snapshots_show_contact_target_time_and_horizon(cart_pole):
     dynamics, xs, us = cart_pole
     touching = plant_contact_knots(dynamics, xs, us)[2]
     # Obliquely: seen side-on, the surface on the wall's face would be an edge.
-    images = viewer.snapshot_images(dynamics, xs, [0, touching], width=480, height=360,
-                                    camera="-60,15", time_step=dynamics.time_step,
-                                    target=(-0.3, 0.0, 0.45))
+    images = snapshot_images(dynamics, xs, [0, touching], width=480, height=360,
+                             camera="-60,15", time_step=dynamics.time_step,
+                             target=(-0.3, 0.0, 0.45))
     free, contact = images
     bar = np.s_[:, :420]  # leave out the colour bar on the right
     assert colormap_pixels(contact[bar]).sum() > colormap_pixels(free[bar]).sum() + 10
     red = (free[..., 0] > 180) & (free[..., 1] < 60) & (free[..., 2] < 60)
     assert red.sum() > 20  # the target marker
-    sky = np.all(np.abs(free[40:50, 300:380].astype(int) - np.array(viewer.SKY_RGB) * 255) < 8,
+    sky = np.all(np.abs(free[40:50, 300:380].astype(int) - np.array(SKY_RGB) * 255) < 8,
                  axis=-1)
     assert sky.mean() > 0.9  # a sky above the horizon at the top ...
-    assert not np.all(np.abs(free[-10:].astype(int) - np.array(viewer.SKY_RGB) * 255) < 8)
+    assert not np.all(np.abs(free[-10:].astype(int) - np.array(SKY_RGB) * 255) < 8)
     assert np.abs(free[:24, :70].astype(int) - contact[:24, :70]).max() > 50  # time labels differ
 
 
@@ -455,8 +481,8 @@ def test_filmstrip_and_gif(cart_pole):
     from hydroilqr.viz.plots import filmstrip, video_bytes
 
     dynamics, xs, _ = cart_pole
-    images = viewer.snapshot_images(dynamics, xs, [0, 10, 20], width=160, height=120,
-                                    camera="side", time_step=dynamics.time_step)
+    images = snapshot_images(dynamics, xs, [0, 10, 20], width=160, height=120,
+                             camera="side", time_step=dynamics.time_step)
     strip = matplotlib.image.imread(io.BytesIO(filmstrip(images, title="cart-pole")))
     assert strip.shape[1] > 2.5 * strip.shape[0]  # three panels side by side
     gif = video_bytes(images, fps=10.0, suffix=".gif")
@@ -493,8 +519,8 @@ def test_view_html_in_headless_chromium(kinova_still, tmp_path):
         pytest.skip("headless Chromium is not installed (make test apt-installs Debian's "
                     "chromium where apt is usable)")
     dynamics, xs = kinova_still
-    page = viewer.record_html(dynamics, xs, dynamics.time_step, title="kinova-ball forward",
-                              target=(0.8, 0.0, 0.1))
+    page = record_html(dynamics, xs, dynamics.time_step, title="kinova-ball forward",
+                       target=(0.8, 0.0, 0.1))
     seen = browser.measure(page, tmp_path)
     assert seen["distinct_colours"] > 500  # a rendered scene, not a blank page
     assert seen["robot_bbox_height_fraction"] > 0.5
@@ -591,20 +617,20 @@ def test_following_camera_keeps_a_travelling_robot_centred_and_large(cart_pole):
     dynamics, xs, _ = cart_pole
     far = xs[[0, 0]].copy()
     far[1, 0] += 3.0  # the same pose, the cart 3 m further along
-    scene = viewer._build_scene(dynamics)
-    view = viewer.CameraView.parse("iso")
-    eye, target, shifts = viewer._following_frame(scene, far, [0, 1], view, 4 / 3)
+    scene = _build_scene(dynamics)
+    view = CameraView.parse("iso")
+    eye, target, shifts = _following_frame(scene, far, [0, 1], view, 4 / 3)
     np.testing.assert_allclose(shifts[1] - shifts[0], [3.0, 0.0, 0.0], atol=1e-9)
     centre = [0.5 * (s[:, :3].min(axis=0) + s[:, :3].max(axis=0))
-              for s in (viewer._scene_spheres(scene, far[i : i + 1]) for i in range(2))]
-    pixels = [viewer._project(viewer._look_at(eye + shift, target + shift), c[:, None], 480,
-                              360)[0][0] for shift, c in zip(shifts, centre, strict=True)]
+              for s in (_scene_spheres(scene, far[i : i + 1]) for i in range(2))]
+    pixels = [_project(_look_at(eye + shift, target + shift), c[:, None], 480,
+                       360)[0][0] for shift, c in zip(shifts, centre, strict=True)]
     np.testing.assert_allclose(pixels[0], pixels[1], atol=1e-6)
     # A fixed view framing both knots stands further back than the following one.
-    fixed_eye, fixed_target = viewer._frame(viewer._scene_spheres(scene, far), view,
-                                            viewer.CAMERA_FOV_Y, 4 / 3)
+    fixed_eye, fixed_target = _frame(_scene_spheres(scene, far), view,
+                                     CAMERA_FOV_Y, 4 / 3)
     assert np.linalg.norm(fixed_eye - fixed_target) > 1.5 * np.linalg.norm(eye - target)
     if kHasRenderEngineVtk:
-        images = viewer.snapshot_images(dynamics, far, [0, 1], width=160, height=120,
-                                        camera="iso", follow=True, show_contact=False)
+        images = snapshot_images(dynamics, far, [0, 1], width=160, height=120,
+                                 camera="iso", follow=True, show_contact=False)
         assert [image.shape for image in images] == [(120, 160, 3)] * 2
