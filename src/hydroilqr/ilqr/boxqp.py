@@ -66,10 +66,7 @@ def solve_box_qp(
     old_free = None
     for _ in range(max_iterations):
         grad = g + H @ du
-        at_lower = du <= lower
-        at_upper = du >= upper
-        clamped = (at_lower & (grad > 0.0)) | (at_upper & (grad < 0.0))
-        free = ~clamped
+        free = _free_set(du, grad, lower, upper)
         if not np.any(free):
             return BoxQPResult(du, free, None, True)
         if factor is None or old_free is None or np.any(free != old_free):
@@ -85,29 +82,16 @@ def solve_box_qp(
             break
         search = np.zeros(n)
         search[free] = -cho_solve(factor, grad_free, check_finite=False)
-        # Armijo search along the projected Newton arc.
-        step = 1.0
-        slope = float(grad @ search)
-        accepted = False
-        while step > 1e-12:
-            candidate = np.clip(du + step * search, lower, upper)
-            cand_value = objective(candidate)
-            if cand_value - value <= 0.1 * float(grad @ (candidate - du)) or (
-                cand_value - value <= 0.1 * step * slope
-            ):
-                accepted = True
-                break
-            step *= 0.6
-        if not accepted:
+        accepted = _projected_arc_search(objective, du, value, grad, search, lower, upper)
+        if accepted is None:
             break
+        candidate, cand_value = accepted
         improvement = value - cand_value
         du, value = candidate, cand_value
         if improvement <= tolerance * (1.0 + abs(value)):
             break
     # Final free set and factor at the returned point.
-    grad = g + H @ du
-    clamped = ((du <= lower) & (grad > 0.0)) | ((du >= upper) & (grad < 0.0))
-    free = ~clamped
+    free = _free_set(du, g + H @ du, lower, upper)
     if not np.any(free):
         return BoxQPResult(du, free, None, True)
     if old_free is None or np.any(free != old_free) or factor is None:
@@ -116,3 +100,26 @@ def solve_box_qp(
         except np.linalg.LinAlgError:
             return BoxQPResult(du, free, None, False)
     return BoxQPResult(du, free, factor, True)
+
+
+def _free_set(du: np.ndarray, grad: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    """The inputs not held at a bound: those at a bound whose gradient pushes them outwards
+    are clamped."""
+    clamped = ((du <= lower) & (grad > 0.0)) | ((du >= upper) & (grad < 0.0))
+    return ~clamped
+
+
+def _projected_arc_search(objective, du, value, grad, search, lower, upper):
+    """Armijo search along the projected Newton arc clip(du + step * search): the first
+    (candidate, its objective) with enough decrease as the step shrinks by 0.6, or None."""
+    step = 1.0
+    slope = float(grad @ search)
+    while step > 1e-12:
+        candidate = np.clip(du + step * search, lower, upper)
+        cand_value = objective(candidate)
+        if cand_value - value <= 0.1 * float(grad @ (candidate - du)) or (
+            cand_value - value <= 0.1 * step * slope
+        ):
+            return candidate, cand_value
+        step *= 0.6
+    return None
