@@ -21,7 +21,9 @@ from hydroilqr import (
     SolveStatus,
 )
 from hydroilqr.derivatives.parallel import _jacobian_chunk
-from hydroilqr.ilqr.solver import StepOutcome, _Trial, backward_pass
+from hydroilqr.ilqr.backward import backward_pass
+from hydroilqr.ilqr.line_search import _Trial
+from hydroilqr.ilqr.state import StepOutcome
 from hydroilqr.model.recipes import register_system
 from hydroilqr.parallel.pool import WorkerPool
 

@@ -26,7 +26,8 @@ from hydroilqr.derivatives.methods import (
     ForwardDifference,
     make_differentiator,
 )
-from hydroilqr.ilqr.solver import ILQR, SolverOptions, solve
+from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.solver import ILQR, solve
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
 from hydroilqr.problem import Problem
 from hydroilqr.storage.results import LoadedResult, load_result, save_result

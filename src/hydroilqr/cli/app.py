@@ -31,7 +31,8 @@ from hydroilqr.core.errors import (
     one_line,
 )
 from hydroilqr.derivatives.methods import DERIVATIVE_METHODS
-from hydroilqr.ilqr.solver import ILQR, KEYPOINT_MODES, REGULARIZATIONS, STRATEGIES, SolverOptions
+from hydroilqr.ilqr.options import KEYPOINT_MODES, REGULARIZATIONS, STRATEGIES, SolverOptions
+from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.model.dynamics import CONTACT_APPROXIMATIONS
 from hydroilqr.tasks import EXAMPLES, get_example
 from hydroilqr.tasks.base import Example

@@ -6,7 +6,8 @@ better depends on the problem, not on a setting one can pick beforehand (issue 1
 robustness suite the damped solver alone ended up to 70x above the paper's cost on 6 of 33
 cases and 4-1000x below it on 12). A :class:`Portfolio` runs its members in rounds, one
 :meth:`ILQR.iterate` each per round, and returns the member with the lowest final cost, with
-the feedback policy of its trajectory. This is the default (``SolverOptions.strategy``).
+the feedback policy of its trajectory. This is the default (``SolverOptions.strategy``, decided
+in :mod:`hydroilqr.ilqr.strategy`).
 
 With a pool of two or more workers the members of a round run *side by side*, each serially in
 its own worker (a lone solve leaves a core idle in its backward pass and first line-search
@@ -89,17 +90,17 @@ class _Running:
         return self.state.status is None and not self.cancelled
 
     def remote(self) -> tuple:
-        """(options, differentiator) for :func:`_iterate_remote`: the member's own chain made
-        serial, with ``auto`` derivatives resolved here, once, on the current trajectory (as a
-        local step would); the options no longer wrap it in keypoints, the chain does. Made
-        once per solve: the choice of ``auto`` is fixed after its first call."""
+        """(solver class, options, differentiator) for :func:`_iterate_remote`: the member's own
+        chain made serial, with ``auto`` derivatives resolved here, once, on the current
+        trajectory (as a local step would); the options no longer wrap it in keypoints, the
+        chain does. Made once per solve: the choice of ``auto`` is fixed after its first call."""
         if self._remote is None:
             state = self.state
             chain = _serial(self.solver.differentiator, state.problem.dynamics, state.xs,
                             state.us)
             options = replace(self.solver.options, workers=1, strategy="single",
                               keypoints="off")
-            self._remote = (options, chain)
+            self._remote = (type(self.solver), options, chain)
         return self._remote
 
 
@@ -122,12 +123,11 @@ def _serial(differentiator, dynamics, xs, us):
     return differentiator
 
 
-def _iterate_remote(options, differentiator, state):
-    """One member's :meth:`ILQR.iterate` in a worker process (serial there); returns the state
-    without its problem, which the caller re-attaches."""
-    from hydroilqr.ilqr.solver import ILQR
-
-    ILQR(options, differentiator=differentiator).iterate(state, None)
+def _iterate_remote(solver_class, options, differentiator, state):
+    """One member's :meth:`ILQR.iterate` in a worker process (serial there), by a
+    ``solver_class`` made there (a class pickles by reference); returns the state without its
+    problem, which the caller re-attaches."""
+    solver_class(options, differentiator=differentiator).iterate(state, None)
     state.problem = None
     return state
 
@@ -144,15 +144,14 @@ def _tell(callback, run: _Running) -> bool:
 
 
 def _member_solver(solver, member: Member):
-    """The member's solver: the portfolio's differentiator unless the member changes the
-    derivative settings (then its own, on the same pool) and the caller gave none."""
-    from hydroilqr.ilqr.solver import ILQR
-
+    """The member's solver, of ``solver``'s class: the portfolio's differentiator unless the
+    member changes the derivative settings (then its own, on the same pool) and the caller gave
+    none."""
     options = replace(solver.options, strategy="single", **member.changes)
     if solver.custom_differentiator:  # the caller's Jacobians serve every member
         options = replace(options, **{f: getattr(solver.options, f) for f in _DERIVATIVE_FIELDS})
     if any(getattr(options, f) != getattr(solver.options, f) for f in _DERIVATIVE_FIELDS):
-        return ILQR(options, pool=solver.pool)
+        return type(solver)(options, pool=solver.pool)
     return solver.with_options(options)
 
 
@@ -160,7 +159,7 @@ class Portfolio:
     """Runs the members of a portfolio on one solver's pool and differentiator.
 
     Args:
-        solver: The :class:`~hydroilqr.solver.ILQR` whose options, pool and differentiator the
+        solver: The :class:`~hydroilqr.ilqr.solver.ILQR` whose options, pool and differentiator the
             members share (each member's options are the solver's with ``member.changes``).
         members: The configurations (default :data:`DEFAULT_MEMBERS`), at least one, with
             distinct names.

@@ -27,7 +27,8 @@ from hydroilqr.control.receding import RecedingHorizon, RecedingHorizonConfig
 from hydroilqr.core.result import SolveResult
 from hydroilqr.derivatives.methods import make_differentiator
 from hydroilqr.derivatives.parallel import ParallelDifferentiator
-from hydroilqr.ilqr.solver import ILQR, SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.problem import Problem
 from hydroilqr.tasks import kinova_ball

@@ -35,7 +35,7 @@ import numpy as np
 
 from hydroilqr.core.errors import InputError
 from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
-from hydroilqr.ilqr.solver import SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.problem import Problem

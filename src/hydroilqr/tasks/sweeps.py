@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from hydroilqr.core.errors import InputError, check_choice
-from hydroilqr.ilqr.solver import ILQR, SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.tasks import kinova_ball
 from hydroilqr.tasks.cart_pole_wall import make_problem, summarize
