@@ -3,7 +3,7 @@
 import numpy as np
 
 from hydroilqr.core.state import StateSpace, so3_left_jacobian_inverse
-from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 
 # Two floating bodies (quaternions at q[0] and q[7]) plus one joint: blocks not at the origin.
 SPACE = StateSpace(nq=15, nv=13, quaternion_starts=(0, 7), rotation_starts=(0, 6))

@@ -142,7 +142,7 @@ def test_nothing_to_touch_keeps_the_solver_status():
     from systems import DoubleIntegrator
 
     from hydroilqr import DrakeDynamics, DynamicsConfig, Problem
-    from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
+    from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 
     dyn = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.1))
     x = np.array([0.3, 0.0])  # at its target, so the cost cannot fall; no geometry at all

@@ -7,18 +7,20 @@ from hydroilqr.core.state import StateSpace
 from hydroilqr.costs.base import (
     CostSum,
     CostTerm,
-    InputTerm,
-    QuadraticRunningCost,
-    QuadraticTerminalCost,
     RunningCost,
     RunningExpansion,
-    StateTerm,
     TermExpansion,
     TerminalCost,
     TerminalCostSum,
     TerminalExpansion,
 )
 from hydroilqr.costs.frame import FrameOrientationTerm, FramePositionTerm
+from hydroilqr.costs.quadratic import (
+    InputTerm,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    StateTerm,
+)
 from hydroilqr.derivatives.methods import (
     AutodiffJacobian,
     CentralDifference,

@@ -3,16 +3,18 @@
 from hydroilqr.costs.base import (
     CostSum,
     CostTerm,
-    InputTerm,
-    QuadraticRunningCost,
-    QuadraticTerminalCost,
     RunningCost,
     RunningExpansion,
-    StateTerm,
     TermExpansion,
     TerminalCost,
     TerminalCostSum,
     TerminalExpansion,
+)
+from hydroilqr.costs.quadratic import (
+    InputTerm,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    StateTerm,
 )
 
 __all__ = [

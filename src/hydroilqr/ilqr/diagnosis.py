@@ -10,8 +10,8 @@ distance.
 The way off the plateau is a first stage whose cost does see the gap:
 :func:`contact_seeking_problem` adds to the user's cost, per named body pair,
 ``w * max(0, phi + margin)^2`` on the signed distance phi (running terms times dt, and at the
-final knot), so the stage closes the gap until the pair overlaps by ``margin``; its inputs then
-warm-start the user's problem.
+final knot: :mod:`hydroilqr.costs.seeking`), so the stage closes the gap until the pair overlaps
+by ``margin``; its inputs then warm-start the user's problem.
 """
 
 from __future__ import annotations
@@ -21,15 +21,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError
 from hydroilqr.core.result import SolveResult, SolveStatus
-from hydroilqr.costs.base import (
-    CostSum,
-    RunningCost,
-    RunningExpansion,
-    TerminalCost,
-    TerminalExpansion,
-)
+from hydroilqr.costs.seeking import contact_seeking_costs
 from hydroilqr.model.dynamics import DrakeDynamics
 from hydroilqr.problem import Problem
 
@@ -91,115 +84,6 @@ def diagnose(problem: Problem, result: SolveResult) -> SolveResult:
     return replace(result, status=SolveStatus.NO_CONTACT_GRADIENT, hint=hint)
 
 
-class _GapTerm:
-    """sum over pairs of w * max(0, phi + margin)^2 and its Gauss-Newton expansion in dx."""
-
-    def __init__(self, dynamics: DrakeDynamics, pairs: Sequence[tuple[str, str]], weight: float,
-                 margin: float) -> None:
-        if not pairs:
-            raise InputError("contact seeking needs at least one body pair")
-        if not (np.isfinite(weight) and weight > 0):
-            raise InputError(f"contact-seeking weight must be > 0, got {weight!r}")
-        if not (np.isfinite(margin) and margin >= 0):
-            raise InputError(f"contact-seeking margin must be >= 0 m, got {margin!r}")
-        self.dynamics = dynamics
-        self.pairs = tuple((str(a), str(b)) for a, b in pairs)
-        self.weight = float(weight)
-        self.margin = float(margin)
-        found = {frozenset(_names(p)) for p in dynamics.signed_distances(dynamics.default_state())}
-        for a, b in self.pairs:
-            if not any(_matches(a, b, names) for names in found):
-                known = sorted({n for names in found for n in names})
-                raise InputError(f"no collision geometry pair between bodies {a!r} and {b!r} "
-                                 f"(bodies with geometry: {', '.join(known)})")
-
-    def gaps(self, x: np.ndarray, gradients: bool) -> list[tuple[float, np.ndarray | None]]:
-        """Per named pair: its smallest signed distance (over geometry pairs) and gradient."""
-        distances = self.dynamics.signed_distances(x, gradients)
-        out = []
-        for a, b in self.pairs:
-            matching = [p for p in distances if _matches(a, b, frozenset(_names(p)))]
-            closest = min(matching, key=lambda p: p.distance)
-            out.append((closest.distance, closest.gradient))
-        return out
-
-    def values(self, xs: np.ndarray) -> np.ndarray:
-        return np.array([sum(self.weight * max(0.0, d + self.margin) ** 2
-                             for d, _ in self.gaps(x, False)) for x in xs])
-
-    def expand(self, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n, ndx = len(xs), self.dynamics.ndx
-        l, lx, lxx = np.zeros(n), np.zeros((n, ndx)), np.zeros((n, ndx, ndx))
-        for k, x in enumerate(xs):
-            for d, g in self.gaps(x, True):
-                r = max(0.0, d + self.margin)
-                if r > 0.0:
-                    l[k] += self.weight * r**2
-                    lx[k] += 2.0 * self.weight * r * g
-                    lxx[k] += 2.0 * self.weight * np.outer(g, g)
-        return l, lx, lxx
-
-
-def _names(pair) -> tuple[str, str]:
-    return pair.body_a, pair.body_b
-
-
-def _matches(a: str, b: str, names: frozenset) -> bool:
-    """Whether the geometry pair of bodies ``names`` is the body pair (a, b); ``world`` matches
-    any geometry on the world body (``world/<name>``)."""
-    def hit(wanted: str, name: str) -> bool:
-        return name == wanted or (wanted == "world" and name.startswith("world/"))
-
-    first, second = (tuple(names) * 2)[:2]
-    return (hit(a, first) and hit(b, second)) or (hit(b, first) and hit(a, second))
-
-
-class ContactSeekingRunningCost(RunningCost):
-    """The user's running cost plus dt * w * max(0, phi + margin)^2 per named pair."""
-
-    def __init__(self, base: RunningCost, gap: _GapTerm, time_step: float) -> None:
-        self.base = base
-        self.gap = gap
-        self.time_step = float(time_step)
-        # A sum's horizon is the knots its per-knot terms cover, which may exceed N (a target
-        # per knot 0..N); the problem ``base`` came from has checked it against N already.
-        self.horizon = None if isinstance(base, CostSum) else base.horizon
-
-    def values(self, xs, us):
-        return self.base.values(xs, us) + self.time_step * self.gap.values(xs)
-
-    def expand(self, xs, us):
-        e = self.base.expand(xs, us)
-        l, lx, lxx = self.gap.expand(xs)
-        dt = self.time_step
-        return RunningExpansion(e.l + dt * l, e.lx + dt * lx, e.lu, e.lxx + dt * lxx, e.luu,
-                                e.lux)
-
-    def describe(self):
-        return {"type": type(self).__name__, "base": self.base.describe(),
-                "pairs": [list(p) for p in self.gap.pairs], "weight": self.gap.weight,
-                "margin": self.gap.margin}
-
-
-class ContactSeekingTerminalCost(TerminalCost):
-    """The user's terminal cost plus w * max(0, phi + margin)^2 per named pair."""
-
-    def __init__(self, base: TerminalCost, gap: _GapTerm) -> None:
-        self.base = base
-        self.gap = gap
-
-    def value(self, x):
-        return self.base.value(x) + float(self.gap.values(x[None])[0])
-
-    def expand(self, x):
-        e = self.base.expand(x)
-        l, lx, lxx = self.gap.expand(x[None])
-        return TerminalExpansion(e.l + float(l[0]), e.lx + lx[0], e.lxx + lxx[0])
-
-    def describe(self):
-        return {"type": type(self).__name__, "base": self.base.describe()}
-
-
 def contact_seeking_problem(problem: Problem, pairs: Sequence[tuple[str, str]],
                             weight: float = 1e6, margin: float = 1e-3) -> Problem:
     """``problem`` with a cost on the gap of each body pair, as a warm-start stage.
@@ -214,12 +98,10 @@ def contact_seeking_problem(problem: Problem, pairs: Sequence[tuple[str, str]],
     Raises:
         InputError: A pair has no collision geometry, or a bad weight or margin.
     """
-    gap = _GapTerm(problem.dynamics, pairs, weight, margin)
-    return replace(problem,
-                   running_cost=ContactSeekingRunningCost(problem.running_cost, gap,
-                                                          problem.dynamics.time_step),
-                   terminal_cost=ContactSeekingTerminalCost(problem.terminal_cost, gap),
+    running, terminal = contact_seeking_costs(problem.running_cost, problem.terminal_cost,
+                                              problem.dynamics, pairs, weight, margin)
+    return replace(problem, running_cost=running, terminal_cost=terminal,
                    name=f"{problem.name}+seek-contact" if problem.name else "seek-contact",
                    metadata={**problem.metadata, "contact_seeking": {
-                       "pairs": [list(p) for p in gap.pairs], "weight": weight,
+                       "pairs": [list(p) for p in running.gap.pairs], "weight": weight,
                        "margin": margin}})

@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 
 from hydroilqr.core.errors import InputError
-from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 from hydroilqr.model.contact import ContactProperties
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.resources import drake_resource

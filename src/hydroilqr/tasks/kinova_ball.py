@@ -37,7 +37,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
 from hydroilqr.core.errors import InputError, check_choice
-from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 from hydroilqr.model.contact import ContactProperties
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.statics import gravity_compensation_input

@@ -22,8 +22,9 @@ from typing import Literal
 import numpy as np
 
 from hydroilqr.core.errors import InputError, check_choice
-from hydroilqr.costs.base import CostSum, QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.costs.base import CostSum
 from hydroilqr.costs.frame import FramePositionTerm
+from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.statics import holding_torques
 from hydroilqr.models.ground import GROUND_SHAPES, add_ground

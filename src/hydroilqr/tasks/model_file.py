@@ -73,21 +73,14 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.tree import JointIndex
 
 from hydroilqr.core.errors import InputError, as_array, as_vector, check_choice, one_line
-from hydroilqr.costs.base import (
-    CostSum,
-    QuadraticRunningCost,
-    QuadraticTerminalCost,
-    RunningCost,
-    StateTerm,
-    TerminalCost,
-    TerminalCostSum,
-)
+from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from hydroilqr.costs.frame import (
     FrameOrientationTerm,
     FramePositionTerm,
     frame_names,
     rpy_quaternion,
 )
+from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost, StateTerm
 from hydroilqr.model.contact import (
     MARKER_SIZE,
     ContactProperties,

@@ -34,7 +34,7 @@ from importlib.resources import files
 import numpy as np
 
 from hydroilqr.core.errors import InputError
-from hydroilqr.costs.base import QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 from hydroilqr.ilqr.options import SolverOptions
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.parallel.pool import WorkerPool
