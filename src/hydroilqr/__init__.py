@@ -7,18 +7,20 @@ from hydroilqr.core.state import StateSpace
 from hydroilqr.costs.base import (
     CostSum,
     CostTerm,
-    InputTerm,
-    QuadraticRunningCost,
-    QuadraticTerminalCost,
     RunningCost,
     RunningExpansion,
-    StateTerm,
     TermExpansion,
     TerminalCost,
     TerminalCostSum,
     TerminalExpansion,
 )
 from hydroilqr.costs.frame import FrameOrientationTerm, FramePositionTerm
+from hydroilqr.costs.quadratic import (
+    InputTerm,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    StateTerm,
+)
 from hydroilqr.derivatives.methods import (
     AutodiffJacobian,
     CentralDifference,
@@ -26,7 +28,8 @@ from hydroilqr.derivatives.methods import (
     ForwardDifference,
     make_differentiator,
 )
-from hydroilqr.ilqr.solver import ILQR, SolverOptions, solve
+from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.solver import ILQR, solve
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig, SystemBuilder
 from hydroilqr.problem import Problem
 from hydroilqr.storage.results import LoadedResult, load_result, save_result
