@@ -8,7 +8,8 @@ import tempfile
 import pytest
 from test_io_cli import run_cli
 
-from hydroilqr.cli import app as cli
+from hydroilqr.cli import figure
+from hydroilqr.cli import parser as cli
 from hydroilqr.cli.app import main
 from hydroilqr.storage.results import load_result, save_result
 
@@ -114,7 +115,7 @@ def test_unexpected_errors_are_one_line_unless_debugging(saved, tmp_path, capsys
     def bug(args):
         return {}["missing"]
 
-    monkeypatch.setattr(cli, "_cmd_figure", bug)
+    monkeypatch.setattr(figure, "run", bug)
     argv = ("figure", "iteration-times", str(saved), "-o", str(tmp_path / "f.png"))
     code, _, err = run_cli(capsys, *argv)
     assert_one_line(code, err, "internal error", "KeyError", "--debug", status=1)

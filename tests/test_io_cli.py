@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from hydroilqr import ILQR, InputError, SolverOptions
-from hydroilqr.cli.app import _initial_inputs, _iteration_samples, main
+from hydroilqr.cli.app import main
+from hydroilqr.cli.figure import _iteration_samples
+from hydroilqr.cli.solve import _initial_inputs
 from hydroilqr.storage.atomic import write_files_atomically
 from hydroilqr.storage.results import load_result, save_result
 from hydroilqr.tasks.cart_pole_wall import CartPoleWallParams, make_problem

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_io_cli import run_cli
 
-from hydroilqr.cli.app import _solve_result
+from hydroilqr.cli.common import _solve_result
 from hydroilqr.core.errors import InputError
 from hydroilqr.tasks.model_file import problem_from_spec, read_spec
 

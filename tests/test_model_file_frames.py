@@ -10,7 +10,7 @@ from test_io_cli import run_cli
 from test_model_file import write_spec
 
 from hydroilqr import FrameOrientationTerm, FramePositionTerm, TerminalCostSum
-from hydroilqr.cli.app import _solve_result
+from hydroilqr.cli.common import _solve_result
 from hydroilqr.core.errors import InputError
 from hydroilqr.models.kinova import KINOVA_URDF
 from hydroilqr.tasks.model_file import EXAMPLE, dynamics_from_spec, problem_from_spec, read_spec

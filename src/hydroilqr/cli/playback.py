@@ -1,0 +1,138 @@
+"""``hydroilqr playback RESULT``: execute a saved plan in a finer (optionally mismatched)
+simulation under PD+, the plan's iLQR policy or MPC in the loop, and compare with the plan."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hydroilqr.cli.common import _check_divides, _json_line, _task_title
+from hydroilqr.cli.parser import (
+    DEFAULT_WORKERS,
+    FIGURE_FORMATS,
+    _mismatch,
+    _positive_float,
+    _positive_int,
+    _workers,
+)
+from hydroilqr.ilqr.solver import ILQR, SolverOptions
+
+
+def add_parser(subparsers) -> None:
+    """Declare ``playback``."""
+    play_p = subparsers.add_parser("playback", help="execute a saved plan in a finer simulation",
+                                   description="Execute a saved plan open loop in a separate "
+                                   "simulation (1 ms steps by default) with PD+ or the plan's "
+                                   "iLQR policy.")
+    play_p.add_argument("result", type=Path,
+                        help="result directory written by 'solve' or 'mpc' (an mpc run replays "
+                        "its executed trajectory with the gains it applied)")
+    play_p.add_argument("--controller", choices=("pd", "ilqr", "mpc"), default="pd",
+                        help="pd: PD+ on the joints (the paper); ilqr: the local feedback policy; "
+                        "mpc: that policy replanned in the loop (shrinking horizon, speed 1)")
+    play_p.add_argument("--speed", type=_positive_float, default=1.0,
+                        help="execution speed relative to the plan, in (0, 1] (paper: 0.5)")
+    play_p.add_argument("--standard", action="store_true",
+                        help="run PD+ at half and full speed and the iLQR policy at full speed")
+    play_p.add_argument("--mpc", action="store_true",
+                        help="also run MPC in the loop (with --standard: a fourth run)")
+    play_p.add_argument("--replan-every", type=_positive_int, default=5,
+                        help="mpc: plan knots executed between replans (5)")
+    play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
+                        help="mpc: iteration cap of each replan (5)")
+    play_p.add_argument("--workers", type=_workers, default=None,
+                        help=f"mpc: solver worker processes (default {DEFAULT_WORKERS})")
+    play_p.add_argument("--time-step", type=_positive_float, default=0.001,
+                        help="simulation step in s (default 0.001)")
+    play_p.add_argument("--reference-period", type=_positive_float, default=None,
+                        help="s between reference updates (default: one plan knot, dt / speed)")
+    play_p.add_argument("--kp", type=float, default=500.0, help="PD+ stiffness (500)")
+    play_p.add_argument("--kd", type=float, default=5.0, help="PD+ damping (5)")
+    play_p.add_argument("--mismatch", type=_mismatch, default={},
+                        help="model mismatch, e.g. mass=0.1,friction=-0.2,modulus=0.5 (+10 %% ...)")
+    play_p.add_argument("--output", "-o", type=Path, default=None,
+                        help="output directory (default RESULT/playback)")
+    play_p.add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                        help="format of the playback figure: png (150 dpi), svg or pdf")
+    play_p.add_argument("--shared-scale", action="store_true",
+                        help="one metres-per-height scale on the x/y/z panels (an 8 mm drift "
+                        "then looks smaller than an 11 cm push)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Play the plan under each asked controller: playback.npz, playback.json, the figure."""
+    from hydroilqr.control.playback import PlaybackConfig, play
+    from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
+    from hydroilqr.storage.bundles import json_bytes, npz_bytes
+    from hydroilqr.tasks.saved import load_plan
+    from hydroilqr.viz.plots import tracked_paths_png
+
+    saved = load_plan(args.result)
+    example, problem, plan, meta = saved.example, saved.problem, saved.plan, saved.metadata
+    out = check_output_dir(args.output or args.result / "playback")
+    _check_divides("--time-step", args.time_step, plan.time_step)
+    system = example.playback_system(problem, args.time_step, args.mismatch)
+
+    def make_config(controller: str, speed: float) -> PlaybackConfig:
+        return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
+                              replan_every=args.replan_every,
+                              max_iterations=args.mpc_iterations)
+
+    configs = ([("PD+ half speed", make_config("pd", 0.5)),
+                ("PD+ full speed", make_config("pd", 1.0)),
+                ("iLQR policy", make_config("ilqr", 1.0))] if args.standard
+               else [(f"{args.controller} x{args.speed:g}",
+                      make_config(args.controller, args.speed))])
+    if args.mpc and all(c.controller != "mpc" for _, c in configs):
+        configs.append(("MPC in the loop", make_config("mpc", 1.0)))
+    plan_points = example.tracked_point(problem, plan.xs)
+    space = problem.dynamics.state_space
+    runs, report, arrays = {}, [], {}
+    replans = any(c.controller == "mpc" for _, c in configs)
+    with (ILQR(SolverOptions(workers=args.workers or DEFAULT_WORKERS)) if replans
+          else contextlib.nullcontext()) as solver:
+        played = [(label, c, play(plan, system, c, problem=problem, solver=solver))
+                  for label, c in configs]
+    for i, (label, config, run) in enumerate(played):
+        points = example.tracked_point(problem, run.xs)
+        runs[label] = (run.times, points)
+        entry = {"label": label, "controller": config.controller, "speed": config.speed,
+                 "saturated_fraction": run.saturated_fraction,
+                 **({"solver_seconds": run.solver_seconds} if config.controller == "mpc" else {}),
+                 # Whole-state miss at the end (tangent norm, mixed units): every example has it;
+                 # against the plan as executed at this speed (velocities scaled).
+                 "final_state_discrepancy": float(np.linalg.norm(
+                     space.diff(run.xs[-1], run.reference[-1])))}
+        if points is not None:
+            entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
+            entry["final_position"] = points[-1].tolist()
+        # The task's own metrics of the executed motion (e.g. the ball's miss of its target).
+        entry["task"] = example.summarize(problem, run.xs, run.us)
+        report.append(entry)
+        arrays.update({f"run{i}_times": run.times, f"run{i}_xs": run.xs, f"run{i}_us": run.us})
+        print(_json_line(entry))
+    files = {out / "playback.npz": npz_bytes(arrays),
+             out / "playback.json": json_bytes({"format": "hydroilqr-playback/1", "runs": report,
+                                                "mismatch": args.mismatch,
+                                                "time_step": args.time_step,
+                                                "plan_final_position": None if plan_points is None
+                                                else plan_points[-1].tolist()})}
+    if plan_points is not None:
+        target = meta.get("summary", {}).get("ball_target")
+        # A command is saturated when any joint's is clipped at its effort limit.
+        saturation = {label: (run.times[:-1], np.any((run.us >= system.u_upper) |
+                                                     (run.us <= system.u_lower), axis=1))
+                      for label, _, run in played
+                      if np.any(np.isfinite(system.u_upper) | np.isfinite(system.u_lower))}
+        files[out / f"playback.{args.format}"] = tracked_paths_png(
+            np.arange(len(plan_points)) * plan.time_step, plan_points,
+            {k: v for k, v in runs.items() if v[1] is not None}, target,
+            title=f"{_task_title(example, meta)}: planned vs executed",
+            saturation=saturation or None, shared_scale=args.shared_scale, fmt=args.format)
+    write_files_atomically(files)
+    print(json.dumps({"output": str(out), "files": [str(path) for path in files]}))
+    return 0
