@@ -14,7 +14,7 @@ import numpy as np
 
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.derivatives.methods import DERIVATIVE_METHODS
-from hydroilqr.ilqr.solver import KEYPOINT_MODES, REGULARIZATIONS, STRATEGIES, SolverOptions
+from hydroilqr.ilqr.options import KEYPOINT_MODES, REGULARIZATIONS, STRATEGIES, SolverOptions
 from hydroilqr.model.dynamics import CONTACT_APPROXIMATIONS
 
 # Results are identical for any worker count, so the command uses the cores it has.

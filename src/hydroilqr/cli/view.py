@@ -44,7 +44,7 @@ def add_parser(subparsers) -> None:
 
 
 def _check_renderer() -> None:
-    from hydroilqr.viz.viewer import kHasRenderEngineVtk
+    from hydroilqr.viz.snapshots import kHasRenderEngineVtk
 
     if not kHasRenderEngineVtk:
         raise InputError("--filmstrip needs Drake's VTK renderer, which this build lacks")
@@ -59,8 +59,9 @@ def _filmstrip(example, dynamics, xs: np.ndarray, dt: float, knots: list[int], t
                fmt: str = "png", camera=None, target=None) -> bytes:
     """The knots rendered side by side (each snapshot is labelled with its time); the camera
     travels with the robot where the example asks for it (``filmstrip_follow``)."""
+    from hydroilqr.viz.camera import CameraView
     from hydroilqr.viz.plots import filmstrip
-    from hydroilqr.viz.viewer import CameraView, snapshot_images
+    from hydroilqr.viz.snapshots import snapshot_images
 
     camera = camera or CameraView.parse(example.view_camera)
     images = snapshot_images(dynamics, xs, knots, width=480, height=360, camera=camera,
@@ -72,14 +73,11 @@ def _filmstrip(example, dynamics, xs: np.ndarray, dt: float, knots: list[int], t
 def run(args: argparse.Namespace) -> int:
     """Write view.html and whatever snapshots, filmstrip and video were asked for."""
     from hydroilqr.storage.atomic import check_output_dir, check_output_file, write_files_atomically
+    from hydroilqr.viz.camera import CameraView
+    from hydroilqr.viz.html_page import record_html
+    from hydroilqr.viz.live import play_live
     from hydroilqr.viz.plots import video_bytes
-    from hydroilqr.viz.viewer import (
-        CameraView,
-        play_live,
-        record_html,
-        snapshot_images,
-        snapshot_pngs,
-    )
+    from hydroilqr.viz.snapshots import snapshot_images, snapshot_pngs
 
     example, problem, xs, dt, meta = _load_trajectory(args.result)
     camera = CameraView.parse(args.camera or example.view_camera)
