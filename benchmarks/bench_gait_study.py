@@ -30,13 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr.control.receding import (
-    CHECKPOINT_JSON,
-    CHECKPOINT_NPZ,
-    STATS_FIELDS,
-    RecedingHorizon,
-    RecedingHorizonConfig,
-)
+from hydroilqr.control.checkpoint import CHECKPOINT_JSON, CHECKPOINT_NPZ
+from hydroilqr.control.receding import RecedingHorizon, RecedingHorizonConfig
+from hydroilqr.control.windows import STATS_FIELDS
 from hydroilqr.storage.bundles import clean_json
 from hydroilqr.tasks.mini_cheetah import (
     MiniCheetahBuilder,

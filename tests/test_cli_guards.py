@@ -168,7 +168,7 @@ def test_mpc_refusals_come_before_the_progress_bar(tmp_path, capsys):
 
 
 def test_mpc_resumes_with_another_worker_count(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("hydroilqr.control.receding.clear_checkpoint", lambda directory: None)
+    monkeypatch.setattr("hydroilqr.control.checkpoint.clear_checkpoint", lambda directory: None)
     out = str(tmp_path / "run")
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--shift", "2",
               "--max-iterations", "1", "--derivatives", "forward", "--no-progress", "-o", out)
@@ -214,7 +214,7 @@ def test_the_solve_line_is_strict_json_when_a_metric_is_not_finite(tmp_path, cap
 
 
 def test_mpc_resumes_a_checkpoint_older_than_its_options(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("hydroilqr.control.receding.clear_checkpoint", lambda directory: None)
+    monkeypatch.setattr("hydroilqr.control.checkpoint.clear_checkpoint", lambda directory: None)
     run = tmp_path / "run"
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "1", "--shift", "2",
               "--max-iterations", "1", "--derivatives", "forward", "--no-progress", "-o", str(run))

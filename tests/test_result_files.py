@@ -23,12 +23,8 @@ from hydroilqr import (
     SolverOptions,
 )
 from hydroilqr.cli.app import main
-from hydroilqr.control.receding import (
-    CHECKPOINT_JSON,
-    CHECKPOINT_NPZ,
-    RecedingHorizon,
-    RecedingHorizonConfig,
-)
+from hydroilqr.control.checkpoint import CHECKPOINT_JSON, CHECKPOINT_NPZ
+from hydroilqr.control.receding import RecedingHorizon, RecedingHorizonConfig
 from hydroilqr.storage.atomic import JOURNAL_PREFIX, recover, write_files_atomically
 from hydroilqr.storage.bundles import read_bundle
 from hydroilqr.storage.results import load_result, save_result
@@ -274,7 +270,7 @@ KILLED_MPC = textwrap.dedent("""
     ("renamed", 0, 3),    # torn on disk (new npz, old json): rolled forward to resolve 2's
 ])
 def test_resume_after_a_kill_while_checkpointing_is_bit_exact(tmp_path, stage, index, done):
-    from hydroilqr.control.receding import resolves_done
+    from hydroilqr.control.checkpoint import resolves_done
 
     full = run_mpc()
     proc = subprocess.run([sys.executable, "-c", KILLED_MPC, str(tmp_path), stage, str(index),

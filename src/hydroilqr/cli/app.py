@@ -665,14 +665,9 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def _cmd_mpc(args: argparse.Namespace) -> int:
-    from hydroilqr.control.receding import (
-        STATS_FIELDS,
-        Push,
-        RecedingHorizon,
-        RecedingHorizonConfig,
-        clear_checkpoint,
-        resolves_done,
-    )
+    from hydroilqr.control.checkpoint import clear_checkpoint, resolves_done
+    from hydroilqr.control.receding import Push, RecedingHorizon, RecedingHorizonConfig
+    from hydroilqr.control.windows import STATS_FIELDS
     from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
     from hydroilqr.storage.bundles import bundle_files, versions
     from hydroilqr.storage.results import MPC_FORMAT, MPC_JSON, MPC_NPZ

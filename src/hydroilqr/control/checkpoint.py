@@ -1,0 +1,179 @@
+"""Checkpoints of a receding-horizon run: the run's state so far, written after every resolve
+and read back by a resume.
+
+A run resumed from a checkpoint computes exactly the same trajectory as an uninterrupted one (the
+checkpoint stores the warm start and the state bit for bit, and the derivative method ``auto``
+chose). A checkpoint is replaced whole or not at all
+(:func:`~hydroilqr.storage.atomic.write_files_atomically`): a run killed while writing one
+resumes from the last complete checkpoint. A checkpoint written before the config or the run's
+identity (e.g. the solver options) gained a field resumes with that field's default (a
+:class:`~hydroilqr.core.errors.HydroIlqrWarning` names the fields); one whose stored values
+differ from this run's is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hydroilqr.control.windows import (
+    STATS_FIELDS,
+    Push,
+    RecedingHorizonConfig,
+    RecedingHorizonResult,
+    ResolveStats,
+)
+from hydroilqr.core.errors import HydroIlqrWarning, InputError
+from hydroilqr.storage.atomic import recover, write_files_atomically
+from hydroilqr.storage.bundles import bundle_files, json_bytes, read_bundle
+
+CHECKPOINT_NPZ = "checkpoint.npz"
+CHECKPOINT_JSON = "checkpoint.json"
+
+
+def resolves_done(checkpoint_dir: str | Path, config: RecedingHorizonConfig,
+                  identity: dict | None = None, identity_defaults: dict | None = None,
+                  push: Push | None = None) -> int:
+    """Checks the checkpoint a resume would read and returns how many resolves it holds.
+
+    For a caller that wants every refusal before it starts work (e.g. a progress bar); the
+    arguments are those of :meth:`~hydroilqr.control.receding.RecedingHorizon.run`.
+
+    Raises:
+        InputError: No checkpoint, a damaged one, or one from another run.
+    """
+    meta = checkpoint_meta(config, identity, identity_defaults, push)
+    return RunState.load(Path(checkpoint_dir), meta).next_resolve
+
+
+def checkpoint_meta(config: RecedingHorizonConfig, identity: dict | None,
+                    identity_defaults: dict | None, push: Push | None = None) -> dict:
+    """What a checkpoint records of its run (a run without a push stores None), and the
+    defaults of keys older ones lack."""
+    return {"config": asdict(config), "identity": identity or {},
+            "push": None if push is None else asdict(push),
+            "defaults": {"config": asdict(RecedingHorizonConfig()),
+                         "identity": identity_defaults or {}}}
+
+
+def _fill_missing(stored, current, defaults, prefix: str = "") -> tuple[object, list[str]]:
+    """``stored`` with the keys of ``current`` it lacks taken from ``defaults`` (recursively).
+
+    Returns the filled copy and the dotted names of the keys filled. A lacking key without a
+    default stays lacking, so the comparison with ``current`` fails as before.
+    """
+    if not (isinstance(stored, dict) and isinstance(current, dict)):
+        return stored, []
+    defaults = defaults if isinstance(defaults, dict) else {}
+    filled, names = dict(stored), []
+    for key, value in current.items():
+        if key in stored:
+            filled[key], inner = _fill_missing(stored[key], value, defaults.get(key),
+                                               f"{prefix}{key}.")
+            names += inner
+        elif key in defaults:
+            filled[key] = defaults[key]
+            names.append(prefix + key)
+    return filled, names
+
+
+@dataclass
+class RunState:
+    """Everything a resumed run needs, bit for bit (the driver advances it after each resolve)."""
+
+    next_resolve: int
+    x: np.ndarray
+    guess: np.ndarray
+    xs: list
+    us: list
+    gains: list
+    stats: list
+    iteration_times: list
+    method: str
+    time_step: float
+    mu: float | None = None  # regularization carried from one resolve to the next
+
+    @classmethod
+    def start(cls, x0: np.ndarray, us0: np.ndarray) -> RunState:
+        return cls(0, x0, us0, [x0], [], [], [], [], "", 0.0)
+
+    def save(self, directory: Path, meta: dict) -> None:
+        meta = {key: meta[key] for key in ("config", "identity", "push")}
+        arrays = {
+            "x": self.x, "guess": self.guess, "xs": np.array(self.xs), "us": np.array(self.us),
+            "gains": np.array(self.gains), "iteration_times": np.array(self.iteration_times),
+            "stats": np.array([[getattr(s, f) for f in STATS_FIELDS if f != "status"]
+                               for s in self.stats]),
+        }
+        info = {**meta, "next_resolve": self.next_resolve, "method": self.method,
+                "time_step": self.time_step, "status": [s.status for s in self.stats],
+                "mu": self.mu}
+        write_files_atomically(bundle_files(directory, CHECKPOINT_NPZ, arrays, CHECKPOINT_JSON,
+                                            info))
+
+    @classmethod
+    def load(cls, directory: Path, meta: dict) -> RunState:
+        if directory.is_dir():
+            recover(directory)  # completes a checkpoint whose write was interrupted
+        npz, js = directory / CHECKPOINT_NPZ, directory / CHECKPOINT_JSON
+        if not (npz.is_file() or js.is_file()):
+            raise InputError(f"no checkpoint to resume in {directory}")
+        remedy = (f"remove {CHECKPOINT_NPZ} and {CHECKPOINT_JSON} from {directory} to start "
+                  "the run over")
+        a, info = read_bundle(directory, CHECKPOINT_NPZ, CHECKPOINT_JSON, remedy=remedy,
+                              required=("x", "guess", "xs", "us", "gains", "iteration_times",
+                                        "stats"))
+        filled = []
+        for key in ("config", "identity"):
+            current = json.loads(json_bytes(meta[key]))
+            defaults = json.loads(json_bytes(meta.get("defaults", {}).get(key, {})))
+            # Named as the user knows them: config.window, options.final_policy, params.v_des.
+            stored, names = _fill_missing(info.get(key), current, defaults,
+                                          "config." if key == "config" else "")
+            if stored != current:
+                raise InputError(f"the checkpoint in {directory} is from a run with a different "
+                                 f"{key}; remove it or use another output directory")
+            filled += names
+        # A checkpoint from before pushes existed had none.
+        if info.get("push") != json.loads(json_bytes(meta.get("push"))):
+            raise InputError(f"the checkpoint in {directory} is from a run with a different "
+                             "push; remove it or use another output directory")
+        if filled:
+            warnings.warn(f"the checkpoint in {directory} predates {', '.join(filled)}; resuming "
+                          f"with the default{'s' if len(filled) > 1 else ''}",
+                          HydroIlqrWarning, stacklevel=1)  # one location: shown once
+        numeric = [f for f in STATS_FIELDS if f != "status"]
+        try:
+            stats = []
+            for row, status in zip(a["stats"], info["status"], strict=True):
+                values = dict(zip(numeric, row.tolist(), strict=True))
+                values["resolve"] = int(values["resolve"])
+                values["iterations"] = int(values["iterations"])
+                stats.append(ResolveStats(status=status, **values))
+            state = cls(int(info["next_resolve"]), a["x"], a["guess"], list(a["xs"]),
+                        list(a["us"]), list(a["gains"]), stats, a["iteration_times"].tolist(),
+                        info["method"], float(info["time_step"]), info.get("mu"))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"the checkpoint in {directory} is inconsistent "
+                             f"({type(exc).__name__}: {exc}); {remedy}") from exc
+        if len(state.stats) != state.next_resolve or len(state.xs) != len(state.us) + 1:
+            raise InputError(f"the checkpoint in {directory} is inconsistent; {remedy}")
+        return state
+
+    def result(self) -> RecedingHorizonResult:
+        return RecedingHorizonResult(
+            xs=np.array(self.xs), us=np.array(self.us), gains=np.array(self.gains),
+            stats=tuple(self.stats), iteration_times=np.array(self.iteration_times),
+            derivative_method=self.method, time_step=self.time_step)
+
+
+def clear_checkpoint(directory: str | Path) -> None:
+    """Removes a finished run's checkpoint files."""
+    for name in (CHECKPOINT_NPZ, CHECKPOINT_JSON):
+        path = Path(directory) / name
+        if path.exists():
+            path.unlink()
