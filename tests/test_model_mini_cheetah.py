@@ -16,7 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from hydroilqr.core.errors import InputError
 from hydroilqr.model.statics import holding_torques
-from hydroilqr.models import generate_mini_cheetah
+from hydroilqr.models import generate, generate_mini_cheetah
 from hydroilqr.models.ground import add_ground
 from hydroilqr.models.mini_cheetah import (
     FOOT_FRAMES,
@@ -65,7 +65,7 @@ def system():
 
 def test_generated_urdf_is_up_to_date() -> None:
     assert MINI_CHEETAH_URDF.is_file()
-    assert generate_mini_cheetah.main(["--check"]) == 0
+    assert generate.main(["--check"]) == 0
 
 
 def test_model_matches_yaml(system, params: dict) -> None:

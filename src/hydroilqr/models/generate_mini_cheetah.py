@@ -2,8 +2,8 @@
 
 Run ``python -m hydroilqr.models.generate`` (which writes every model) after changing the yaml or
 the contact settings below; the URDF is committed so that the library itself never needs PyYAML.
-``--check`` exits non-zero if a committed URDF is out of date. The element writers are
-:mod:`hydroilqr.models.generate`'s; this module holds the Mini Cheetah's modelling choices.
+Its ``--check`` exits non-zero if a committed URDF is out of date. The element writers are
+:mod:`hydroilqr.models.urdf`'s; this module holds the Mini Cheetah's modelling choices.
 
 Modelling choices (Kurtz & Lin, Sec. V-A):
 
@@ -17,18 +17,16 @@ Modelling choices (Kurtz & Lin, Sec. V-A):
 
 from __future__ import annotations
 
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from hydroilqr.models.generate import (
+from hydroilqr.models.urdf import (
     Box,
     Cylinder,
     Primitive,
     Shape,
     Sphere,
     load_params,
-    main,
     render,
     urdf_collision_filter_group,
     urdf_comment,
@@ -72,7 +70,7 @@ COLORS = {
 
 
 def _shape(spec: dict) -> Shape:
-    """The yaml's collision-shape summary as a :data:`~hydroilqr.models.generate.Shape`."""
+    """The yaml's collision-shape summary as a :data:`~hydroilqr.models.urdf.Shape`."""
     kind = spec["type"]
     if kind == "box":
         return Box(tuple(spec["size"]))
@@ -161,6 +159,3 @@ def text() -> str:
     """The URDF text generated from the committed yaml."""
     return render(build_urdf(load_params(PARAMS.name)))
 
-
-if __name__ == "__main__":
-    sys.exit(main())
