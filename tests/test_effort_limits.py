@@ -66,7 +66,7 @@ def test_kinova_without_torque_limits_runs_on_an_unlimited_plant():
 def test_model_spec_torque_limits_choose_the_plant(tmp_path, limits):
     from test_model_file import write_spec
 
-    from hydroilqr.tasks.model_file import problem_from_spec, read_spec
+    from hydroilqr.tasks.spec import problem_from_spec, read_spec
 
     spec = write_spec(tmp_path, extra=f"torque_limits = {str(limits).lower()}")
     problem, _ = problem_from_spec(read_spec(spec))
@@ -80,7 +80,7 @@ def test_model_spec_torque_limits_choose_the_plant(tmp_path, limits):
 def test_model_spec_torque_limits_as_a_string_is_an_error(tmp_path):
     from test_model_file import write_spec
 
-    from hydroilqr.tasks.model_file import problem_from_spec, read_spec
+    from hydroilqr.tasks.spec import problem_from_spec, read_spec
 
     spec = write_spec(tmp_path, extra='torque_limits = "false"')
     with pytest.raises(InputError, match="torque_limits must be true or false"):

@@ -28,7 +28,7 @@ from hydroilqr.core.errors import InputError
 from hydroilqr.core.state import StateSpace
 from hydroilqr.model.statics import gravity_compensation_input
 from hydroilqr.models.kinova import KINOVA_URDF
-from hydroilqr.tasks.model_file import ModelFileBuilder, Weld
+from hydroilqr.tasks.spec import ModelFileBuilder, Weld
 
 EE = "end_effector_link"
 ARM_START = np.array([0.0, 0.3, 0.0, 1.5, 0.0, 0.8, 0.0])

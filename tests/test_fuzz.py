@@ -27,7 +27,7 @@ from hydroilqr import (
     SolverOptions,
 )
 from hydroilqr.core.result import Policy
-from hydroilqr.tasks.model_file import problem_from_spec, read_spec
+from hydroilqr.tasks.spec import problem_from_spec, read_spec
 
 FUZZ = settings(max_examples=60, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

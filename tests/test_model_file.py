@@ -9,7 +9,7 @@ from test_io_cli import run_cli
 
 from hydroilqr.cli.app import _solve_result
 from hydroilqr.core.errors import InputError
-from hydroilqr.tasks.model_file import problem_from_spec, read_spec
+from hydroilqr.tasks.spec import problem_from_spec, read_spec
 
 # One actuated link about y at 0.3 m height; its tip sphere (rigid, r = 0.05 m) is 0.5 m out, so
 # q > ~0.5 rad swings the tip into the ground.
@@ -293,7 +293,7 @@ def test_extra_bodies_welded_and_free(tmp_path):
         dissipation = 4.0
         """)
     spec = read_spec(write_bare(tmp_path, rest=rest))
-    from hydroilqr.tasks.model_file import dynamics_from_spec
+    from hydroilqr.tasks.spec import dynamics_from_spec
 
     dynamics = dynamics_from_spec(spec)
     assert dynamics.nx == 2 + 13  # the arm and the free ball; the wall is welded

@@ -13,7 +13,7 @@ from hydroilqr import FrameOrientationTerm, FramePositionTerm, TerminalCostSum
 from hydroilqr.cli.app import _solve_result
 from hydroilqr.core.errors import InputError
 from hydroilqr.models.kinova import KINOVA_URDF
-from hydroilqr.tasks.model_file import EXAMPLE, dynamics_from_spec, problem_from_spec, read_spec
+from hydroilqr.tasks.spec import EXAMPLE, dynamics_from_spec, problem_from_spec, read_spec
 
 ARM_START = [0.0, 0.3, 0.0, 1.5, 0.0, 0.8, 0.0]
 OFFSET = np.array([0.1, 0.15, -0.1])  # the reach, from where the end effector starts (m)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_io_cli import run_cli
 
-from hydroilqr.tasks.model_file import dynamics_from_spec, read_spec
+from hydroilqr.tasks.spec import dynamics_from_spec, read_spec
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_robot"
 

@@ -8,7 +8,7 @@ from hydroilqr.tasks.base import Example
 from hydroilqr.tasks.cart_pole_wall import EXAMPLE as CART_POLE_WALL
 from hydroilqr.tasks.kinova_ball import EXAMPLE as KINOVA_BALL
 from hydroilqr.tasks.mini_cheetah import EXAMPLE as MINI_CHEETAH
-from hydroilqr.tasks.model_file import EXAMPLE as MODEL_FILE
+from hydroilqr.tasks.spec import EXAMPLE as MODEL_FILE
 
 EXAMPLES: dict[str, Example] = {
     e.name: e for e in (CART_POLE_WALL, KINOVA_BALL, MINI_CHEETAH, MODEL_FILE)

@@ -41,7 +41,7 @@ from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.problem import Problem
 from hydroilqr.tasks import cart_pole_wall, kinova_ball
 from hydroilqr.tasks.benchmark import solve_record
-from hydroilqr.tasks.model_file import problem_from_spec, read_spec
+from hydroilqr.tasks.spec import problem_from_spec, read_spec
 
 CART_POLE_SEED = 20261215
 CART_POLE_COUNT = 18
