@@ -23,7 +23,7 @@ import numpy as np
 from hydroilqr import ILQR, SolverOptions
 from hydroilqr.derivatives.methods import AutodiffJacobian, AutoSelect, ForwardDifference
 from hydroilqr.storage.bundles import versions
-from hydroilqr.tasks.mini_cheetah import MiniCheetahParams, MiniCheetahTask
+from hydroilqr.tasks.mini_cheetah.task import MiniCheetahParams, MiniCheetahTask
 from hydroilqr.tasks.robustness import select_cases
 
 DEFAULT_CASES = "cart-pole-00,cart-pole-07,pusher-ahead-y+0.00,kinova-right,mini-cheetah"

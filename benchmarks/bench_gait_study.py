@@ -34,11 +34,11 @@ from hydroilqr.control.checkpoint import CHECKPOINT_JSON, CHECKPOINT_NPZ
 from hydroilqr.control.receding import RecedingHorizon, RecedingHorizonConfig
 from hydroilqr.control.windows import STATS_FIELDS
 from hydroilqr.storage.bundles import clean_json
-from hydroilqr.tasks.mini_cheetah import (
+from hydroilqr.tasks.mini_cheetah.gait import gait_summary
+from hydroilqr.tasks.mini_cheetah.task import (
     MiniCheetahBuilder,
     MiniCheetahParams,
     MiniCheetahTask,
-    gait_summary,
     params_from_dict,
 )
 

@@ -4,17 +4,16 @@ import numpy as np
 import pytest
 
 from hydroilqr import InputError
-from hydroilqr.tasks.mini_cheetah import (
+from hydroilqr.tasks.mini_cheetah.gait import (
     TROT_CRITERION,
-    MiniCheetahParams,
     contact_point_velocity,
     gait_metrics,
     longest_flight,
     pair_correlations,
     stride_frequency,
-    trot_foot_heights,
     trot_like,
 )
+from hydroilqr.tasks.mini_cheetah.task import MiniCheetahParams, trot_foot_heights
 
 DT = 0.005
 STEPS = 400  # 2 s
@@ -148,7 +147,7 @@ def test_trot_prior_clock_is_a_trot():
 def test_results_from_before_the_ramp_rebuild_with_the_step_target():
     from dataclasses import asdict
 
-    from hydroilqr.tasks.mini_cheetah import params_from_dict
+    from hydroilqr.tasks.mini_cheetah.task import params_from_dict
 
     old = asdict(MiniCheetahParams())
     del old["ramp_time"], old["trot_prior"], old["trot_period"], old["swing_height"]

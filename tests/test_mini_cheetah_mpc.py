@@ -5,13 +5,8 @@ import pytest
 
 from hydroilqr import ILQR, InputError, SolverOptions, make_differentiator
 from hydroilqr.control.receding import Push, RecedingHorizon, RecedingHorizonConfig
-from hydroilqr.tasks.mini_cheetah import (
-    MiniCheetahParams,
-    MiniCheetahTask,
-    foot_contacts,
-    gait_metrics,
-    push_metrics,
-)
+from hydroilqr.tasks.mini_cheetah.gait import foot_contacts, gait_metrics, push_metrics
+from hydroilqr.tasks.mini_cheetah.task import MiniCheetahParams, MiniCheetahTask
 
 WINDOW = 10
 OPTIONS = SolverOptions(derivative_method="forward")
@@ -251,7 +246,7 @@ def test_cli_mpc_reports_gait_metrics_by_its_stated_criterion(tmp_path, capsys):
     import json
 
     from hydroilqr.cli.app import main
-    from hydroilqr.tasks.mini_cheetah import TROT_CRITERION, trot_like
+    from hydroilqr.tasks.mini_cheetah.gait import TROT_CRITERION, trot_like
 
     out = tmp_path / "ramp"
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
@@ -297,7 +292,7 @@ def test_first_window_can_iterate_longer(task):
 
 
 def test_trot_prior_prices_the_feet_of_the_clock():
-    from hydroilqr.tasks.mini_cheetah import trot_foot_heights
+    from hydroilqr.tasks.mini_cheetah.task import trot_foot_heights
 
     params = MiniCheetahParams(v_des=1.0, window=WINDOW, trot_prior=100.0, trot_period=0.2)
     prior = MiniCheetahTask(params)

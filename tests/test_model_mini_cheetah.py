@@ -293,7 +293,7 @@ def test_holding_torques_input_errors() -> None:
 def test_halfspace_ground_has_the_box_pressure_field() -> None:
     """Foot forces on the default half space equal those on the paper's box (to mesh clipping)."""
     from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
 
     forces = {}
     for shape in ("halfspace", "box"):
@@ -308,7 +308,7 @@ def test_halfspace_ground_has_the_box_pressure_field() -> None:
 
 
 def test_unknown_ground_shape_is_an_input_error() -> None:
-    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
 
     with pytest.raises(InputError, match="ground shape"):
         MiniCheetahBuilder(ground="sphere")
@@ -317,7 +317,7 @@ def test_unknown_ground_shape_is_an_input_error() -> None:
 def test_halfspace_ground_still_catches_the_compliant_body() -> None:
     """A falling robot's compliant body lands on the box part of the half-space ground."""
     from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
 
     dynamics = DrakeDynamics(MiniCheetahBuilder(ground="halfspace"), DynamicsConfig(DT))
     x = standing_state(dynamics.plant, base_height=0.04)
@@ -346,7 +346,7 @@ def test_contact_properties_replace_the_urdfs_and_act() -> None:
     """Body modulus, foot mesh and robot friction: the defaults are the URDF's; changed ones
     replace them, and the friction reaches the contact forces."""
     from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
 
     default = DrakeDynamics(MiniCheetahBuilder(), DynamicsConfig(DT))
     props = _robot_properties(default)
@@ -378,7 +378,7 @@ def test_contact_properties_replace_the_urdfs_and_act() -> None:
     ("robot_friction", (0.7, 0.5), "robot friction"), ("robot_friction", 0.5, "robot friction"),
     ("robot_friction", (True, 1.0), "robot friction")])
 def test_bad_contact_properties_are_input_errors(field, value, message) -> None:
-    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
 
     with pytest.raises(InputError, match=message):
         MiniCheetahBuilder(**{field: value})
@@ -386,7 +386,8 @@ def test_bad_contact_properties_are_input_errors(field, value, message) -> None:
 
 def test_body_clearance_is_the_lowest_box_corner() -> None:
     from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
-    from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder, body_clearance
+    from hydroilqr.tasks.mini_cheetah.gait import body_clearance
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
 
     dynamics = DrakeDynamics(MiniCheetahBuilder(), DynamicsConfig(DT))
     x = standing_state(dynamics.plant, base_height=0.29)

@@ -45,8 +45,11 @@ LEGACY_MODULES: dict[str, tuple[str, ...]] = {
     "hydroilqr.examples.base": ("hydroilqr.tasks.base",),
     "hydroilqr.examples.cart_pole_wall": ("hydroilqr.tasks.cart_pole_wall",),
     "hydroilqr.examples.kinova_ball": ("hydroilqr.tasks.kinova_ball",),
-    "hydroilqr.examples.mini_cheetah": ("hydroilqr.tasks.mini_cheetah",),
-    "hydroilqr.examples.model_file": ("hydroilqr.tasks.spec.parse", "hydroilqr.tasks.spec.builder",
+    "hydroilqr.examples.mini_cheetah": ("hydroilqr.tasks.mini_cheetah.task",
+                                        "hydroilqr.tasks.mini_cheetah.gait",
+                                        "hydroilqr.tasks.mini_cheetah.example"),
+    "hydroilqr.examples.model_file": ("hydroilqr.tasks.spec.parse",
+                                      "hydroilqr.tasks.spec.builder",
                                       "hydroilqr.tasks.spec.problem",
                                       "hydroilqr.tasks.spec.example"),
 }

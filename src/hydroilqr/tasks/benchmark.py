@@ -32,7 +32,7 @@ from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.problem import Problem
 from hydroilqr.tasks import kinova_ball
 from hydroilqr.tasks.cart_pole_wall import make_problem as cart_pole_problem
-from hydroilqr.tasks.mini_cheetah import MiniCheetahBuilder, MiniCheetahParams, MiniCheetahTask
+from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder, MiniCheetahParams, MiniCheetahTask
 
 EXAMPLE_CASES = ("cart-pole-wall", "kinova-forward", "kinova-left", "kinova-lift",
                  "kinova-forward-limits", "kinova-left-limits", "kinova-lift-limits",
