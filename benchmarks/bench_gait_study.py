@@ -30,19 +30,15 @@ from pathlib import Path
 import numpy as np
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr.control.receding import (
-    CHECKPOINT_JSON,
-    CHECKPOINT_NPZ,
-    STATS_FIELDS,
-    RecedingHorizon,
-    RecedingHorizonConfig,
-)
+from hydroilqr.control.checkpoint import CHECKPOINT_JSON, CHECKPOINT_NPZ
+from hydroilqr.control.receding import RecedingHorizon
+from hydroilqr.control.windows import STATS_FIELDS, RecedingHorizonConfig
 from hydroilqr.storage.bundles import clean_json
-from hydroilqr.tasks.mini_cheetah import (
+from hydroilqr.tasks.mini_cheetah.gait import gait_summary
+from hydroilqr.tasks.mini_cheetah.task import (
     MiniCheetahBuilder,
     MiniCheetahParams,
     MiniCheetahTask,
-    gait_summary,
     params_from_dict,
 )
 

@@ -162,7 +162,7 @@ def test_positive_int_accepts_numpy_integers():
 
 def test_every_positive_integer_check_keeps_its_message(dyn):
     from hydroilqr.control.playback import PlaybackConfig
-    from hydroilqr.control.receding import RecedingHorizonConfig
+    from hydroilqr.control.windows import RecedingHorizonConfig
     from hydroilqr.derivatives.keypoints import KeypointDifferentiator
     from hydroilqr.derivatives.methods import make_differentiator
     from hydroilqr.parallel.pool import WorkerPool

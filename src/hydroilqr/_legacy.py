@@ -34,7 +34,8 @@ LEGACY_MODULES: dict[str, tuple[str, ...]] = {
                          "hydroilqr.ilqr.backward", "hydroilqr.ilqr.line_search",
                          "hydroilqr.ilqr.state", "hydroilqr.ilqr.stop"),
     "hydroilqr.portfolio": ("hydroilqr.ilqr.portfolio",),
-    "hydroilqr.mpc": ("hydroilqr.control.receding",),
+    "hydroilqr.mpc": ("hydroilqr.control.receding", "hydroilqr.control.checkpoint",
+                      "hydroilqr.control.windows"),
     "hydroilqr.playback": ("hydroilqr.control.playback",),
     "hydroilqr.benchmark": ("hydroilqr.tasks.benchmark",),
     "hydroilqr.robustness": ("hydroilqr.tasks.robustness",),
@@ -48,8 +49,13 @@ LEGACY_MODULES: dict[str, tuple[str, ...]] = {
     "hydroilqr.examples.base": ("hydroilqr.tasks.base",),
     "hydroilqr.examples.cart_pole_wall": ("hydroilqr.tasks.cart_pole_wall",),
     "hydroilqr.examples.kinova_ball": ("hydroilqr.tasks.kinova_ball",),
-    "hydroilqr.examples.mini_cheetah": ("hydroilqr.tasks.mini_cheetah",),
-    "hydroilqr.examples.model_file": ("hydroilqr.tasks.model_file",),
+    "hydroilqr.examples.mini_cheetah": ("hydroilqr.tasks.mini_cheetah.task",
+                                        "hydroilqr.tasks.mini_cheetah.gait",
+                                        "hydroilqr.tasks.mini_cheetah.example"),
+    "hydroilqr.examples.model_file": ("hydroilqr.tasks.spec.parse",
+                                      "hydroilqr.tasks.spec.builder",
+                                      "hydroilqr.tasks.spec.problem",
+                                      "hydroilqr.tasks.spec.example"),
 }
 
 

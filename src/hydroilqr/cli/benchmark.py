@@ -12,7 +12,7 @@ from pathlib import Path
 from hydroilqr.cli.common import _json_line
 from hydroilqr.cli.parser import _option_overrides, _positive_int, _workers
 from hydroilqr.core.errors import InputError, check_choice
-from hydroilqr.ilqr.solver import SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
 from hydroilqr.tasks.benchmark import EXAMPLE_CASES
 
 

@@ -19,9 +19,10 @@ from hydroilqr.cli.parser import (
     _push,
 )
 from hydroilqr.cli.view import _check_renderer, _even_knots, _filmstrip
-from hydroilqr.control.receding import FEEDBACK_RATES
+from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
-from hydroilqr.ilqr.solver import ILQR, SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.tasks import EXAMPLES, get_example
 from hydroilqr.tasks.base import Example
 
@@ -82,7 +83,7 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
 def _push_of(args: argparse.Namespace, example, setup, config):
     """The ``--push`` as a receding.Push (None without one), refused when the run leaves too
     little time to recover in."""
-    from hydroilqr.control.receding import Push
+    from hydroilqr.control.windows import Push
 
     if args.push is None:
         return None
@@ -101,12 +102,9 @@ def _push_of(args: argparse.Namespace, example, setup, config):
 
 def run(args: argparse.Namespace) -> int:
     """Run (or resume) the receding horizon, write its files and print its JSON line."""
-    from hydroilqr.control.receding import (
-        RecedingHorizon,
-        RecedingHorizonConfig,
-        clear_checkpoint,
-        resolves_done,
-    )
+    from hydroilqr.control.checkpoint import clear_checkpoint, resolves_done
+    from hydroilqr.control.receding import RecedingHorizon
+    from hydroilqr.control.windows import RecedingHorizonConfig
     from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
     from hydroilqr.viz.progress import progress_bar
 
@@ -156,7 +154,7 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
                result, out: Path) -> tuple[dict, dict, dict]:
     """(files to write, mpc.json's metadata, the run's summary) of a finished run: the bundle
     and the velocity, gait and filmstrip figures."""
-    from hydroilqr.control.receding import STATS_FIELDS
+    from hydroilqr.control.windows import STATS_FIELDS
     from hydroilqr.storage.bundles import bundle_files, versions
     from hydroilqr.storage.results import MPC_FORMAT, MPC_JSON, MPC_NPZ
     from hydroilqr.viz.plots import base_velocity_png, gait_diagram_png

@@ -19,7 +19,8 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _workers,
 )
-from hydroilqr.ilqr.solver import ILQR, SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.solver import ILQR
 
 
 def add_parser(subparsers) -> None:

@@ -20,7 +20,7 @@ from hydroilqr.cli.parser import (
     _positive_int,
 )
 from hydroilqr.core.errors import InputError
-from hydroilqr.ilqr.solver import SolverOptions
+from hydroilqr.ilqr.options import SolverOptions
 
 
 def add_parser(subparsers) -> None:

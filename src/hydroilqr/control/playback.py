@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from hydroilqr.control.receding import RecedingHorizon, RecedingHorizonConfig
+from hydroilqr.control.receding import RecedingHorizon
+from hydroilqr.control.windows import RecedingHorizonConfig
 from hydroilqr.core.errors import InputError, check_choice, positive_int
 from hydroilqr.core.result import SolveResult
 from hydroilqr.model.dynamics import DrakeDynamics
