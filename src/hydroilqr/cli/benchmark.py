@@ -31,7 +31,7 @@ def add_parser(subparsers) -> None:
                          "with --suite: globs on case names, e.g. 'cart-pole-*,pusher-*'")
     bench_p.add_argument("--suite", choices=("robustness",), default=None,
                          help="robustness: the fixed grid of untuned problems, default vs "
-                         "vanilla on the same workers (see hydroilqr.robustness)")
+                         "vanilla on the same workers (see hydroilqr.tasks.robustness)")
     bench_p.add_argument("--holdout-seed", type=int, default=None, metavar="SEED",
                          help="with --suite: cart-pole and pusher cases drawn from the grid's "
                          "ranges with this seed instead (a held-out check)")

@@ -66,7 +66,7 @@ __all__ = [
 
 
 class RecedingHorizon:
-    """Drives :class:`~hydroilqr.solver.ILQR` in receding horizon (see module docstring).
+    """Drives :class:`~hydroilqr.ilqr.solver.ILQR` in receding horizon (see module docstring).
 
     Args:
         solver: The solver (its worker pool, if any, is reused by every resolve).

@@ -6,8 +6,8 @@
 P is a point fixed in frame F (``point``, in F's coordinates). Both are :class:`CostTerm` s, in a
 :class:`~hydroilqr.costs.CostSum` (running) or :class:`~hydroilqr.costs.TerminalCostSum`. The
 residual's Jacobian comes from Drake's kinematics, d r / d dq = J (Drake's Jacobian with respect to
-v, which is the tangent dq of :mod:`hydroilqr.state` for revolute, prismatic and quaternion joints;
-for other joints with respect to q-dot, times the tangent basis), and
+v, which is the tangent dq of :mod:`hydroilqr.core.state` for revolute, prismatic and quaternion
+joints; for other joints with respect to q-dot, times the tangent basis), and
 
     l_x = J' W r,   l_xx = J' W J   (Gauss-Newton: the residual's curvature dropped)
 
@@ -103,7 +103,7 @@ def rpy_quaternion(rpy) -> np.ndarray:
     return RollPitchYaw(np.asarray(rpy, dtype=float)).ToQuaternion().wxyz()
 
 
-#: Joints whose velocities are the tangent dq of :mod:`hydroilqr.state` (q-dot = v, or a
+#: Joints whose velocities are the tangent dq of :mod:`hydroilqr.core.state` (q-dot = v, or a
 #: quaternion joint's world-frame angular and linear velocity).
 _TANGENT_IS_V = frozenset({"revolute", "prismatic", "weld", "quaternion_floating"})
 

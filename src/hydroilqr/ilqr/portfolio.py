@@ -134,7 +134,7 @@ def _iterate_remote(solver_class, options, differentiator, state):
 
 def _tell(callback, run: _Running) -> bool:
     """Hands the run's latest record to ``callback`` (naming the member first if the callback
-    has a ``member`` attribute, as :class:`~hydroilqr.progress.IterationTable` does); True if
+    has a ``member`` attribute, as :class:`~hydroilqr.viz.progress.IterationTable` does); True if
     it asks to stop."""
     if callback is None:
         return False

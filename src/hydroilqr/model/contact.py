@@ -14,7 +14,7 @@ What model files contain is handled as follows:
   and are reported in the returned notes: they cannot carry a useful pressure field.
 * **Meshes** (``.obj``, ``.vtk``, ``.gltf``): rigid uses the surface mesh; compliant lets Drake
   build the volume mesh (a tetrahedral ``.vtk`` as given, otherwise the convex hull). STL and
-  DAE files must be converted before parsing (:mod:`hydroilqr.meshes`; the spec does it).
+  DAE files must be converted before parsing (:mod:`hydroilqr.model.meshes`; the spec does it).
 * **Half spaces**: rigid, or compliant over a slab ``slab_thickness`` deep.
 """
 

@@ -1,15 +1,14 @@
 """Per-knot work on a pool of worker processes, each holding its own copy of the system.
 
 pydrake holds the GIL, so threads do not help; processes do, but pydrake objects do not pickle.
-A :class:`~hydroilqr.dynamics.DrakeDynamics` therefore pickles as its *recipe* (its class, builder
-and config), and every process keeps the systems it has rebuilt in :data:`_SYSTEMS`, keyed by
-recipe, so a worker builds each system once and reuses it for every later task (iterations,
-line-search trials, receding-horizon resolves).
+A :class:`~hydroilqr.model.dynamics.DrakeDynamics` therefore pickles as its *recipe*, which
+every worker rebuilds once (:mod:`hydroilqr.model.recipes`) and reuses for every later task
+(iterations, line-search trials, receding-horizon resolves).
 
 The pool is any ``concurrent.futures.Executor``: a local process pool by default, or e.g. a
-``dask.distributed`` client's ``get_executor()``. Work is split into contiguous chunks of knots and
-each chunk runs the same code as the serial path, so results are identical bit for bit whatever
-the number of workers.
+``dask.distributed`` client's ``get_executor()``; what runs on it (per-knot Jacobians in
+:mod:`hydroilqr.derivatives.parallel`, line-search trials, portfolio members) gives the same
+results bit for bit whatever the number of workers.
 
 Local workers are started with ``forkserver`` (``spawn`` where that is unavailable), never by
 forking this process: it runs threads (numpy's BLAS pool, pydrake's, a progress bar), and a fork

@@ -27,7 +27,7 @@ class RecedingHorizonSetup:
         identity_defaults: What each (nested) key of ``identity`` meant before it existed, for
             resuming older checkpoints (a key without an entry there refuses them).
         summarize_push: ``summarize_push(xs, us, push)`` -> recovery metrics after a
-            :class:`~hydroilqr.mpc.Push` (None: the example takes no push).
+            :class:`~hydroilqr.control.windows.Push` (None: the example takes no push).
         lateral_velocity_index: Index in v of the velocity a sideways push changes.
         push_recovery_time: Seconds a push must leave before the run's end (its metrics look
             at them).

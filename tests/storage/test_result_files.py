@@ -31,7 +31,7 @@ from hydroilqr.storage.bundles import read_bundle
 from hydroilqr.storage.results import load_result, save_result
 from hydroilqr.tasks.saved import example_of, rebuild_problem
 
-TESTS = Path(__file__).parent
+TESTS = Path(__file__).resolve().parents[1]  # systems.py, for the killed writer
 
 # Writes OLD files, then NEW ones with the process SIGKILLed at (stage, index) of the commit.
 KILLED_WRITER = textwrap.dedent("""
@@ -252,7 +252,7 @@ def run_mpc(checkpoint=None, resume=False):
 KILLED_MPC = textwrap.dedent("""
     import os, signal, sys
     from pathlib import Path
-    sys.path.insert(0, sys.argv[4])
+    sys.path[:0] = sys.argv[4].split(os.pathsep)  # this test module and tests/systems.py
     import hydroilqr.storage.atomic as hio
     import test_result_files as t
     stage, index, writes = sys.argv[2], int(sys.argv[3]), []
@@ -275,7 +275,8 @@ def test_resume_after_a_kill_while_checkpointing_is_bit_exact(tmp_path, stage, i
 
     full = run_mpc()
     proc = subprocess.run([sys.executable, "-c", KILLED_MPC, str(tmp_path), stage, str(index),
-                           str(TESTS)], capture_output=True, check=False)
+                           os.pathsep.join([str(Path(__file__).parent), str(TESTS)])],
+                          capture_output=True, check=False)
     assert proc.returncode == -9, proc.stderr
     assert resolves_done(tmp_path, CONFIG, {"tiny": 1}) == done
     resumed = run_mpc(tmp_path, resume=True)

@@ -9,7 +9,7 @@ from test_io_cli import run_cli
 
 from hydroilqr.tasks.spec import dynamics_from_spec, read_spec
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "own_robot"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "own_robot"
 
 
 @pytest.fixture(autouse=True)
