@@ -1,0 +1,223 @@
+"""The portfolio strategy on the fake system: the best member wins, bookkeeping, cancellation."""
+
+import multiprocessing
+import os
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from systems import FakeDynamics, FakeJacobian
+from test_solver_flow import NONLINEAR, fake_problem
+
+from hydroilqr import ILQR, InputError, SolverOptions, SolveStatus
+from hydroilqr.ilqr.portfolio import DEFAULT_MEMBERS, PAPER_CHANGES, Member, Portfolio
+
+
+def Single(**fields):
+    """SolverOptions of one solver (the default strategy is a portfolio)."""
+    return SolverOptions(**{"strategy": "single", **fields})
+
+FAST = Member("fast", {"regularization": "none"})  # exact Newton steps on the fake system
+SLOW = Member("slow", {"mu_init": 1e6, "rel_cost_tolerance": 0.0, "max_iterations": 60})  # crawls
+
+
+def solve_single(problem, options):
+    return ILQR(options, differentiator=FakeJacobian()).solve(problem)
+
+
+def test_the_cheapest_member_is_returned_as_its_single_solve_would_be():
+    problem = fake_problem(NONLINEAR)
+    options = Single(max_iterations=3)
+    members = (Member("damped"), Member("undamped", {"mu_init": 0.0}), FAST)
+    solver = ILQR(options, differentiator=FakeJacobian())
+    result = Portfolio(solver, members, prune_progress=0.0).solve(problem)
+    singles = {m.name: solve_single(problem, Single(max_iterations=3, **m.changes))
+               for m in members}
+    best = min(singles, key=lambda name: singles[name].cost)
+    assert result.member == best
+    reference = singles[best]
+    assert np.array_equal(result.xs, reference.xs) and result.cost == reference.cost
+    assert np.array_equal(result.gains, reference.gains)  # the winner's final policy
+    untimed = [(r.iteration, r.cost, r.step_size, r.regularization, r.accepted)
+               for r in (*result.history, *reference.history)]
+    assert untimed[: reference.iterations] == untimed[reference.iterations :]  # winner's own
+    summary = {m["name"]: m for m in result.members}
+    assert [m["name"] for m in result.members] == [m.name for m in members]
+    assert sum(m["chosen"] for m in result.members) == 1 and summary[best]["chosen"]
+    for name, single in singles.items():
+        assert summary[name]["cost"] == single.cost
+        assert summary[name]["iterations"] == single.iterations
+        assert summary[name]["status"] == single.status.value
+
+
+def test_a_stalled_member_worse_than_a_finished_one_is_cancelled():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    result = Portfolio(solver, (SLOW, FAST)).solve(problem)
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "fast" and summary["fast"]["status"] == "converged"
+    assert summary["slow"]["status"] == "cancelled"
+    alone = solve_single(problem, Single(**SLOW.changes))
+    assert summary["slow"]["iterations"] < alone.iterations
+    assert summary["slow"]["cost"] > result.cost
+    # Without pruning it runs to its own end.
+    full = Portfolio(solver, (SLOW, FAST), prune_progress=0.0).solve(problem)
+    assert {m["name"]: m["iterations"] for m in full.members}["slow"] == alone.iterations
+
+
+def test_a_member_still_descending_is_not_cancelled():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    # Damped: worse than FAST after FAST stops, but each iteration still gains > 1 %.
+    result = Portfolio(solver, (Member("damped"), FAST)).solve(problem)
+    damped = result.members[0]
+    assert damped["status"] != "cancelled"
+    assert damped["iterations"] == solve_single(problem, Single()).iterations
+
+
+def test_callback_true_stops_every_member():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    seen = []
+
+    def stop_at_third(record):
+        seen.append(record)
+        return len(seen) == 3
+
+    result = Portfolio(solver, (Member("damped"), FAST)).solve(problem, callback=stop_at_third)
+    assert len(seen) == 3  # damped 1, fast 1, damped 2
+    assert result.status is SolveStatus.STOPPED_BY_CALLBACK
+    assert {m["status"] for m in result.members} == {"stopped_by_callback"}
+
+
+def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single():
+    problem = fake_problem(NONLINEAR)
+    # With the paper's derivative method, every member shares the fake differentiator.
+    options = Single(strategy="portfolio", derivative_method="autodiff")
+    solver = ILQR(options, differentiator=FakeJacobian())
+    result = solver.solve(problem)
+    assert [m["name"] for m in result.members] == [m.name for m in DEFAULT_MEMBERS]
+    paper = solve_single(problem, Single(**PAPER_CHANGES))
+    damped = solve_single(problem, Single())
+    assert result.cost == min(paper.cost, damped.cost)
+    warm = solver.solve(problem, mu0=1e-3)
+    assert warm.members == () and warm.member == ""
+    single = ILQR(Single(), differentiator=FakeJacobian()).solve(problem, mu0=1e-3)
+    assert warm.cost == single.cost and warm.iterations == single.iterations
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_members_on_a_pool_leave_no_processes_behind():
+    problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
+    options = Single(strategy="portfolio", workers=2, derivative_method="autodiff")
+    with ILQR(options) as s:
+        s.differentiator.inner = FakeJacobian()  # workers rebuild the fake from its recipe
+        result = s.solve(problem)
+        pids = {f.result() for f in [s.pool.executor.submit(os.getpid) for _ in range(4)]}
+    assert result.member in ("damped", "paper") and len(result.members) == 2
+    assert pids and os.getpid() not in pids
+    deadline = time.monotonic() + 10.0
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in pids)
+    assert multiprocessing.active_children() == []
+
+
+def test_portfolio_arguments_are_checked():
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    with pytest.raises(InputError, match="at least one"):
+        Portfolio(solver, ())
+    with pytest.raises(InputError, match="distinct"):
+        Portfolio(solver, (FAST, FAST))
+    with pytest.raises(InputError, match="strategy"):
+        Single(strategy="best")
+
+
+def test_the_paper_member_is_the_vanilla_baseline():
+    # Except for the iteration cap, which is the portfolio's (vanilla's 1000 is never needed).
+    paper = replace(Single(), **PAPER_CHANGES)
+    assert replace(paper, max_iterations=1000) == SolverOptions.vanilla()
+
+
+def test_a_stalled_leader_stops_once_another_member_has():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})  # one tiny step
+    crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0})
+    result = Portfolio(solver, (capped, crawl)).solve(problem)
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "crawl" and summary["crawl"]["status"] == "stalled"
+    assert result.status is SolveStatus.CONVERGED
+    assert summary["crawl"]["iterations"] == 3  # the prune window
+    assert summary["crawl"]["cost"] < summary["capped"]["cost"]
+    alone = solve_single(problem, Single(**crawl.changes))
+    assert alone.iterations > 3 and alone.cost < result.cost  # it would have gone on
+
+
+def test_a_reference_member_leading_runs_to_its_own_end():
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})
+    crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0}, reference=True)
+    result = Portfolio(solver, (capped, crawl)).solve(problem)
+    alone = solve_single(problem, Single(**crawl.changes))
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "crawl" and summary["crawl"]["status"] == alone.status.value
+    assert result.iterations == alone.iterations > 3 and result.cost == alone.cost
+
+
+def _untimed(result):
+    members = [{k: v for k, v in m.items() if k != "time_s"} for m in result.members]
+    history = [(r.iteration, r.cost, r.step_size, r.regularization, r.accepted,
+                r.line_search_trials) for r in result.history]
+    return members, history
+
+
+@pytest.mark.parametrize("members", [DEFAULT_MEMBERS, (SLOW, FAST, Member("damped"))])
+def test_side_by_side_rounds_equal_taking_turns(members):
+    problem = fake_problem(NONLINEAR)
+    with ILQR(Single(workers=2, derivative_method="autodiff")) as s:
+        s.differentiator.inner = FakeJacobian()
+        both = [Portfolio(s, members, side_by_side=flag).solve(problem) for flag in (True, False)]
+    assert both[0].member == both[1].member
+    for name in ("xs", "us", "gains", "feedforward"):
+        assert np.array_equal(getattr(both[0], name), getattr(both[1], name))
+    assert _untimed(both[0]) == _untimed(both[1])
+
+
+def test_side_by_side_on_drake_equals_taking_turns():
+    from hydroilqr.tasks import cart_pole_wall
+
+    problem = cart_pole_wall.make_problem(horizon=25)
+    with ILQR(SolverOptions(workers=2)) as s:  # the default: a portfolio
+        both = [Portfolio(s, side_by_side=flag).solve(problem) for flag in (True, False)]
+    for name in ("xs", "us", "gains"):
+        assert np.array_equal(getattr(both[0], name), getattr(both[1], name))
+    assert _untimed(both[0]) == _untimed(both[1])
+    assert both[0].cost < both[0].initial_cost
+
+
+def test_cli_strategy_flag_and_member_rows(tmp_path, capsys):
+    import json
+
+    from hydroilqr.cli.app import main
+
+    base = ["solve", "cart-pole-wall", "--horizon", "5", "--workers", "1", "--verbose"]
+    assert main([*base, "-o", str(tmp_path / "p")]) == 0
+    captured = capsys.readouterr()
+    line = json.loads(captured.out.strip().splitlines()[-1])
+    assert line["member"] in ("damped", "paper")
+    rows = [r.split()[0] for r in captured.err.splitlines()[2:] if r.strip()]
+    assert {"damped", "paper"} <= set(rows)  # each row names its member
+    assert main([*base, "--strategy", "single", "-o", str(tmp_path / "s")]) == 0
+    captured = capsys.readouterr()
+    assert "member" not in json.loads(captured.out.strip().splitlines()[-1])
+    assert "member" not in captured.err
