@@ -1,11 +1,14 @@
 """Model files as vendors ship them: mesh formats Drake cannot use for contact are converted.
 
 Drake registers a collision mesh by its convex hull, which it computes from ``.obj``, ``.vtk``
-and ``.gltf`` files only; an STL or DAE mesh in a URDF or SDF fails while parsing. Before parsing,
-:func:`prepare_model_file` converts such meshes to ``.obj`` with trimesh (``pip install trimesh``;
-DAE also needs ``pycollada``) into a cache directory and writes a copy of the model file that
-refers to them; every other mesh reference and relative path of the copy is made absolute so the
-copy can live beside the converted meshes. Files without such meshes are used as they are.
+and ``.gltf`` files only; an STL or DAE collision mesh in a URDF or SDF fails while parsing.
+Before parsing, :func:`prepare_model_file` converts such meshes to ``.obj`` with trimesh
+(``pip install trimesh``; DAE also needs ``pycollada``) into a cache directory and writes a copy
+of the model file that refers to them; every other mesh reference and relative path of the copy
+is made absolute so the copy can live beside the converted meshes. Visual meshes only matter to
+the viewers: they are kept as Meshcat reads them, converted only where a viewer cannot read
+them (colours kept), and dropped with a warning where they cannot be read at all. Files without
+such meshes are used as they are.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ CONVERTED_EXTENSIONS = (".stl", ".dae", ".ply")
 MESH_EXTENSIONS = (".obj", ".vtk", ".gltf", ".glb", *CONVERTED_EXTENSIONS)
 # URDF: <mesh filename="..."/>; SDF: <uri>...</uri> inside <mesh>.
 _FORMAT = b"obj with vertex normals, v1"
+_VISUAL_FORMAT = b"gltf with embedded buffers, v1"
+# A <visual> or <collision> element (URDF and SDF), so that each reference knows its role.
+_ELEMENT = re.compile(r"<(visual|collision)\b[^>]*?(?<!/)>.*?</\1\s*>", re.DOTALL | re.IGNORECASE)
 _REFERENCE = re.compile(r'(filename\s*=\s*")([^"]+)(")|(<uri>\s*)([^<]+?)(\s*</uri>)')
 
 
@@ -87,14 +93,51 @@ def convert_mesh(source: Path, directory: Path | None = None) -> Path:
     return target
 
 
+def convert_visual(source: Path, directory: Path | None = None) -> Path:
+    """``source`` (DAE, STL, PLY) as a glTF file in the cache, its materials and colours kept
+    (Drake's renderer reads .obj and .gltf; an OBJ export would drop the materials).
+
+    Raises:
+        InputError: The file is missing or unreadable, or trimesh (pycollada for .dae) is
+            not installed.
+    """
+    if not source.is_file():
+        raise InputError(f"mesh file not found: {source}")
+    data = source.read_bytes()
+    digest = hashlib.sha256(_VISUAL_FORMAT + data).hexdigest()[:16]
+    target = (directory or cache_dir()) / f"{source.stem}-{digest}.gltf"
+    if target.is_file():
+        return target
+    try:
+        import trimesh
+    except ImportError as exc:
+        raise InputError("install trimesh (pip install trimesh)") from exc
+    try:
+        scene = trimesh.load(source, force="scene")
+        files = trimesh.exchange.gltf.export_gltf(scene, embed_buffers=True)
+    except Exception as exc:  # trimesh raises many kinds for bad or unsupported files
+        hint = " (pip install pycollada)" if source.suffix.lower() == ".dae" else ""
+        raise InputError(f"{one_line(exc, 120)}{hint}") from exc
+    _atomic_write(target, files["model.gltf"])
+    return target
+
+
 def prepare_model_file(path: str | Path, package_map: PackageMap,
-                       directory: Path | None = None) -> str:
-    """The model file to parse: ``path`` itself, or a copy whose STL/DAE meshes are converted.
+                       directory: Path | None = None, renderer: bool = False) -> str:
+    """The model file to parse: ``path`` itself, or a copy whose meshes are made readable.
+
+    Collision meshes in STL, DAE or PLY are converted to OBJ for contact (an error if that
+    fails: contact cannot do without them). Visual meshes are never converted for contact:
+    Meshcat reads .obj, .gltf and .dae as they are (a DAE keeps its colours); STL and PLY
+    visuals become OBJ (coloured by the file's ``<material>``), and with ``renderer`` (Drake's
+    VTK renderer, which reads no DAE) a DAE visual becomes glTF with its materials. A visual
+    mesh that cannot be read is dropped from the copy with one warning line per model file.
 
     Args:
         path: A URDF or SDF file.
         package_map: Resolves ``package://`` references (the parser's).
         directory: Cache directory (default :func:`cache_dir`).
+        renderer: The plant's scene graph has a renderer (snapshots): DAE visuals to glTF.
 
     Returns:
         The path to hand to Drake's parser.
@@ -104,8 +147,9 @@ def prepare_model_file(path: str | Path, package_map: PackageMap,
     if not any(ext in text.lower() for ext in CONVERTED_EXTENSIONS):
         return str(path)
     base = path.parent
+    dropped: list[tuple[str, str]] = []
 
-    def replace(match: re.Match) -> str:
+    def reference(match: re.Match, kind: str) -> str:
         groups = match.groups()
         before, uri, after = groups[0:3] if groups[1] is not None else groups[3:6]
         uri = uri.strip()
@@ -114,14 +158,74 @@ def prepare_model_file(path: str | Path, package_map: PackageMap,
             if "://" in uri or Path(uri).is_absolute():
                 return match.group(0)
             return f"{before}{(base / uri).resolve()}{after}"
+        if kind == "visual":
+            return f"{before}{_visual_file(uri, base, package_map, directory, renderer)}{after}"
         file = resolve_uri(uri, base, package_map)
         if file.suffix.lower() in CONVERTED_EXTENSIONS:
             file = convert_mesh(file, directory)
         return f"{before}{file}{after}"
 
-    rewritten = _REFERENCE.sub(replace, text)
+    def element(match: re.Match) -> str:
+        kind = match.group(1).lower()
+        try:
+            return _REFERENCE.sub(lambda m: reference(m, kind), match.group(0))
+        except _Unreadable as exc:
+            dropped.append(exc.args)
+            return ""
+
+    def outside(chunk: str) -> str:
+        return _REFERENCE.sub(lambda m: reference(m, "other"), chunk)
+
+    pieces, last = [], 0
+    for match in _ELEMENT.finditer(text):
+        pieces += [outside(text[last:match.start()]), element(match)]
+        last = match.end()
+    rewritten = "".join([*pieces, outside(text[last:])])
+    if dropped:
+        _warn_dropped(path, dropped)
     digest = hashlib.sha256(rewritten.encode()).hexdigest()[:16]
     target = (directory or cache_dir()) / f"{path.stem}-{digest}{path.suffix}"
     if not target.is_file():
         _atomic_write(target, rewritten.encode())
     return str(target)
+
+
+class _Unreadable(Exception):
+    """A visual mesh that cannot be shown: args (file name, why)."""
+
+
+def _visual_file(uri: str, base: Path, package_map: PackageMap, directory: Path | None,
+                 renderer: bool) -> Path:
+    """The file a visual mesh reference should name in the copy (raises _Unreadable)."""
+    try:
+        file = resolve_uri(uri, base, package_map)
+    except InputError as exc:
+        raise _Unreadable(uri.rsplit("/", 1)[-1], one_line(exc, 120)) from exc
+    suffix = file.suffix.lower()
+    if not file.is_file():
+        raise _Unreadable(file.name, "file not found")
+    try:
+        if suffix in (".stl", ".ply"):
+            return convert_mesh(file, directory)
+        if suffix == ".dae" and renderer:
+            return convert_visual(file, directory)
+    except InputError as exc:
+        raise _Unreadable(file.name, str(exc).removeprefix(f"{file.name}: ")) from exc
+    return file
+
+
+def _warn_dropped(path: Path, dropped: list[tuple[str, str]]) -> None:
+    """One warning line for the visual meshes of ``path`` left out (once per process; worker
+    processes, which rebuild the same system, stay quiet)."""
+    import multiprocessing
+    import warnings
+
+    from hydroilqr.core.errors import HydroIlqrWarning
+
+    if multiprocessing.parent_process() is not None:
+        return
+    names = sorted({name for name, _ in dropped})
+    reasons = sorted({why for _, why in dropped})
+    shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+    warnings.warn(f"{path.name}: {len(names)} visual mesh(es) cannot be read and are not drawn "
+                  f"({shown}): {'; '.join(reasons)}", HydroIlqrWarning, stacklevel=3)
