@@ -262,32 +262,71 @@ def describe_geometry(plant: MultibodyPlant, inspector, geometry: GeometryId) ->
             f"(model instance {instance!r})")
 
 
+def hydroelastic_kind(inspector, geometry: GeometryId) -> Compliance | None:
+    """``rigid`` or ``compliant`` for a geometry with hydroelastic properties (None without).
+
+    Read from the hydroelastic representation SceneGraph built (a surface mesh is rigid, a
+    volume mesh compliant); half spaces have none and are told apart by their modulus (pydrake
+    cannot read the compliance type itself).
+    """
+    props = inspector.GetProximityProperties(geometry)
+    if not has_hydroelastic(props):
+        return None
+    mesh = inspector.maybe_get_hydroelastic_mesh(geometry)
+    if mesh is not None:
+        return "compliant" if hasattr(mesh, "num_elements") else "rigid"
+    return "compliant" if props.HasProperty("hydroelastic", "hydroelastic_modulus") else "rigid"
+
+
+def _body_name(plant: MultibodyPlant, inspector, geometry: GeometryId) -> str:
+    body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry))
+    return "world" if body is None else body.name()
+
+
 def check_hydroelastic(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
-    """Raises if a geometry that can collide lacks hydroelastic properties (strict contact).
+    """Raises if strict hydroelastic contact cannot compute a pair that can collide: a
+    geometry without hydroelastic properties, or two rigid geometries.
 
     A geometry can collide when some pair it is in is not filtered out; checked on the finalized
-    plant, where Drake has filtered welded and adjacent bodies.
+    plant, where Drake has filtered welded and adjacent bodies (and the spec's selection has
+    filtered more). Found here, not mid-solve, where Drake would stop at the first touch.
 
     Raises:
-        InputError: Naming the first such geometry, how many more there are, and the fix.
+        InputError: Naming the first such geometry or pair, how many more there are, and the
+            keys that fix it.
     """
     inspector = scene_graph.model_inspector()
+    candidates = sorted(inspector.GetCollisionCandidates(),
+                        key=lambda pair: sorted(g.get_value() for g in pair))
     seen, missing = set(), []
-    for pair in inspector.GetCollisionCandidates():
+    for pair in candidates:
         for geometry in pair:
             if geometry in seen:
                 continue
             seen.add(geometry)
             if not has_hydroelastic(inspector.GetProximityProperties(geometry)):
                 missing.append(geometry)
-    if not missing:
-        return
-    missing.sort(key=lambda g: g.get_value())
-    more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
-    raise InputError(
-        f"{describe_geometry(plant, inspector, missing[0])} can collide but has no hydroelastic "
-        f"properties{more}: add a [contact] table to the spec, or call "
-        "hydroilqr.model.contact.add_hydroelastic_properties(plant, scene_graph) in the builder")
+    if missing:
+        missing.sort(key=lambda g: g.get_value())
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise InputError(
+            f"{describe_geometry(plant, inspector, missing[0])} can collide but has no "
+            f"hydroelastic properties{more}: add a [contact] table to the spec, or call "
+            "hydroilqr.model.contact.add_hydroelastic_properties(plant, scene_graph) in the "
+            "builder")
+    rigid = [(a, b) for a, b in candidates
+             if hydroelastic_kind(inspector, a) == hydroelastic_kind(inspector, b) == "rigid"]
+    if rigid:
+        names = sorted({tuple(sorted((_body_name(plant, inspector, a),
+                                      _body_name(plant, inspector, b)))) for a, b in rigid})
+        a, b = names[0]
+        more = f" (and {len(names) - 1} more body pairs)" if len(names) > 1 else ""
+        raise InputError(
+            f"bodies {a!r} and {b!r} are both rigid and can touch, which strict hydroelastic "
+            f"contact cannot compute{more}: make one compliant ([[contact.bodies]] body = "
+            f"\"{b}\", compliance = \"compliant\"), take one out of contact ([[contact.bodies]] "
+            f"body = \"{b}\", contact = false) or exclude the pair ([[contact.exclude]] "
+            f"bodies = [\"{a}\", \"{b}\"])")
 
 
 def primitive_shape(shape: str, size) -> Shape:
