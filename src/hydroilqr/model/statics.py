@@ -121,3 +121,84 @@ def holding_torques(
     if residual > BALANCE_TOLERANCE * scale:
         raise InputError(f"the actuators cannot hold this configuration (residual {residual:.3g})")
     return u, f.reshape(n_contacts, 3)
+
+
+def ground_contacts(dynamics, x: np.ndarray, touch: float = 1e-3
+                    ) -> list[tuple[Frame, np.ndarray]]:
+    """(body frame, contact point in it) of every moving body touching a static one at ``x``.
+
+    A hydroelastic contact surface gives its centroid; a pair without one (touching, not
+    pressed in) within ``touch`` m gives the moving geometry's closest point. Contacts between
+    two moving bodies are left out (neither holds the other up).
+
+    Args:
+        dynamics: A :class:`~hydroilqr.model.dynamics.DrakeDynamics`.
+        x: (nx,) state.
+        touch: Largest gap (m) still counted as a contact.
+    """
+    plant, scene_graph = dynamics.plant, dynamics.scene_graph
+    inspector = scene_graph.model_inspector()
+    root = dynamics.diagram.CreateDefaultContext()
+    context = plant.GetMyMutableContextFromRoot(root)
+    plant.SetPositionsAndVelocities(context, x)
+
+    def moving(geometry) -> Frame | None:
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry))
+        return None if body is None or body.index() == plant.world_body().index() or (
+            plant.IsAnchored(body)) else body.body_frame()
+
+    found: dict[str, tuple[Frame, np.ndarray]] = {}
+    results = dynamics.contact_results(x, np.zeros(dynamics.nu))
+    for i in range(results.num_hydroelastic_contacts()):
+        surface = results.hydroelastic_contact_info(i).contact_surface()
+        frames = [moving(g) for g in (surface.id_M(), surface.id_N())]
+        if (frames[0] is None) == (frames[1] is None):
+            continue
+        frame = frames[0] or frames[1]
+        X_WB = frame.CalcPoseInWorld(context)
+        found.setdefault(f"{frame.name()}:{i}", (frame, X_WB.inverse() @ surface.centroid()))
+    touched = {key.split(":")[0] for key in found}
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(root))
+    for a, b in inspector.GetCollisionCandidates():
+        frames = [moving(a), moving(b)]
+        if (frames[0] is None) == (frames[1] is None):
+            continue
+        side = 0 if frames[0] is not None else 1
+        if frames[side].name() in touched:
+            continue
+        try:
+            pair = query.ComputeSignedDistancePairClosestPoints(a, b)
+        except RuntimeError:
+            continue  # a pair Drake has no distance for
+        if pair.distance > touch:
+            continue
+        geometry, p_GC = (a, pair.p_ACa) if side == 0 else (b, pair.p_BCb)
+        found[frames[side].name()] = (frames[side], inspector.GetPoseInFrame(geometry) @ p_GC)
+    return list(found.values())
+
+
+def static_balance_input(dynamics, x: np.ndarray) -> np.ndarray:
+    """(nu,) actuation holding state ``x`` still: gravity compensation without a floating base;
+    with one, :func:`holding_torques` with the contacts of :func:`ground_contacts` loaded.
+
+    Raises:
+        InputError: A floating base with no contact at ``x``, or contacts that cannot balance
+            it.
+    """
+    plant = dynamics.plant
+    if not plant.GetFloatingBaseBodies():
+        return gravity_compensation_input(plant, x)
+    contacts = ground_contacts(dynamics, x)
+    if not contacts:
+        raise InputError("'gravity' on a floating base balances it on its contacts, but nothing "
+                         "touches the ground at x0: lower the base until the feet touch")
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, x)
+    frames = [frame for frame, _ in contacts]
+    points = np.array([point for _, point in contacts])
+    try:
+        u, _ = holding_torques(plant, context, frames, points)
+    except InputError as exc:
+        names = ", ".join(sorted({f.body().name() for f in frames}))
+        raise InputError(f"'gravity' at x0: {exc} (contacts on {names})") from exc
+    return u
