@@ -341,7 +341,7 @@ def test_extra_bodies_welded_and_free(tmp_path):
      None, ["[model] gravity", "length 3"]),
     (BARE_ACTUATED.replace('{ arm_description = "arm_description" }',
                            '{ arm_pkg = "arm_description" }'), None,
-     ["package.xml", "'arm_description'"]),
+     ["package.xml", "'arm_description'", "'arm_pkg'", "package_paths"]),
     (BARE_ACTUATED.replace('{ arm_description = "arm_description" }', '["nowhere"]'),
      None, ["package directory not found", "nowhere"]),
     (BARE_ACTUATED.replace('{ arm_description = "arm_description" }', "3"),

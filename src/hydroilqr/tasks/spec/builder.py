@@ -3,13 +3,15 @@ added actuators and bodies, contact properties, ground and gravity (:class:`Mode
 
 from __future__ import annotations
 
+import logging
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.tree import JointIndex
+from pydrake.multibody.tree import BodyIndex
 
 from hydroilqr.core.errors import InputError, as_vector, one_line
 from hydroilqr.model.contact import (
@@ -19,7 +21,14 @@ from hydroilqr.model.contact import (
     primitive_shape,
 )
 from hydroilqr.model.meshes import prepare_model_file
+from hydroilqr.model.selection import (
+    exclude_pairs,
+    exclude_within,
+    remove_from_contact,
+    srdf_disabled_pairs,
+)
 from hydroilqr.models.ground import add_ground
+from hydroilqr.tasks.spec.actuators import add_actuators, file_effort_limits, movable_joints
 from hydroilqr.tasks.spec.parse import (
     ACTUATOR_KEYS,
     BODY_KEYS,
@@ -27,6 +36,7 @@ from hydroilqr.tasks.spec.parse import (
     WELD_KEYS,
     ActuatorSpec,
     BodySpec,
+    ContactProxy,
     ContactSpec,
     GroundSpec,
     Weld,
@@ -35,13 +45,21 @@ from hydroilqr.tasks.spec.parse import (
     _table,
     _tables,
     contact_from_spec,
+    is_glob,
+    match_names,
 )
+
+_logger = logging.getLogger("hydroilqr")
 
 
 @dataclass(frozen=True)
 class ModelFileBuilder:
     """Parses model files into the plant, welds frames, adds actuators, extra bodies, contact
-    properties, an optional ground and gravity (picklable)."""
+    properties and selection, an optional ground and gravity (picklable).
+
+    ``files`` and ``srdf`` are paths or ``package://`` URLs (resolved through
+    ``package_paths``).
+    """
 
     files: tuple[str, ...]
     welds: tuple[Weld, ...] = ()
@@ -51,29 +69,32 @@ class ModelFileBuilder:
     actuators: tuple[ActuatorSpec, ...] = ()
     contact: ContactSpec | None = None
     gravity: tuple[float, float, float] | None = None
+    srdf: tuple[str, ...] = ()
 
     def __call__(self, plant, scene_graph) -> None:
         parser = Parser(plant)
-        add_packages(parser.package_map(), self.package_paths)
-        for path in self.files:
-            if not Path(path).is_file():
-                raise InputError(f"model file not found: {path}")
-            prepared = prepare_model_file(path, parser.package_map())
+        package_map = parser.package_map()
+        add_packages(package_map, self.package_paths)
+        renderer = scene_graph.RendererCount() > 0  # snapshots: visuals VTK can read
+        files = [_resolve_file(f, package_map, "model file") for f in self.files]
+        for path in files:
             try:
+                prepared = prepare_model_file(path, package_map, renderer=renderer)
                 parser.AddModels(prepared)
-            except RuntimeError as exc:
-                hint = ("; add it to [model] package_paths" if "unknown package" in str(exc)
-                        else "")
-                raise InputError(f"{Path(path).name}: {one_line(exc)}{hint}") from exc
+            except (RuntimeError, InputError) as exc:
+                text = one_line(exc)
+                if "package_paths" not in text:
+                    text += self._package_hint(text)
+                raise InputError(text if text.startswith(path.name) else f"{path.name}: {text}"
+                                 ) from exc
         for weld in self.welds:
             if not plant.HasFrameNamed(weld.frame):
                 raise InputError(f"weld frame {weld.frame!r} is not in the model")
             pose = RigidTransform(RollPitchYaw(weld.rpy), np.asarray(weld.xyz, dtype=float))
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(weld.frame), pose)
-        for actuator in self.actuators:
-            _add_actuator(plant, actuator)
+        add_actuators(plant, self.actuators, file_effort_limits(files))
         if plant.num_actuators() == 0:
-            joints = [j.name() for j in _movable_joints(plant)]
+            joints = [j.name() for j in movable_joints(plant)]
             raise InputError("the model has no actuated joints (no <transmission> elements); "
                              "actuate some with [[model.actuators]] joint = NAME, one of: "
                              f"{', '.join(joints) or '(none: the model has no movable joints)'}")
@@ -81,16 +102,77 @@ class ModelFileBuilder:
             pose = RigidTransform(RollPitchYaw(body.rpy), np.asarray(body.xyz, dtype=float))
             add_primitive_body(plant, body.name, primitive_shape(body.shape, body.size), pose,
                                body.contact, body.mass)
-        if self.contact is not None:
-            c = self.contact
-            add_hydroelastic_properties(plant, scene_graph, c.default, dict(c.bodies),
-                                        marker_size=c.marker_size)
+        self._contact(plant, scene_graph, package_map)
         if self.ground is not None:
             g = self.ground
             add_ground(plant, g.modulus, g.dissipation, g.mu_dynamic, g.mu_static, g.shape,
                        scene_graph, z=g.z)
         if self.gravity is not None:
             plant.mutable_gravity_field().set_gravity_vector(np.asarray(self.gravity))
+
+    def _package_hint(self, message: str) -> str:
+        """What to add to [model] package_paths for an unknown package in ``message``."""
+        match = re.search(r"unknown package '([^']+)'", message)
+        if match is None:
+            return ""
+        name = match.group(1)
+        for given, folder in self.package_paths:
+            xml = Path(folder) / "package.xml"
+            if given is not None and given != name and xml.is_file() and (
+                    _package_xml_name(xml) == name):
+                return (f"; package_paths names {folder} {given!r}, but the URIs (and its "
+                        f"package.xml) say {name!r}")
+        return "; add it to [model] package_paths"
+
+    def _contact(self, plant, scene_graph, package_map) -> None:
+        """Contact selection and properties: bodies out of contact first (they get none)."""
+        c = self.contact
+        if c is not None:
+            names = [plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())]
+            chosen = c.resolve(names)
+            for name, entry in chosen.items():
+                if entry.material is None or entry.proxy is not None:
+                    remove_from_contact(plant, scene_graph, name)
+                if entry.proxy is not None:
+                    _add_proxy(plant, name, entry.proxy, entry.material)
+            materials = {n: e.material for n, e in chosen.items() if e.material is not None}
+            add_hydroelastic_properties(plant, scene_graph, c.default, materials,
+                                        marker_size=c.marker_size)
+            for group in c.exclude:
+                bodies = [n for p in group for n in match_names(p, names,
+                                                                "[[contact.exclude]] body")]
+                exclude_within(plant, scene_graph, list(dict.fromkeys(bodies)))
+        for srdf in self.srdf:
+            path = _resolve_file(srdf, package_map, "SRDF file")
+            exclude_pairs(plant, scene_graph, srdf_disabled_pairs(path),
+                          f"[model] srdf {path.name}")
+
+
+def _add_proxy(plant, name: str, proxy: ContactProxy, material: ContactProperties) -> None:
+    """Registers ``proxy`` as body ``name``'s collision geometry, with ``material``."""
+    body = plant.GetBodyByName(name)
+    shape = primitive_shape(proxy.shape, list(proxy.size))
+    pose = RigidTransform(RollPitchYaw(proxy.rpy), np.asarray(proxy.xyz, dtype=float))
+    plant.RegisterCollisionGeometry(body, pose, shape, f"{name}_contact_proxy",
+                                    material.proximity_properties(shape))
+
+
+def _resolve_file(name: str, package_map, kind: str) -> Path:
+    """A model or SRDF file: a path, or a ``package://`` URL resolved by ``package_map``."""
+    if name.startswith("package://"):
+        package = name.removeprefix("package://").split("/", 1)[0]
+        if not package_map.Contains(package):
+            raise InputError(f"{kind} {name!r}: unknown package {package!r}; add it to [model] "
+                             "package_paths")
+        try:
+            path = Path(package_map.ResolveUrl(name))
+        except RuntimeError as exc:
+            raise InputError(f"{kind} {name!r}: {one_line(exc, 150)}") from exc
+    else:
+        path = Path(name)
+    if not path.is_file():
+        raise InputError(f"{kind} not found: {path}")
+    return path
 
 
 def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuilder:
@@ -115,7 +197,10 @@ def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuil
                 else tuple(packages.items()))
     contact_spec = contact_from_spec(contact)
     base = contact_spec.default if contact_spec is not None else ContactProperties()
-    overrides = dict(contact_spec.bodies) if contact_spec is not None else {}
+    # An extra body takes its material from its own table or an exact-name [[contact.bodies]].
+    overrides = {} if contact_spec is None else {
+        e.pattern: e.material for e in contact_spec.bodies
+        if e.material is not None and e.proxy is None and not is_glob(e.pattern)}
     bodies = []
     for item in _tables(model.get("bodies", []), "model.bodies", BODY_KEYS):
         for key in ("name", "shape", "size"):
@@ -140,9 +225,10 @@ def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuil
         if "joint" not in item:
             raise InputError("every [[model.actuators]] entry needs a joint")
         effort = item.get("effort")
-        effort = float("inf") if effort is None else _number("[[model.actuators]] effort", effort)
-        if not effort > 0:
-            raise InputError(f"[[model.actuators]] effort must be > 0, got {effort!r}")
+        if effort is not None:
+            effort = _number("[[model.actuators]] effort", effort)
+            if not effort > 0:
+                raise InputError(f"[[model.actuators]] effort must be > 0, got {effort!r}")
         name = item.get("name")
         actuators.append(ActuatorSpec(_string("[[model.actuators]] joint", item["joint"]), effort,
                                       None if name is None else _string("actuator name", name)))
@@ -150,36 +236,42 @@ def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuil
     if gravity is not None:
         gravity = tuple(as_vector("[model] gravity", gravity, 3))
     return ModelFileBuilder(tuple(model["files"]), tuple(welds), ground, packages,
-                            tuple(bodies), tuple(actuators), contact_spec, gravity)
+                            tuple(bodies), tuple(actuators), contact_spec, gravity,
+                            tuple(model.get("srdf", ())))
 
 
 def add_packages(package_map, package_paths) -> None:
-    """Adds ``(name, directory)`` pairs to a Drake PackageMap; a directory's ``package.xml``, if
-    any, must carry the same name (``name`` None: the name is read from it)."""
+    """Adds ``(name, directory)`` pairs to a Drake PackageMap; they win over every package it
+    knows already, Drake's built-in ones (``drake``, ``drake_models``) included.
+
+    ``name`` None: the name is read from the directory's ``package.xml``. A directory whose
+    ``package.xml`` declares another name than the one given is used under the given name (one
+    INFO line): vendors' URIs and package.xml files disagree (example-robot-data's URIs say
+    ``example-robot-data``, its package.xml ``example_robot_descriptions``).
+    """
+    given: dict[str, Path] = {}
     for name, directory in package_paths:
         folder = Path(directory)
         if not folder.is_dir():
             raise InputError(f"package directory not found: {folder}")
         xml = folder / "package.xml"
+        declared = _package_xml_name(xml) if xml.is_file() else None
         if name is None:
-            if not xml.is_file():
+            if declared is None:
                 raise InputError(f"{folder} has no package.xml; name the package: "
                                  "package_paths = { NAME = \"DIR\" }")
-            try:
-                package_map.AddPackageXml(str(xml))
-            except RuntimeError as exc:
-                raise InputError(f"{xml}: {one_line(exc, 150)}") from exc
-            continue
-        if xml.is_file():
-            declared = _package_xml_name(xml)
-            if declared is not None and declared != name:
-                raise InputError(f"package_paths names {folder} {name!r} but its package.xml "
-                                 f"says {declared!r}; use that name")
-        if package_map.Contains(name):
-            if Path(package_map.GetPath(name)).resolve() == folder.resolve():
+            name = declared
+        elif declared is not None and declared != name:
+            _logger.info("package %r: %s's package.xml says %r; used as %r, the name "
+                         "package_paths gives it", name, folder, declared, name)
+        if name in given:
+            if given[name].resolve() == folder.resolve():
                 continue
-            raise InputError(f"package {name!r} is given twice, at {package_map.GetPath(name)} "
-                             f"and {folder}")
+            raise InputError(f"package {name!r} is given twice, at {given[name]} and {folder}")
+        given[name] = folder
+        if package_map.Contains(name):
+            # Not GetPath: for a remote package (drake_models) it would start a download.
+            package_map.Remove(name)
         package_map.Add(name, str(folder))
 
 
@@ -191,27 +283,3 @@ def _package_xml_name(xml: Path) -> str | None:
     except ET.ParseError as exc:
         raise InputError(f"{xml}: {exc}") from exc
     return None if node is None or not node.text else node.text.strip()
-
-
-def _movable_joints(plant) -> list:
-    joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
-    return [j for j in joints if j.num_velocities() > 0 and j.type_name() != "quaternion_floating"]
-
-
-def _add_actuator(plant, actuator: ActuatorSpec) -> None:
-    names = [j.name() for j in _movable_joints(plant)]
-    if not plant.HasJointNamed(actuator.joint):
-        raise InputError(f"[[model.actuators]] joint {actuator.joint!r} is not in the model; "
-                         f"joints: {', '.join(names)}")
-    try:
-        joint = plant.GetJointByName(actuator.joint)
-    except RuntimeError as exc:
-        raise InputError(f"[[model.actuators]] joint {actuator.joint!r}: {one_line(exc)}") from exc
-    if joint.num_velocities() != 1:
-        raise InputError(f"[[model.actuators]] joint {actuator.joint!r} has "
-                         f"{joint.num_velocities()} degrees of freedom; only 1-dof joints "
-                         "(revolute, prismatic) can be actuated")
-    for index in plant.GetJointActuatorIndices():
-        if plant.get_joint_actuator(index).joint().index() == joint.index():
-            raise InputError(f"joint {actuator.joint!r} is already actuated by the model file")
-    plant.AddJointActuator(actuator.name or f"{actuator.joint}_actuator", joint, actuator.effort)

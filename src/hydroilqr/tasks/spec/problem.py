@@ -15,7 +15,8 @@ from hydroilqr.costs.frame import (
 )
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost, StateTerm
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
-from hydroilqr.model.statics import gravity_compensation_input
+from hydroilqr.model.selection import overlap_message, self_overlaps
+from hydroilqr.model.statics import static_balance_input
 from hydroilqr.problem import Problem
 from hydroilqr.tasks.spec.builder import builder_from_spec
 from hydroilqr.tasks.spec.parse import FRAME_COST_KEYS, _nonnegative, _positive, _table
@@ -47,12 +48,13 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
             raise InputError(f"[problem] needs {key} (see 'hydroilqr solve model --describe')")
     x0 = as_vector("x0", prob["x0"], space.nx)
     x_nom = as_vector("x_nom", prob.get("x_nom", x0), space.nx)
+    check_start(dynamics, x0)
 
     def inputs(key: str, value) -> np.ndarray:
         if isinstance(value, str):
             check_choice(key, value, ("zero", "gravity"))
             if value == "gravity":
-                return gravity_compensation_input(dynamics.plant, x0)
+                return static_balance_input(dynamics, x0)
             return np.zeros(nu)
         return as_vector(key, value, nu)
 
@@ -73,6 +75,14 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                            "contact_approximation": contact_approximation}},
                       **bounds)
     return problem, np.clip(us0, problem.u_lower, problem.u_upper)
+
+
+def check_start(dynamics: DrakeDynamics, x0: np.ndarray) -> None:
+    """Refuses a start state where two bodies of one model instance overlap (vendors' meshes
+    of neighbouring links often do): each step would start with a large internal force."""
+    overlaps = self_overlaps(dynamics, dynamics.state_space.normalize(x0))
+    if overlaps:
+        raise InputError(overlap_message(overlaps))
 
 
 def add_frame_terms(cost: dict, dynamics: DrakeDynamics, horizon: int, running: RunningCost,
