@@ -22,6 +22,7 @@ import numpy as np
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.costs.base import CostSum
 from hydroilqr.costs.frame import FramePositionTerm
+from hydroilqr.costs.gait import GAIT_PATTERNS, GaitClock, foot_height_terms
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.statics import holding_torques
@@ -156,7 +157,13 @@ def params_from_dict(data: dict) -> MiniCheetahParams:
 
 
 #: Trot phase of each foot (fl, fr, hl, hr) on the prior's clock: diagonal pairs together.
-TROT_PHASES = (0.0, 0.5, 0.5, 0.0)
+TROT_PHASES = GAIT_PATTERNS["trot"]
+
+
+def trot_clock(params: MiniCheetahParams) -> GaitClock:
+    """The trot prior's clock: period ``params.trot_period``, swing height
+    ``params.swing_height``, phases :data:`TROT_PHASES`, half of each cycle in swing."""
+    return GaitClock(params.trot_period, TROT_PHASES, params.swing_height, 0.5)
 
 
 def trot_foot_heights(params: MiniCheetahParams, knots: np.ndarray) -> np.ndarray:
@@ -165,14 +172,11 @@ def trot_foot_heights(params: MiniCheetahParams, knots: np.ndarray) -> np.ndarra
     Each foot swings during the first half of its cycle (period ``params.trot_period``,
     phase offsets :data:`TROT_PHASES`: fl and hr together, fr and hl half a period later) along
     z = r + h sin(pi s), s in [0, 1) the swing's progress, h = ``params.swing_height``, and
-    stands (z = r, the sphere resting on the ground) during the second half: a contact-timing
-    and swing-clearance prior of the kind contact-implicit MPC for quadrupeds adds.
+    stands (z = r, the sphere resting on the ground) during the second half: the gait-clock
+    prior of :mod:`hydroilqr.costs.gait`.
     """
-    t = np.asarray(knots, dtype=float)[:, None] * params.time_step
-    cycle = (t / params.trot_period - np.array(TROT_PHASES)[None, :]) % 1.0
-    swing = cycle < 0.5
-    lift = params.swing_height * np.sin(np.pi * np.where(swing, 2.0 * cycle, 0.0))
-    return FOOT_RADIUS + lift
+    t = np.asarray(knots, dtype=float) * params.time_step
+    return FOOT_RADIUS + trot_clock(params).lift(t)
 
 
 def group_weights(space, groups) -> np.ndarray:
@@ -226,13 +230,10 @@ class MiniCheetahTask:
     def trot_prior_terms(self, k0: int) -> list[FramePositionTerm]:
         """The gait-shaping terms of the window at knot ``k0`` (one per foot, z only)."""
         n = self.params.window
-        heights = trot_foot_heights(self.params, np.arange(k0, k0 + n))
-        weight = self.params.time_step * self.params.trot_prior * np.array([0.0, 0.0, 1.0])
-        zeros = np.zeros(n)
-        return [FramePositionTerm(self.dynamics, frame,
-                                  np.column_stack([zeros, zeros, heights[:, j]]), weight,
-                                  name=f"{leg}_trot_prior")
-                for j, (leg, frame) in enumerate(zip(LEGS, FOOT_FRAMES, strict=True))]
+        return foot_height_terms(self.dynamics, FOOT_FRAMES, [FOOT_RADIUS] * len(FOOT_FRAMES),
+                                 trot_clock(self.params), self.params.trot_prior,
+                                 np.arange(k0, k0 + n),
+                                 [f"{leg}_trot_prior" for leg in LEGS])
 
     def initial_guess(self) -> np.ndarray:
         """Holding torques for every step of the first window."""
