@@ -11,7 +11,26 @@ import numpy as np
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.model.dynamics import DrakeDynamics
 from hydroilqr.models.mini_cheetah import BASE_BODY, FOOT_FRAMES, FOOT_RADIUS, LEGS
+from hydroilqr.tasks.footfall import (
+    TROT_CRITERION,
+    TROT_DUTY_RANGE,
+    TROT_MARGIN,
+    TROT_MIN_DIAGONAL,
+    _contact_array,
+    gait_metrics,
+    longest_flight,
+    pair_correlations,
+    stride_frequency,
+    trot_like,
+)
 from hydroilqr.tasks.mini_cheetah.task import MiniCheetahTask
+
+__all__ = [  # the footfall metrics are re-exported: their home is hydroilqr.tasks.footfall
+    "TROT_CRITERION", "TROT_DUTY_RANGE", "TROT_MARGIN", "TROT_MIN_DIAGONAL", "base_metrics",
+    "body_clearance", "contact_point_velocity", "foot_contacts", "foot_forces", "foot_slip",
+    "gait_metrics", "gait_summary", "longest_flight", "pair_correlations", "push_metrics",
+    "roll_pitch", "stride_frequency", "trot_like",
+]
 
 FOOT_BODIES: dict[str, str] = {leg: f"shank_{leg}" for leg in LEGS}
 
@@ -100,122 +119,6 @@ def contact_point_velocity(v_center: np.ndarray, omega: np.ndarray,
     """
     offset = np.array([0.0, 0.0, -radius])
     return np.asarray(v_center, float) + np.cross(np.asarray(omega, float), offset)
-
-
-#: The ``trot_like`` criterion (stated in mpc.json): diagonal pairs in phase and clearly more
-#: so than lateral and front/back pairs, every foot both in stance and in swing.
-TROT_MIN_DIAGONAL = 0.3
-TROT_MARGIN = 0.2
-TROT_DUTY_RANGE = (0.2, 0.8)
-TROT_CRITERION = (
-    f"correlation_diagonal > {TROT_MIN_DIAGONAL} and correlation_diagonal exceeds both "
-    f"correlation_lateral and correlation_front_back by more than {TROT_MARGIN}, and every "
-    f"duty factor in [{TROT_DUTY_RANGE[0]}, {TROT_DUTY_RANGE[1]}]"
-)
-
-
-def pair_correlations(contacts: np.ndarray) -> dict[str, float]:
-    """Pearson correlations of the feet's contact signals, averaged over the pairs of a kind.
-
-    Args:
-        contacts: (n, 4) booleans, feet in the order fl, fr, hl, hr.
-
-    Returns:
-        ``diagonal`` (fl-hr, fr-hl), ``lateral`` (fl-fr, hl-hr) and ``front_back`` (fl-hl,
-        fr-hr), each in [-1, 1]; a pair with a foot that never changes is left out (NaN if
-        both are). A trot has diagonal near +1 and the others near -1; a pace has front/back
-        near +1, a bound lateral near +1, a pronk all near +1.
-    """
-    c = _contact_array(contacts).astype(float)
-
-    def corr(i: int, j: int) -> float:
-        a, b = c[:, i], c[:, j]
-        if a.std() == 0 or b.std() == 0:
-            return float("nan")
-        return float(np.corrcoef(a, b)[0, 1])
-
-    def mean(values: list[float]) -> float:
-        finite = [v for v in values if np.isfinite(v)]
-        return float(np.mean(finite)) if finite else float("nan")
-
-    fl, fr, hl, hr = range(4)
-    return {"diagonal": mean([corr(fl, hr), corr(fr, hl)]),
-            "lateral": mean([corr(fl, fr), corr(hl, hr)]),
-            "front_back": mean([corr(fl, hl), corr(fr, hr)])}
-
-
-def stride_frequency(contacts: np.ndarray, dt: float) -> dict[str, float]:
-    """Touchdowns per second of each foot (Hz; 0 with fewer than two touchdowns).
-
-    A touchdown is a step whose foot is loaded after one where it was not; the frequency is
-    (touchdowns - 1) / (time from the first to the last), i.e. one over the mean stride period.
-
-    Args:
-        contacts: (n, 4) booleans. dt: Time step, s.
-    """
-    c = _contact_array(contacts)
-    out = {}
-    for j, leg in enumerate(LEGS):
-        downs = np.flatnonzero(c[1:, j] & ~c[:-1, j]) + 1
-        span = (downs[-1] - downs[0]) * dt if len(downs) >= 2 else 0.0
-        out[leg] = float((len(downs) - 1) / span) if span > 0 else 0.0
-    return out
-
-
-def longest_flight(contacts: np.ndarray, dt: float) -> float:
-    """Longest run of consecutive steps with all four feet unloaded, in s.
-
-    Args:
-        contacts: (n, 4) booleans. dt: Time step, s.
-    """
-    flying = ~_contact_array(contacts).any(axis=1)
-    longest = run = 0
-    for f in flying:
-        run = run + 1 if f else 0
-        longest = max(longest, run)
-    return float(longest * dt)
-
-
-def trot_like(correlations: dict[str, float], duty_factor: dict[str, float]) -> bool:
-    """Whether a gait meets :data:`TROT_CRITERION`."""
-    diagonal = correlations["diagonal"]
-    others = [correlations["lateral"], correlations["front_back"]]
-    lo, hi = TROT_DUTY_RANGE
-    return bool(np.isfinite(diagonal) and diagonal > TROT_MIN_DIAGONAL
-                and all(not np.isfinite(v) or diagonal > v + TROT_MARGIN for v in others)
-                and all(lo <= d <= hi for d in duty_factor.values()))
-
-
-def gait_metrics(contacts: np.ndarray, dt: float = 0.005) -> dict:
-    """Footfall metrics of a gait from its (n, 4) contact booleans (fl, fr, hl, hr).
-
-    Returns duty factors (fraction of steps loaded), pair correlations
-    (:func:`pair_correlations`), stride frequencies (:func:`stride_frequency`, Hz), the longest
-    flight with all feet off (s) and ``trot_like`` per :data:`TROT_CRITERION`.
-    """
-    c = _contact_array(contacts)
-    duty = {leg: float(c[:, i].mean()) for i, leg in enumerate(LEGS)}
-    correlations = pair_correlations(c)
-    strides = stride_frequency(c, dt)
-    return {
-        "duty_factor": duty,
-        "correlation_diagonal": correlations["diagonal"],
-        "correlation_lateral": correlations["lateral"],
-        "correlation_front_back": correlations["front_back"],
-        "stride_frequency_hz": strides,
-        "stride_frequency_mean_hz": float(np.mean(list(strides.values()))),
-        "longest_flight_s": longest_flight(c, dt),
-        "trot_like": trot_like(correlations, duty),
-        "trot_criterion": TROT_CRITERION,
-    }
-
-
-def _contact_array(contacts: np.ndarray) -> np.ndarray:
-    c = np.asarray(contacts)
-    if c.ndim != 2 or c.shape[1] != len(LEGS) or len(c) == 0:
-        raise InputError(f"contacts must be (n >= 1, 4) booleans (fl, fr, hl, hr), "
-                         f"got shape {c.shape}")
-    return c.astype(bool)
 
 
 #: Velocity tracking tolerance: the mean forward velocity over the last second within this
