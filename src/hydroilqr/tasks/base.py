@@ -31,6 +31,8 @@ class RecedingHorizonSetup:
         lateral_velocity_index: Index in v of the velocity a sideways push changes.
         push_recovery_time: Seconds a push must leave before the run's end (its metrics look
             at them).
+        shift, resolves, iterations: The run's steps executed per resolve, resolves and
+            iteration cap per resolve when the command line does not give them.
     """
 
     make_problem: Callable[[int, np.ndarray], Problem]
@@ -44,6 +46,9 @@ class RecedingHorizonSetup:
     summarize_push: Callable | None = None
     lateral_velocity_index: int | None = None
     push_recovery_time: float = 0.0
+    shift: int = 4
+    resolves: int = 100
+    iterations: int = 5
 
 
 class Example(ABC):

@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hydroilqr.core.errors import InputError
 from hydroilqr.costs.frame import FramePositionTerm
 from hydroilqr.problem import Problem
-from hydroilqr.tasks.base import Example
+from hydroilqr.tasks.base import Example, RecedingHorizonSetup
+from hydroilqr.tasks.spec.mpc import SpecWindows
 from hydroilqr.tasks.spec.parse import read_spec
 from hydroilqr.tasks.spec.problem import (
     describe,
@@ -25,6 +27,9 @@ class ModelFileExample(Example):
 
     name = "model"
     description = "your own URDF/SDF scene, quadratic cost and start state from a TOML file"
+    mpc_description = ("your own robot in receding horizon: the windows of a TOML spec's [mpc] "
+                       "table (a floating base's target velocity, a gait prior)")
+    filmstrip_follow = True
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--spec", type=Path, required=True,
@@ -42,7 +47,26 @@ class ModelFileExample(Example):
             raise SystemExit(0)
         return problem_from_spec(spec, args.contact_approximation, args.horizon)
 
+    def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
+        """``hydroilqr mpc model --spec X.toml``: the windows of the spec's ``[mpc]`` table."""
+        if args.horizon is not None:
+            raise InputError("--horizon is the solve's; in mpc the window is [mpc] window")
+        spec = read_spec(args.spec)
+        if args.describe:
+            self.build(args)  # prints the layout and exits
+        windows = SpecWindows(spec, args.contact_approximation)
+        mpc = windows.mpc
+        identity = {"spec": spec, "contact_approximation": args.contact_approximation,
+                    "v_des": windows.v_des}
+        return RecedingHorizonSetup(windows.window_problem, windows.x0, windows.initial_guess(),
+                                    windows.dynamics, mpc.window, identity, windows.summary,
+                                    shift=mpc.shift, resolves=mpc.resolves,
+                                    iterations=mpc.iterations)
+
     def rebuild(self, params: dict) -> Problem:
+        if "horizon" not in params:  # an mpc run: its first window
+            windows = SpecWindows(params["spec"], params["contact_approximation"])
+            return windows.window_problem(0, windows.x0)
         return problem_from_spec(params["spec"], params["contact_approximation"],
                                  params["horizon"])[0]
 

@@ -14,7 +14,7 @@ from hydroilqr.core.errors import InputError, as_vector, check_choice
 from hydroilqr.model.contact import MARKER_SIZE, ContactProperties, primitive_shape
 from hydroilqr.models.ground import GROUND_SHAPES
 
-TOP_KEYS = ("model", "contact", "problem", "cost")
+TOP_KEYS = ("model", "contact", "problem", "cost", "mpc")
 MODEL_KEYS = ("files", "package_paths", "srdf", "welds", "time_step", "gravity", "ground",
               "bodies", "actuators")
 PROBLEM_KEYS = ("horizon", "x0", "x_nom", "Q", "R", "Qf", "u_nom", "initial_guess",
