@@ -49,10 +49,10 @@ def add_parser(subparsers) -> None:
 
 def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
     """The flags of the run itself, between the example's and the solver's."""
-    ex_p.add_argument("--resolves", type=_positive_int, default=100,
-                      help="number of windows solved (100)")
-    ex_p.add_argument("--shift", type=_positive_int, default=4,
-                      help="steps executed per resolve (4)")
+    ex_p.add_argument("--resolves", type=_positive_int, default=None,
+                      help="number of windows solved (100, or the spec's [mpc] resolves)")
+    ex_p.add_argument("--shift", type=_positive_int, default=None,
+                      help="steps executed per resolve (4, or the spec's [mpc] shift)")
     ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
                       help="iteration cap of the first window, solved from the initial "
                       "guess (default: --max-iterations)")
@@ -112,8 +112,9 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
     options = _options(args)
     setup = example.receding_horizon(args)
-    config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=args.max_iterations or 5,
+    config = RecedingHorizonConfig(window=setup.window, shift=args.shift or setup.shift,
+                                   resolves=args.resolves or setup.resolves,
+                                   max_iterations=args.max_iterations or setup.iterations,
                                    first_max_iterations=args.first_iterations)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
@@ -188,7 +189,8 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
             {f"v_des {v_des:g}": (times, result.xs[:, nq + 3], v_des)},
             title=f"{example.name}: forward base velocity")
     if contacts.size:
-        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
+        feet = tuple(summary.pop("foot_names", ("FL", "FR", "HL", "HR")))
+        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, feet,
                                                    title=f"{example.name}: foot contact")
     if args.filmstrip:
         files[out / "filmstrip.png"] = _filmstrip(
