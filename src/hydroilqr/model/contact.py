@@ -43,6 +43,7 @@ from pydrake.geometry import (
     SceneGraph,
     Shape,
     Sphere,
+    VolumeMesh,
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
@@ -274,7 +275,7 @@ def hydroelastic_kind(inspector, geometry: GeometryId) -> Compliance | None:
         return None
     mesh = inspector.maybe_get_hydroelastic_mesh(geometry)
     if mesh is not None:
-        return "compliant" if hasattr(mesh, "num_elements") else "rigid"
+        return "compliant" if isinstance(mesh, VolumeMesh) else "rigid"
     return "compliant" if props.HasProperty("hydroelastic", "hydroelastic_modulus") else "rigid"
 
 

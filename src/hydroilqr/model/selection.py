@@ -52,7 +52,7 @@ def exclude_within(plant: MultibodyPlant, scene_graph: SceneGraph, names: Sequen
                    where: str = "[[contact.exclude]]") -> None:
     """No contact between any two of the bodies ``names`` (at least two)."""
     if len(names) < 2:
-        raise InputError(f"{where} bodies needs at least two body names, got {list(names)}")
+        raise InputError(f"{where} bodies must name at least two bodies, got {list(names)}")
     bodies = [find_body(plant, n, where) for n in names]
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeWithin(_frames(plant, bodies)))

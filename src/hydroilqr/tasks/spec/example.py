@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError
+from hydroilqr.core.errors import InputError, as_vector
 from hydroilqr.costs.frame import FramePositionTerm
 from hydroilqr.problem import Problem
 from hydroilqr.tasks.base import Example, RecedingHorizonSetup
-from hydroilqr.tasks.spec.mpc import SpecWindows
+from hydroilqr.tasks.spec.estimate import cost_estimate
+from hydroilqr.tasks.spec.mpc import SpecWindows, mpc_from_spec
 from hydroilqr.tasks.spec.parse import read_spec
 from hydroilqr.tasks.spec.problem import (
     describe,
@@ -37,15 +39,43 @@ class ModelFileExample(Example):
         parser.add_argument("--horizon", type=int, default=None,
                             help="steps (overrides the spec's horizon)")
         parser.add_argument("--describe", action="store_true",
-                            help="print the model's state and input layout and exit")
+                            help="print the model's state and input layout, the Jacobian time "
+                                 "of one knot at x0, the estimated time per iteration and the "
+                                 "dearest contact pairs, and exit")
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         spec = read_spec(args.spec)
         if args.describe:
-            dynamics = dynamics_from_spec(spec, args.contact_approximation)
-            print(json.dumps(describe(dynamics), indent=1))
-            raise SystemExit(0)
+            self._describe(spec, args)
         return problem_from_spec(spec, args.contact_approximation, args.horizon)
+
+    def _describe(self, spec: dict, args: argparse.Namespace, horizon: int | None = None):
+        """Prints the layout and the cost estimate (at x0 if the spec's problem builds) and
+        exits."""
+        dynamics = dynamics_from_spec(spec, args.contact_approximation)
+        info = describe(dynamics)
+        try:
+            problem, us0 = problem_from_spec(spec, args.contact_approximation,
+                                             horizon or args.horizon)
+            x, u, n = problem.x0, us0[0], problem.horizon
+            dynamics = problem.dynamics
+        except InputError as exc:  # a spec still being filled in: the layout is what it needs
+            x, u = dynamics.default_state(), np.zeros(dynamics.nu)
+            n = horizon or args.horizon or spec.get("problem", {}).get("horizon", 50)
+            where = "the model's default state"
+            try:
+                x = dynamics.state_space.normalize(
+                    as_vector("x0", spec.get("problem", {})["x0"], dynamics.nx))
+                where = "x0"
+            except (InputError, KeyError):
+                pass
+            info["cost_estimate_note"] = (f"measured at {where} with zero input: the problem "
+                                          f"does not build ({exc})")
+        # The solve's worker count: --workers, else the CLI's default (the cores, at most 8).
+        workers = getattr(args, "workers", None) or max(1, min(os.cpu_count() or 1, 8))
+        info["cost_estimate"] = cost_estimate(dynamics, x, u, n, workers)
+        print(json.dumps(info, indent=1))
+        raise SystemExit(0)
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         """``hydroilqr mpc model --spec X.toml``: the windows of the spec's ``[mpc]`` table."""
@@ -53,7 +83,7 @@ class ModelFileExample(Example):
             raise InputError("--horizon is the solve's; in mpc the window is [mpc] window")
         spec = read_spec(args.spec)
         if args.describe:
-            self.build(args)  # prints the layout and exits
+            self._describe(spec, args, mpc_from_spec(spec.get("mpc")).window)
         windows = SpecWindows(spec, args.contact_approximation)
         mpc = windows.mpc
         identity = {"spec": spec, "contact_approximation": args.contact_approximation,

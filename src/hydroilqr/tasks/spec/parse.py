@@ -357,8 +357,9 @@ def match_names(pattern: str, names: list[str], where: str) -> list[str]:
 
 def _exclude_group(item: dict) -> tuple[str, ...]:
     names = item.get("bodies")
-    if (not isinstance(names, list) or len(names) < 2
-            or not all(isinstance(n, str) and n for n in names)):
-        raise InputError("every [[contact.exclude]] needs bodies = [at least two body names], "
-                         f"got {names!r}")
+    if (not isinstance(names, list) or not names
+            or not all(isinstance(n, str) and n for n in names)
+            or (len(names) < 2 and not is_glob(names[0]))):
+        raise InputError("every [[contact.exclude]] needs bodies = [two or more body names, or "
+                         f"globs matching two or more], got {names!r}")
     return tuple(names)
