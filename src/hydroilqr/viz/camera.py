@@ -111,7 +111,11 @@ def _scene_spheres(scene: _Scene, xs: np.ndarray, max_knots: int = 60) -> np.nda
     for geometry in inspector.GetAllGeometryIds(Role.kIllustration):
         if inspector.GetFrameId(geometry) == world:
             continue
-        obb = inspector.GetObbInGeometryFrame(geometry)
+        try:
+            obb = inspector.GetObbInGeometryFrame(geometry)
+        except RuntimeError:  # a mesh Drake cannot read (a visual DAE): its frame's origin
+            geometries.append((geometry, np.zeros((3, 1))))
+            continue
         if obb is not None:
             signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
             corners = obb.pose().multiply((signs * obb.half_width()).T)  # (3, 8) in G

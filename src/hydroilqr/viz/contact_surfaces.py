@@ -97,19 +97,27 @@ def pressure_unit(peak: float) -> tuple[str, float]:
 #: Largest pressure change, as a fraction of the scale, across one drawn triangle's edge.
 PRESSURE_STEP = 1.0 / 16.0
 _MAX_SUBDIVISION = 8
+#: Most triangles a knot's refined surface may have: a surface of many faces already resolves
+#: its field, and each knot's surface is stored in the page (a walking quadruped's 200 faces
+#: refined 64-fold cost 0.5 MB per knot).
+FACE_BUDGET = 1024
 
 
-def refine_for_colour(mesh: _ContactMesh, peak: float) -> _ContactMesh:
+def refine_for_colour(mesh: _ContactMesh, peak: float,
+                      max_faces: int | None = FACE_BUDGET) -> _ContactMesh:
     """``mesh`` with its triangles split evenly so the pressure changes little across each.
 
     The pressure is linear over each triangle, but colours blended between two vertices are
     not on the colormap (purple to yellow passes through grey); split finely enough, every
-    drawn colour is the colormap's at the pressure there.
+    drawn colour is the colormap's at the pressure there. Each triangle becomes n^2, n at most
+    what keeps the mesh within ``max_faces`` triangles (None: no limit).
     """
     faces = mesh.faces.T
     p = mesh.pressure[faces]  # (F, 3)
     jump = float(np.max(np.abs(p - np.roll(p, 1, axis=1)))) if len(p) else 0.0
     n = int(np.clip(np.ceil(jump / (PRESSURE_STEP * peak)), 1, _MAX_SUBDIVISION))
+    if max_faces is not None and len(faces):
+        n = max(1, min(n, int(np.sqrt(max_faces / len(faces)))))
     if n == 1:
         return mesh
     # Barycentric grid of level n, and the n^2 small triangles on it.

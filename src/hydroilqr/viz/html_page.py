@@ -1,10 +1,12 @@
 """A trajectory as a standalone HTML page (Drake's Meshcat static export): :func:`record_html`.
 
-The page animates the trajectory, one frame per knot. Each knot's contact surfaces are drawn
-coloured by pressure, on top of the bodies that would hide them, and only the current knot's
-surface is visible. The surfaces are unlit and not tone-mapped, and split finely, so the screen
-shows the colormap's own colours; the page has a colour bar in Pa/kPa/MPa, the task's target as
-a red cross, and a camera framed on the moving geometry (:class:`CameraView`).
+The page animates the trajectory, one frame per knot; a mesh file drawn by several geometries
+is stored once (:mod:`~hydroilqr.viz.shared_meshes`), so the page grows with knots by poses.
+Each knot's contact surfaces are drawn coloured by pressure, on top of the bodies that would
+hide them, and only the current knot's surface is visible. The surfaces are unlit and not
+tone-mapped, and split finely, so the screen shows the colormap's own colours; the page has a
+colour bar in Pa/kPa/MPa, the task's target as a red cross, and a camera framed on the moving
+geometry (:class:`CameraView`).
 
 Offline guarantee: the page inlines the three.js/Meshcat viewer, and every scene command is
 fetched from a ``data:`` URI; there is no ``<script src>`` or ``<link href>``, so it plays from
@@ -36,6 +38,7 @@ from hydroilqr.viz.contact_surfaces import (
     pressure_unit,
 )
 from hydroilqr.viz.scene import TARGET_RGBA, _build_scene, _check_inputs, _check_point
+from hydroilqr.viz.shared_meshes import share_repeated_meshes
 
 #: Meshcat path of the task's target marker.
 TARGET_PATH = "target"
@@ -143,7 +146,7 @@ def record_html(
     eye, look_at = _frame(_scene_spheres(scene, xs), view, MESHCAT_FOV_Y, HTML_ASPECT, extra)
     meshcat.SetCameraPose(eye, look_at)
     scene.visualizer.PublishRecording()
-    page = _unlit_contact(meshcat.StaticHtml())
+    page = share_repeated_meshes(_unlit_contact(meshcat.StaticHtml()))
     if title:
         page = page.replace(
             "<title>Drake MeshCat</title>", f"<title>{html.escape(title)}</title>", 1
