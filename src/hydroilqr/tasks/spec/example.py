@@ -110,7 +110,23 @@ class ModelFileExample(Example):
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
         return {**terminal_errors(problem.terminal_cost, xs[-1]),
-                "max_input_over_limit": float(np.max(np.abs(us) / problem.dynamics.u_upper))}
+                "max_input_over_limit": float(np.max(np.abs(us) / problem.dynamics.u_upper)),
+                **posture_changes(problem, xs)}
+
+
+def posture_changes(problem: Problem, xs: np.ndarray) -> dict:
+    """How far a floating-base robot left its start over ``xs``: the largest change of the base
+    height (m) and of any joint (rad or m); nothing without exactly one floating base."""
+    plant = problem.dynamics.plant
+    bases = plant.GetFloatingBaseBodies()
+    if len(bases) != 1:
+        return {}
+    q0 = plant.get_body(next(iter(bases))).floating_positions_start()
+    joints = [i for i in range(problem.dynamics.state_space.nq) if not q0 <= i < q0 + 7]
+    out = {"max_base_height_change": float(np.max(np.abs(xs[:, q0 + 6] - xs[0, q0 + 6])))}
+    if joints:
+        out["max_joint_change"] = float(np.max(np.abs(xs[:, joints] - xs[0, joints])))
+    return out
 
 
 EXAMPLE = ModelFileExample()
