@@ -8,8 +8,10 @@ files leave without hydroelastic properties get them from ``[contact]``.
 arrays in. Paths are relative to the spec file::
 
     [model]
-    files = ["arm.urdf"]                 # parsed in order into one plant
-    package_paths = { my_arm = "arm" }   # package:// names -> directories (or a list of dirs)
+    files = ["arm.urdf"]                 # parsed in order into one plant (or package:// URLs)
+    package_paths = { my_arm = "arm" }   # package:// names -> directories (or a list of dirs, or
+                                         # { distribution = "pip-name", path = "sub/dir" })
+    srdf = ["arm.srdf"]                  # optional: <disable_collisions> pairs never touch
     welds = [{ frame = "base_link" }]    # optional: frames welded to the world (xyz, rpy in m/rad)
     time_step = 0.01
     gravity = [0, 0, -9.81]
@@ -22,16 +24,18 @@ arrays in. Paths are relative to the spec file::
     xyz = [0.5, 0, 0.05]
     mass = 0.5
     contact = { compliance = "compliant", modulus = 1e5 }
-    [[model.actuators]]                  # joints the files leave unactuated
+    [[model.actuators]]                  # joints the files leave unactuated (a glob: "*")
     joint = "shoulder"
-    effort = 20.0
+    effort = 20.0                        # default: the file's <limit effort>
 
     [contact]                            # geometries of the files without hydroelastic tags
     compliance = "rigid"
-    [[contact.bodies]]
+    [[contact.bodies]]                   # in order, later entries win; globs match
     body = "finger"
     compliance = "compliant"
-    modulus = 1e6
+    modulus = 1e6                        # or contact = false; or shape/size: a primitive proxy
+    [[contact.exclude]]
+    bodies = ["finger", "palm"]          # no contact between any two of these
 
     [problem]
     horizon = 50                          # steps; N + 1 knots
@@ -55,17 +59,26 @@ arrays in. Paths are relative to the spec file::
     terminal_rotation_weight = 10.0       # the same at knot N
     name = "tool"                         # label in results (default the frame name)
 
-``gravity`` is the actuation that cancels gravity at x0 (B' times the gravity torque), a holding
-torque for fixed-base arms; floating-base robots need contact forces, see ``statics.py``.
+    [mpc]                                 # optional: hydroilqr mpc model (see spec.mpc)
+    base_velocity = [0.3, 0, 0]
+
+``gravity`` is the actuation that holds x0: gravity compensation (B' times the gravity torque)
+for a fixed base, the static balance on the contacts at x0 for a floating base
+(:func:`hydroilqr.model.statics.static_balance_input`).
 
 :mod:`~hydroilqr.tasks.spec.parse` reads the file and checks its keys and values,
 :mod:`~hydroilqr.tasks.spec.builder` turns ``[model]`` and ``[contact]`` into the plant,
-:mod:`~hydroilqr.tasks.spec.problem` adds the costs, start and initial guess, and
+:mod:`~hydroilqr.tasks.spec.actuators` adds actuators by name or glob,
+:mod:`~hydroilqr.tasks.spec.problem` adds the costs, start and initial guess,
+:mod:`~hydroilqr.tasks.spec.mpc` the receding-horizon windows of ``[mpc]``,
+:mod:`~hydroilqr.tasks.spec.estimate` what ``--describe`` says an iteration will cost, and
 :mod:`~hydroilqr.tasks.spec.example` is the CLI adapter.
 """
 
 from hydroilqr.tasks.spec.builder import ModelFileBuilder, add_packages, builder_from_spec
+from hydroilqr.tasks.spec.estimate import cost_estimate
 from hydroilqr.tasks.spec.example import EXAMPLE, ModelFileExample
+from hydroilqr.tasks.spec.mpc import MpcSpec, SpecWindows, mpc_from_spec
 from hydroilqr.tasks.spec.parse import (
     ActuatorSpec,
     BodySpec,
@@ -91,13 +104,17 @@ __all__ = [
     "GroundSpec",
     "ModelFileBuilder",
     "ModelFileExample",
+    "MpcSpec",
+    "SpecWindows",
     "Weld",
     "add_frame_terms",
     "add_packages",
     "builder_from_spec",
     "contact_from_spec",
+    "cost_estimate",
     "describe",
     "dynamics_from_spec",
+    "mpc_from_spec",
     "problem_from_spec",
     "read_spec",
     "terminal_errors",
