@@ -122,14 +122,21 @@ def jacobian_time(dynamics: DrakeDynamics, x: np.ndarray, u: np.ndarray,
 def cost_estimate(dynamics: DrakeDynamics, x: np.ndarray, u: np.ndarray, horizon: int,
                   workers: int) -> dict:
     """The ``--describe`` figures: the Jacobian time of one knot at (x, u), the estimated time
-    per iteration (horizon x that / workers: Jacobians dominate) and the dearest pairs."""
+    per iteration (horizon x that / workers: Jacobians dominate) and the dearest pairs.
+
+    A single solver (``mpc``'s warm-started windows) spreads one iteration's Jacobians over the
+    workers; ``solve``'s default portfolio runs its two members side by side, each serially in
+    its own worker, so a round of both costs about horizon x that (twice that on one worker).
+    """
     jac, step = jacobian_time(dynamics, x, u)
     rows = contact_pair_costs(dynamics, x, u)
+    workers = max(1, workers)
     return {
         "jacobian_seconds_per_knot": round(jac, 5),
         "step_seconds_per_knot": round(step, 6),
         "horizon": horizon, "workers": workers,
-        "estimated_seconds_per_iteration": round(horizon * jac / max(1, workers), 3),
+        "estimated_seconds_per_iteration": round(horizon * jac / workers, 3),
+        "estimated_seconds_per_portfolio_round": round(horizon * jac * 2 / min(2, workers), 3),
         "contact_pairs_that_can_touch": len(rows),
         "contact_faces_at_x0": sum(r["faces_at_x0"] for r in rows),
         "dearest_contact_pairs": rows[:LISTED_PAIRS],
