@@ -9,7 +9,6 @@ from hydroilqr import (
     ILQR,
     DrakeDynamics,
     DynamicsConfig,
-    HydroIlqrError,
     InputError,
     Problem,
     QuadraticRunningCost,
@@ -134,14 +133,13 @@ def test_missing_hydroelastic_properties_are_an_error_when_built():
     DrakeDynamics(NonHydroelasticPair(), DynamicsConfig(0.01, contact_model="point"))
 
 
-def test_unsupported_geometry_pair_is_reported_not_crashed():
-    dyn = DrakeDynamics(NonHydroelasticPair(rigid=True), DynamicsConfig(0.01))
-    running = QuadraticRunningCost(dyn.state_space, dyn.nu, np.eye(2), np.eye(1), np.zeros(2))
-    terminal = QuadraticTerminalCost(dyn.state_space, np.eye(2), np.zeros(2))
-    problem = Problem(dyn, np.array([0.05, 0.0]), 3, running, terminal)
-    with pytest.raises(HydroIlqrError) as err:
-        ILQR().solve(problem)
-    one_line(err, "initial guess cannot be simulated")
+def test_a_rigid_pair_is_refused_when_built_not_found_mid_solve():
+    # Strict hydroelastic contact cannot compute rigid against rigid: refused when the system
+    # is built (issue 23), naming both bodies and the keys that fix it.
+    with pytest.raises(InputError) as err:
+        DrakeDynamics(NonHydroelasticPair(rigid=True), DynamicsConfig(0.01))
+    one_line(err, "bodies 'ball' and 'world' are both rigid")
+    assert "[[contact.exclude]]" in str(err.value)
 
 
 @pytest.mark.parametrize("bad", [0, -3, True, np.bool_(True), 2.0, "2", None, np.int64(0)])

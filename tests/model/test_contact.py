@@ -69,7 +69,10 @@ def test_bare_geometry_gets_the_default_and_per_body_materials():
     assert props_of(plant, scene_graph, "marker") == [None]
     assert len(notes) == 1 and "'marker'" in notes[0] and "removed from contact" in notes[0]
     plant.Finalize()
-    check_hydroelastic(plant, scene_graph)  # nothing left without properties
+    # Nothing is left without properties; what remains, two rigid spheres that can touch, is a
+    # pair strict hydroelastic contact cannot compute: refused when built, naming both.
+    with pytest.raises(InputError, match="bodies 'a' and 'kept' are both rigid"):
+        check_hydroelastic(plant, scene_graph)
 
 
 def test_only_the_given_model_instances_change():
