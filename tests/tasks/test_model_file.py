@@ -291,6 +291,8 @@ def test_extra_bodies_welded_and_free(tmp_path):
         [[contact.bodies]]
         body = "wall"
         dissipation = 4.0
+        [[contact.exclude]]       # the rigid arm and the rigid wall: refused if they can touch
+        bodies = ["arm", "wall"]
         """)
     spec = read_spec(write_bare(tmp_path, rest=rest))
     from hydroilqr.tasks.spec import dynamics_from_spec

@@ -10,8 +10,8 @@ all applied as SceneGraph collision filters or role changes before the plant is 
 * :func:`srdf_disabled_pairs` -- the ``<disable_collisions>`` pairs of a vendor's SRDF file
   (MoveIt's list of link pairs that never or always touch), for :func:`exclude_pairs`.
 
-:func:`self_overlaps` reports pairs of one model instance that overlap at a state, the check the
-spec runs at the start state.
+:func:`self_overlaps` reports pairs of one robot (one kinematic tree) that overlap at a state,
+the check the spec runs at the start state.
 """
 
 from __future__ import annotations
@@ -108,25 +108,56 @@ def srdf_disabled_pairs(path: str | Path) -> list[tuple[str, str]]:
 
 @dataclass(frozen=True)
 class Overlap:
-    """Two bodies of one model instance that overlap at a state (depth > 0, m)."""
+    """Two bodies of one robot that overlap at a state (depth > 0, m)."""
 
     body_a: str
     body_b: str
     depth: float
 
 
+def _chains(plant: MultibodyPlant) -> dict[str, list[str]]:
+    """Body name -> its ancestors' names, parent first, up to (not including) the world
+    (finalized plant)."""
+    parent = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        parent[joint.child_body().name()] = joint.parent_body().name()
+    world = plant.world_body().name()
+    chains = {}
+    for i in range(1, plant.num_bodies()):
+        name, chain = plant.get_body(BodyIndex(i)).name(), []
+        while parent.get(name, world) != world:
+            name = parent[name]
+            chain.append(name)
+        chains[plant.get_body(BodyIndex(i)).name()] = chain
+    return chains
+
+
+def _one_robot(a: str, b: str, chains: dict[str, list[str]], fixed: set[str]) -> bool:
+    """Whether bodies a and b belong to one robot: one is the other's ancestor, or they share
+    a moving ancestor (two mechanisms on one welded table, or a robot and a free object,
+    do not)."""
+    up_a, up_b = chains.get(a, []), chains.get(b, [])
+    if a in up_b or b in up_a:
+        return True
+    moving_a = {n for n in [a, *up_a] if n not in fixed}
+    return bool(moving_a & {n for n in [b, *up_b] if n not in fixed})
+
+
 def self_overlaps(dynamics, x, tolerance: float = 1e-4) -> list[Overlap]:
-    """Pairs of bodies of one model instance that can touch and overlap by more than
-    ``tolerance`` (m) at state ``x``, deepest first (one entry per body pair)."""
+    """Pairs of bodies of one robot that can touch and overlap by more than ``tolerance`` (m)
+    at state ``x``, deepest first (one entry per body pair). Objects the robot starts in
+    contact with (a box under a finger) are not the robot: not reported."""
     plant = dynamics.plant
+    chains = _chains(plant)
+    fixed = {plant.get_body(BodyIndex(i)).name() for i in range(1, plant.num_bodies())
+             if plant.IsAnchored(plant.get_body(BodyIndex(i)))}
     deepest: dict[tuple[str, str], float] = {}
-    instance = {plant.get_body(BodyIndex(i)).name(): plant.get_body(BodyIndex(i)).model_instance()
-                for i in range(plant.num_bodies())}
     for pair in dynamics.signed_distances(x):
         a, b = pair.body_a, pair.body_b
         if a.startswith("world/") or b.startswith("world/") or a == b:
             continue
-        if instance.get(a) != instance.get(b) or -pair.distance <= tolerance:
+        if -pair.distance <= tolerance or not _one_robot(a, b, chains, fixed):
             continue
         key = tuple(sorted((a, b)))
         deepest[key] = max(deepest.get(key, 0.0), -pair.distance)
