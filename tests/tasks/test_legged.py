@@ -166,7 +166,13 @@ def test_a_vendor_dae_keeps_its_colours_when_converted(tmp_path):
     pytest.importorskip("collada")
     from hydroilqr.model.meshes import convert_visual
 
-    gltf = convert_visual(ERD / "robots/panda_description/meshes/visual/link0.dae", tmp_path)
+    trimesh = pytest.importorskip("trimesh")
+    dae = ERD / "robots/panda_description/meshes/visual/link0.dae"  # Z_UP, metres
+    gltf = convert_visual(dae, tmp_path)
     colours = {tuple(m["pbrMetallicRoughness"]["baseColorFactor"])
                for m in json.loads(gltf.read_text())["materials"]}
     assert len(colours) >= 2  # not the whole link in one colour
+    # glTF is y up (Drake turns it to z up when loading): the link keeps its place and pose.
+    raw = trimesh.load(dae, force="scene").bounds
+    x, y, z = trimesh.load(gltf, force="scene").bounds.T
+    np.testing.assert_allclose(np.sort(np.column_stack([x, -z, y]), axis=0), raw, atol=1e-6)

@@ -18,6 +18,7 @@ import os
 import re
 from pathlib import Path
 
+import numpy as np
 from pydrake.multibody.parsing import PackageMap
 
 from hydroilqr.core.errors import InputError, one_line
@@ -27,7 +28,7 @@ CONVERTED_EXTENSIONS = (".stl", ".dae", ".ply")
 MESH_EXTENSIONS = (".obj", ".vtk", ".gltf", ".glb", *CONVERTED_EXTENSIONS)
 # URDF: <mesh filename="..."/>; SDF: <uri>...</uri> inside <mesh>.
 _FORMAT = b"obj with vertex normals, v1"
-_VISUAL_FORMAT = b"gltf with embedded buffers, v1"
+_VISUAL_FORMAT = b"gltf with embedded buffers, y-up, dae units and up axis, v2"
 # A <visual> or <collision> element (URDF and SDF), so that each reference knows its role.
 _ELEMENT = re.compile(r"<(visual|collision)\b[^>]*?(?<!/)>.*?</\1\s*>", re.DOTALL | re.IGNORECASE)
 _REFERENCE = re.compile(r'(filename\s*=\s*")([^"]+)(")|(<uri>\s*)([^<]+?)(\s*</uri>)')
@@ -114,12 +115,32 @@ def convert_visual(source: Path, directory: Path | None = None) -> Path:
         raise InputError("install trimesh (pip install trimesh)") from exc
     try:
         scene = trimesh.load(source, force="scene")
+        # Into the model's frame (a DAE's unit and up axis, which trimesh reads but leaves
+        # unapplied), then from Drake's z up to glTF's y up (Drake turns glTF back on loading).
+        scene.apply_transform(_Z_UP_TO_Y_UP @ _dae_frame(data) if source.suffix.lower() ==
+                              ".dae" else _Z_UP_TO_Y_UP)
         files = trimesh.exchange.gltf.export_gltf(scene, embed_buffers=True)
     except Exception as exc:  # trimesh raises many kinds for bad or unsupported files
         hint = " (pip install pycollada)" if source.suffix.lower() == ".dae" else ""
         raise InputError(f"{one_line(exc, 120)}{hint}") from exc
     _atomic_write(target, files["model.gltf"])
     return target
+
+
+#: x, y, z -> x, z, -y: Drake's z-up frame to glTF's y-up one.
+_Z_UP_TO_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
+#: A DAE's up axis to z up (COLLADA's default is Y_UP).
+_UP_AXES = {"Z_UP": np.eye(4), "Y_UP": _Z_UP_TO_Y_UP.T,
+            "X_UP": np.array([[0.0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])}
+
+
+def _dae_frame(data: bytes) -> np.ndarray:
+    """(4, 4) from a DAE's raw coordinates to the model's: its unit and up axis."""
+    head = data[:4096].decode("utf-8", "replace")
+    up = re.search(r"<up_axis>\s*([XYZ]_UP)\s*</up_axis>", head)
+    unit = re.search(r"<unit\b[^>]*\bmeter\s*=\s*\"([0-9.eE+-]+)\"", head)
+    scale = np.diag([float(unit.group(1))] * 3 + [1.0]) if unit else np.eye(4)
+    return _UP_AXES[up.group(1) if up else "Y_UP"] @ scale
 
 
 def prepare_model_file(path: str | Path, package_map: PackageMap,
