@@ -291,6 +291,8 @@ def test_extra_bodies_welded_and_free(tmp_path):
         [[contact.bodies]]
         body = "wall"
         dissipation = 4.0
+        [[contact.exclude]]       # the rigid arm and the rigid wall: refused if they can touch
+        bodies = ["arm", "wall"]
         """)
     spec = read_spec(write_bare(tmp_path, rest=rest))
     from hydroilqr.tasks.spec import dynamics_from_spec
@@ -341,7 +343,7 @@ def test_extra_bodies_welded_and_free(tmp_path):
      None, ["[model] gravity", "length 3"]),
     (BARE_ACTUATED.replace('{ arm_description = "arm_description" }',
                            '{ arm_pkg = "arm_description" }'), None,
-     ["package.xml", "'arm_description'"]),
+     ["package.xml", "'arm_description'", "'arm_pkg'", "package_paths"]),
     (BARE_ACTUATED.replace('{ arm_description = "arm_description" }', '["nowhere"]'),
      None, ["package directory not found", "nowhere"]),
     (BARE_ACTUATED.replace('{ arm_description = "arm_description" }', "3"),
