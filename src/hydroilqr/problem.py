@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_vector, brief, normalized, positive_int
+from hydroilqr.core.errors import InputError, as_vector, normalized, positive_int, real_array
 from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from hydroilqr.model.dynamics import DrakeDynamics
 
@@ -110,7 +110,7 @@ class Problem:
 
     def check_inputs(self, us) -> np.ndarray:
         """Validates an input trajectory (N, nu) and clips it to the bounds."""
-        arr = np.asarray(us, dtype=float)
+        arr = real_array("initial inputs", us)
         if arr.shape != (self.horizon, self.nu):
             raise InputError(
                 f"initial inputs must have shape ({self.horizon}, {self.nu}), got {arr.shape}"
@@ -154,10 +154,7 @@ class Problem:
 def _bound(name: str, value, default: np.ndarray, nu: int) -> np.ndarray:
     if value is None:
         return default.copy()
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {brief(value)}") from exc
+    arr = real_array(name, value)
     if arr.ndim == 0:
         arr = np.full(nu, float(arr))
     if arr.shape != (nu,):

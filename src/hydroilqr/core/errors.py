@@ -31,12 +31,46 @@ def one_line(exc: BaseException, limit: int = 300) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+#: Deepest nesting of lists :func:`real_array` reads (numpy's own limit is 64 dimensions).
+MAX_NESTING = 32
+_REAL_KINDS = frozenset("iuf")
+
+
+def real_array(name: str, value) -> np.ndarray:
+    """``value`` (a number, nested lists of numbers or a numeric array) as a float array.
+
+    Stricter than ``np.asarray(value, dtype=float)``, which reads ``True`` as 1 and ``"0.5"``
+    as 0.5: a boolean, a string or any other non-number anywhere in ``value`` is an error.
+
+    Raises:
+        InputError: ``"<name> must be numeric, got <the first non-number>"``.
+    """
+    if isinstance(value, np.ndarray) and value.dtype.kind in _REAL_KINDS:
+        return value.astype(float, copy=False)  # the common case, checked at no cost
+    stack = [(value, 0)]
+    while stack:  # iterative: a hostile file may nest thousands deep
+        item, depth = stack.pop()
+        if isinstance(item, list | tuple):
+            if depth >= MAX_NESTING:
+                raise InputError(f"{name} is nested more than {MAX_NESTING} lists deep")
+            stack.extend((v, depth + 1) for v in item)
+        elif isinstance(item, np.ndarray) or hasattr(item, "__array__"):
+            kind = np.asarray(item).dtype  # numpy arrays and array-likes (other libraries')
+            if kind.kind not in _REAL_KINDS:
+                raise InputError(f"{name} must be numeric, got an array of {kind}")
+        elif isinstance(item, bool | np.bool_) or not isinstance(
+                item, int | float | np.integer | np.floating):
+            raise InputError(f"{name} must be numeric, got {brief(item)}")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:  # ragged lists, ints beyond float
+        raise InputError(f"{name} must be a regular array of numbers ({one_line(exc, 80)})"
+                         ) from exc
+
+
 def as_vector(name: str, value, size: int | None = None) -> np.ndarray:
     """Returns ``value`` as a finite float vector, optionally of length ``size``."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    arr = real_array(name, value)
     if arr.ndim == 0:
         arr = arr.reshape(1)
     if arr.ndim != 1:
@@ -50,10 +84,7 @@ def as_vector(name: str, value, size: int | None = None) -> np.ndarray:
 
 def as_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
     """Returns ``value`` as a finite float array of exactly ``shape``."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    arr = real_array(name, value)
     if arr.shape != tuple(shape):
         raise InputError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -70,10 +101,7 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
 
     A vector is read as the diagonal, a scalar as a multiple of the identity.
     """
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {brief(value)}") from exc
+    arr = real_array(name, value)
     if arr.ndim == 0:
         arr = float(arr) * np.eye(size)
     elif arr.ndim == 1:

@@ -26,7 +26,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 
-from hydroilqr.core.errors import InputError, as_array
+from hydroilqr.core.errors import InputError, as_array, real_array
 from hydroilqr.core.state import _quat_conj, _quat_mul, quat_log, so3_left_jacobian_inverse
 from hydroilqr.costs.base import CostTerm, TermExpansion
 from hydroilqr.model.dynamics import DrakeDynamics
@@ -61,7 +61,7 @@ def find_frame(plant, name: str):
 
 
 def _weight(name: str, value, size: int | None) -> np.ndarray | float:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim == 0 or size is None:
         if arr.ndim != 0:
             raise InputError(f"{name} must be a number, got shape {arr.shape}")
@@ -73,7 +73,7 @@ def _weight(name: str, value, size: int | None) -> np.ndarray | float:
 
 
 def _per_knot(name: str, value, width: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim not in (1, 2) or arr.shape[-1] != width or (arr.ndim == 2 and len(arr) == 0):
         raise InputError(f"{name} must have shape ({width},) or (knots, {width}), got {arr.shape}")
     return as_array(name, arr, arr.shape)
@@ -83,7 +83,7 @@ def _quaternions(value) -> np.ndarray:
     """Unit quaternions (wxyz) (..., 4) of rotation targets given as quaternions or matrices."""
     if isinstance(value, RotationMatrix):
         value = value.matrix()
-    arr = np.asarray(value, dtype=float)
+    arr = real_array("rotation_target", value)
     if arr.shape[-2:] == (3, 3):
         mats = as_array("rotation_target", arr, arr.shape).reshape(-1, 3, 3)
         try:

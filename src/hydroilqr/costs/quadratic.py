@@ -11,16 +11,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_array, as_vector, as_weight, brief, normalized
+from hydroilqr.core.errors import (
+    InputError,
+    as_array,
+    as_vector,
+    as_weight,
+    brief,
+    normalized,
+    real_array,
+)
 from hydroilqr.core.state import StateSpace
 from hydroilqr.costs.base import CostSum, CostTerm, TermExpansion, TerminalCostSum
 
 
 def _nominal(space: StateSpace, x_nom, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(x_nom, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {brief(x_nom)}") from exc
+    arr = real_array(name, x_nom)
     if arr.ndim == 1:
         return normalized(space, name, as_vector(name, arr, space.nx))
     if arr.ndim == 2 and arr.shape[1] == space.nx:

@@ -31,6 +31,8 @@ FRAME_COST_KEYS = ("frame", "point", "target", "weight", "terminal_weight", "rot
 def read_spec(path: str | Path) -> dict:
     """The spec file as a dict with model paths made absolute (what result metadata stores)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"problem spec {path} is a directory, not a TOML file")
     if not path.is_file():
         raise InputError(f"problem spec not found: {path}")
     try:
@@ -40,6 +42,8 @@ def read_spec(path: str | Path) -> dict:
                          f"{exc.start}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: {exc}") from exc
+    except RecursionError:  # tomllib recurses once per level of nested arrays or tables
+        raise InputError(f"{path}: arrays or inline tables nested too deeply to read") from None
     _table(spec, "top level", TOP_KEYS)
     model = _table(spec.get("model", {}), "model", MODEL_KEYS)
     _table(spec.get("problem", {}), "problem", PROBLEM_KEYS)

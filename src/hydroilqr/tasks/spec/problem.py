@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_array, as_vector, check_choice
+from hydroilqr.core.errors import InputError, as_array, as_vector, check_choice, real_array
 from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from hydroilqr.costs.frame import (
     FrameOrientationTerm,
@@ -63,9 +63,9 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                       and not any(isinstance(g, list) for g in guess))
     us0 = (np.tile(inputs("initial_guess", guess), (n, 1)) if held
            else as_array("initial_guess", guess, (n, nu)))
-    running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
-                                   time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
-    terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
+    running = QuadraticRunningCost(space, nu, time_step * _weight("Q", prob["Q"]),
+                                   time_step * _weight("R", prob.get("R", 0.0)), x_nom, u_nom)
+    terminal = QuadraticTerminalCost(space, _weight("Qf", prob["Qf"]), x_nom)
     running, terminal = add_frame_terms(spec.get("cost", {}), dynamics, n, running, terminal)
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
     problem = Problem(dynamics, x0, n, running, terminal, name="model",
@@ -112,10 +112,7 @@ def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, h
         raise InputError("needs a target or a rotation_target")
     dt, run, end = dynamics.time_step, [], []
     if "target" in entry:
-        try:
-            target = np.asarray(entry["target"], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError("target must be 3 numbers or a list of 3-vectors") from exc
+        target = real_array("target", entry["target"])
         if target.ndim == 2 and len(target) != horizon + 1:
             raise InputError(f"a target per knot needs N + 1 = {horizon + 1} rows (knots 0..N), "
                              f"got {len(target)}")
@@ -148,12 +145,9 @@ def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, h
     return run, end
 
 
-def _weight(value):
+def _weight(name: str, value):
     """A weight as given (scalar, diagonal list or matrix), checked later by the cost."""
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"a weight must be numbers, got {value!r}") from exc
+    return real_array(name, value)
 
 
 def terminal_errors(terminal: TerminalCost, x: np.ndarray) -> dict:

@@ -1,0 +1,122 @@
+"""Hostile values in a TOML spec (issue 24): each is a one-line error naming the key, exit 2,
+nothing written; never an internal error, a Drake abort or a silently converted value."""
+
+import textwrap
+
+import pytest
+from test_model_file import write_bare, write_spec
+
+from hydroilqr.cli.app import main
+from hydroilqr.core.errors import InputError
+
+FRAME_ENTRY = """
+[[cost.frame]]
+frame = "arm"
+target = {target}
+terminal_weight = 1.0
+"""
+
+
+def run_cli(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def run_spec(capsys, tmp_path, spec):
+    out = tmp_path / "out"
+    code, _, err = run_cli(capsys, "solve", "model", "--spec", str(spec), "--max-iterations",
+                           "1", "--workers", "1", "-o", str(out))
+    return code, err, out
+
+
+def assert_refused(capsys, tmp_path, spec, words):
+    code, err, out = run_spec(capsys, tmp_path, spec)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith("hydroilqr: error:"), err
+    for word in words:
+        assert word in err, err
+    assert not out.exists()
+
+
+def replaced(spec, old, new):
+    text = spec.read_text()
+    assert old in text
+    spec.write_text(text.replace(old, new))
+    return spec
+
+
+# Item 4: strings and booleans inside numeric arrays were read as their values (True as 1.0,
+# "0.01" as 0.01) and the run exited 0.
+@pytest.mark.parametrize(("old", "new", "words"), [
+    ("x0 = [0.0, 0.0]", "x0 = [true, 0.0]", ["x0", "True"]),
+    ("R = 0.001", 'R = "0.01"', ["R", "'0.01'"]),
+    ("Q = [1.0, 0.01]", "Q = [1.0, false]", ["Q", "False"]),
+    ("Qf = [100.0, 1.0]", 'Qf = [100.0, "1"]', ["Qf", "'1'"]),
+    ("x_nom = [-0.6, 0.0]", 'x_nom = ["-0.6", 0.0]', ["x_nom"]),
+    ('initial_guess = "gravity"', "initial_guess = [true]", ["initial_guess", "True"]),
+    ('initial_guess = "gravity"', 'u_nom = ["1"]', ["u_nom"]),
+    ('welds = [{ frame = "base" }]', 'welds = [{ frame = "base", xyz = ["0", 0, 0] }]',
+     ["weld xyz"]),
+    ("time_step = 0.01", "time_step = 0.01\ngravity = [0, true, -9.81]", ["gravity"]),
+])
+def test_strings_and_booleans_in_numeric_arrays_are_refused(tmp_path, capsys, old, new, words):
+    assert_refused(capsys, tmp_path, replaced(write_spec(tmp_path), old, new), words)
+
+
+@pytest.mark.parametrize("target", ['["0.4", 0.0, 0.3]', "[0.4, true, 0.3]",
+                                    '[[0.4, 0.0, 0.3], [0.4, 0.0, "x"]]'])
+def test_a_frame_target_must_be_numbers(tmp_path, capsys, target):
+    spec = write_spec(tmp_path, extra="")
+    spec.write_text(spec.read_text() + FRAME_ENTRY.format(target=target))
+    assert_refused(capsys, tmp_path, spec, ["[[cost.frame]] arm", "target"])
+
+
+def test_a_body_size_must_be_numbers(tmp_path, capsys):
+    rest = textwrap.dedent("""\
+        [[model.bodies]]
+        name = "box"
+        shape = "box"
+        size = ["0.4", 0.6, 0.3]
+        [contact]
+        compliance = "rigid"
+        """)
+    assert_refused(capsys, tmp_path, write_bare(tmp_path, rest=rest), ["size", "'0.4'"])
+
+
+def test_real_array_refuses_what_numpy_would_convert():
+    from hydroilqr.core.errors import real_array
+
+    assert real_array("a", [1, 2.5]).tolist() == [1.0, 2.5]
+    for bad, word in ((True, "True"), ("1", "'1'"), ([1.0, None], "None"),
+                      ([[1.0], ["2"]], "'2'"), (["a", 1], "'a'")):
+        with pytest.raises(InputError, match=f"a must be numeric, got {word}"):
+            real_array("a", bad)
+    import numpy as np
+
+    with pytest.raises(InputError, match="array of bool"):
+        real_array("a", np.array([True, False]))
+    with pytest.raises(InputError, match="nested more than"):
+        real_array("a", [[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[1.0]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]])
+    with pytest.raises(InputError, match="regular array"):
+        real_array("a", [[1.0], [1.0, 2.0]])
+
+
+# Item 3 (part): a TOML array nested 5000 deep was a RecursionError inside tomllib.
+def test_deeply_nested_toml_is_an_input_error(tmp_path, capsys):
+    deep = "[" * 5000 + "1" + "]" * 5000
+    spec = replaced(write_spec(tmp_path), "x0 = [0.0, 0.0]", f"x0 = {deep}")
+    assert_refused(capsys, tmp_path, spec, ["nested too deeply"])
+    middle = "[" * 40 + "0.0" + "]" * 40
+    spec = replaced(write_spec(tmp_path), "x0 = [0.0, 0.0]", f"x0 = {middle}")
+    assert_refused(capsys, tmp_path, spec, ["x0", "nested more than"])
+
+
+# Item 10 (part): a spec that is a directory said "not found".
+def test_a_spec_that_is_a_directory_says_so(tmp_path, capsys):
+    (tmp_path / "spec.toml").mkdir()
+    assert_refused(capsys, tmp_path, tmp_path / "spec.toml", ["is a directory"])
