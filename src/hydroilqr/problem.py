@@ -6,6 +6,7 @@ subject to   x_0 fixed,  x_{k+1} = f(x_k, u_k),  u_lower <= u_k <= u_upper
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +50,7 @@ class Problem:
     def __post_init__(self) -> None:
         dyn = self.dynamics
         object.__setattr__(self, "horizon", positive_int("horizon", self.horizon))
+        check_horizon_fits(self.horizon, dyn.state_space.nx, dyn.ndx, dyn.nu)
         x0 = normalized(dyn.state_space, "x0", as_vector("x0", self.x0, dyn.nx))
         object.__setattr__(self, "x0", x0)
         if not isinstance(self.running_cost, RunningCost):
@@ -149,6 +151,41 @@ class Problem:
             **({"metadata": self.metadata} if self.metadata else {}),
             **({"knot_offset": self.knot_offset} if self.knot_offset else {}),
         }
+
+
+def solver_bytes(horizon: int, nx: int, ndx: int, nu: int) -> int:
+    """About how many bytes a solve's per-knot arrays take: Jacobians, gains, cost expansions
+    and value-function blocks (ndx^2 and ndx nu each, three of them), trajectories."""
+    per_knot = 3 * ndx * ndx + 3 * ndx * nu + nu * nu + 2 * nx + 2 * nu
+    return 8 * int(horizon) * per_knot
+
+
+def _memory_bytes() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, OSError, ValueError):  # not a POSIX system
+        return None
+
+
+def check_horizon_fits(horizon: int, nx: int, ndx: int, nu: int, name: str = "horizon") -> None:
+    """Refuses a horizon whose arrays cannot fit in this machine's memory (before numpy fails
+    with a MemoryError somewhere inside the solve).
+
+    Raises:
+        InputError: Naming the horizon, the size it needs and the memory there is.
+    """
+    need, have = solver_bytes(horizon, nx, ndx, nu), _memory_bytes()
+    if have is not None and need > have:
+        raise InputError(f"{name} {horizon} needs about {_size(need)} for the solver's "
+                         f"per-knot arrays, more than this machine's {_size(have)} of memory")
+
+
+def _size(count: float) -> str:
+    for unit in ("bytes", "KB", "MB", "GB", "TB"):
+        if count < 1000:
+            return f"{count:.3g} {unit}"
+        count /= 1000
+    return f"{count:.3g} PB"
 
 
 def _bound(name: str, value, default: np.ndarray, nu: int) -> np.ndarray:

@@ -120,3 +120,37 @@ def test_deeply_nested_toml_is_an_input_error(tmp_path, capsys):
 def test_a_spec_that_is_a_directory_says_so(tmp_path, capsys):
     (tmp_path / "spec.toml").mkdir()
     assert_refused(capsys, tmp_path, tmp_path / "spec.toml", ["is a directory"])
+
+
+# Item 3: user input that was an "internal error" (exit 1).
+def test_a_model_file_that_is_not_utf8_is_refused(tmp_path, capsys):
+    spec = write_spec(tmp_path)
+    (tmp_path / "arm.urdf").write_bytes(bytes(range(256)) * 3)
+    assert_refused(capsys, tmp_path, spec, ["arm.urdf", "not UTF-8"])
+    latin = '<?xml version="1.0" encoding="latin-1"?><robot name="\xe9"><link name="a"/></robot>'
+    (tmp_path / "arm.urdf").write_bytes(latin.encode("latin-1"))
+    assert_refused(capsys, tmp_path, spec, ["arm.urdf", "not UTF-8"])
+
+
+def test_a_weld_that_closes_a_loop_is_refused(tmp_path, capsys):
+    spec = replaced(write_spec(tmp_path), 'welds = [{ frame = "base" }]',
+                    'welds = [{ frame = "base" }, { frame = "arm" }]')
+    assert_refused(capsys, tmp_path, spec, ["weld frame 'arm'", "loop", "'shoulder'"])
+
+
+@pytest.mark.parametrize("horizon", ["1000000000000", "1e12"])
+def test_a_horizon_that_cannot_fit_says_its_size(tmp_path, capsys, horizon):
+    spec = replaced(write_spec(tmp_path), "horizon = 30", f"horizon = {horizon}")
+    assert_refused(capsys, tmp_path, spec, ["horizon 1000000000000 needs about", "TB",
+                                            "memory"])
+
+
+# Item 13 (part): a weld of a frame the file welds already gave Drake's raw AddJoint() error.
+def test_a_weld_the_file_already_makes_names_its_joint(tmp_path, capsys):
+    spec = write_spec(tmp_path)
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(urdf.read_text().replace(
+        '<link name="base"/>', '<link name="world"/><link name="base"/><joint name="world_joint" '
+        'type="fixed"><parent link="world"/><child link="base"/></joint>'))
+    assert_refused(capsys, tmp_path, spec, ["weld frame 'base'", "already joins",
+                                            "'world_joint'", "[model] welds"])

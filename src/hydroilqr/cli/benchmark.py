@@ -10,7 +10,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from hydroilqr.cli.common import _json_line
-from hydroilqr.cli.parser import _option_overrides, _positive_int, _workers
+from hydroilqr.cli.parser import _nonnegative_int, _option_overrides, _positive_int, _workers
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.ilqr.options import SolverOptions
 from hydroilqr.tasks.benchmark import EXAMPLE_CASES
@@ -32,7 +32,7 @@ def add_parser(subparsers) -> None:
     bench_p.add_argument("--suite", choices=("robustness",), default=None,
                          help="robustness: the fixed grid of untuned problems, default vs "
                          "vanilla on the same workers (see hydroilqr.tasks.robustness)")
-    bench_p.add_argument("--holdout-seed", type=int, default=None, metavar="SEED",
+    bench_p.add_argument("--holdout-seed", type=_nonnegative_int, default=None, metavar="SEED",
                          help="with --suite: cart-pole and pusher cases drawn from the grid's "
                          "ranges with this seed instead (a held-out check)")
     bench_p.add_argument("--quick", action="store_true",

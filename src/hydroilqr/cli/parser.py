@@ -40,6 +40,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
 # More processes than this only thrash: each holds its own Drake system (~160 MB).
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
 

@@ -100,7 +100,11 @@ def prepare_model_file(path: str | Path, package_map: PackageMap,
         The path to hand to Drake's parser.
     """
     path = Path(path)
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"model file {path} is not UTF-8 text (URDF and SDF must be): "
+                         f"{exc.reason} at byte {exc.start}") from exc
     if not any(ext in text.lower() for ext in CONVERTED_EXTENSIONS):
         return str(path)
     base = path.parent

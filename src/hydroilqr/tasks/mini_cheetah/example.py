@@ -26,7 +26,8 @@ class MiniCheetahExample(Example):
 
     name = "mini-cheetah"
     filmstrip_follow = True
-    description = "Mini Cheetah: one 0.2 s window from standing (use 'hydroilqr mpc' for gaits)"
+    description = ("Mini Cheetah: one window (0.2 s by default) from standing (use 'hydroilqr "
+                   "mpc' for gaits)")
     mpc_description = ("Mini Cheetah gait discovery: windows (0.2 s by default) solved one "
                        "after another, each shifted and warm-started (--resolves of them)")
 
@@ -59,7 +60,7 @@ class MiniCheetahExample(Example):
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
-            v_des=args.v_des, contact_approximation=args.contact_approximation,
+            v_des=args.v_des, window=args.window, contact_approximation=args.contact_approximation,
             builder=_builder(args), ramp_time=args.ramp, **_prior_args(args)))
         return task.window_problem(0, task.x0), task.initial_guess()
 

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, check_choice
+from hydroilqr.core.errors import InputError, check_choice, positive_int
 from hydroilqr.costs.base import CostSum
 from hydroilqr.costs.frame import FramePositionTerm
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
@@ -40,7 +40,7 @@ from hydroilqr.models.mini_cheetah import (
     set_contact_properties,
     standing_state,
 )
-from hydroilqr.problem import Problem
+from hydroilqr.problem import Problem, check_horizon_fits
 
 Q_GROUPS = (2.0, 1.0, 0.0, 0.01, 0.01, 0.01)
 QF_GROUPS = (10.0, 5.0, 0.1, 1.0, 1.0, 0.01)
@@ -121,6 +121,7 @@ class MiniCheetahParams:
     swing_height: float = 0.05
 
     def __post_init__(self) -> None:
+        positive_int("window", self.window)
         if not np.isfinite(self.v_des):
             raise InputError(f"v_des must be a finite speed in m/s, got {self.v_des!r}")
         if not (np.isfinite(self.ramp_time) and self.ramp_time >= 0):
@@ -190,6 +191,8 @@ class MiniCheetahTask:
         self.params = params
         self.dynamics = DrakeDynamics(params.builder, DynamicsConfig(
             params.time_step, contact_approximation=params.contact_approximation))
+        space = self.dynamics.state_space
+        check_horizon_fits(params.window, space.nx, space.ndx, self.dynamics.nu, "window")
         plant = self.dynamics.plant
         self.x0 = standing_state(plant, params.base_height, STANDING_LEG_ANGLES)
         context = plant.CreateDefaultContext()

@@ -68,6 +68,7 @@ class ModelFileBuilder:
         for weld in self.welds:
             if not plant.HasFrameNamed(weld.frame):
                 raise InputError(f"weld frame {weld.frame!r} is not in the model")
+            _check_weld(plant, weld.frame)
             pose = RigidTransform(RollPitchYaw(weld.rpy), np.asarray(weld.xyz, dtype=float))
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(weld.frame), pose)
         for actuator in self.actuators:
@@ -196,6 +197,37 @@ def _package_xml_name(xml: Path) -> str | None:
 def _movable_joints(plant) -> list:
     joints = [plant.get_joint(JointIndex(i)) for i in range(plant.num_joints())]
     return [j for j in joints if j.num_velocities() > 0 and j.type_name() != "quaternion_floating"]
+
+
+def _check_weld(plant, frame: str) -> None:
+    """A weld of ``frame`` to the world must not repeat a joint of the files or close a loop
+    (Drake's own errors name its internal graph, or only come at Finalize)."""
+    body = plant.GetFrameByName(frame).body()
+    world = plant.world_body()
+    if body.index() == world.index():
+        raise InputError(f"weld frame {frame!r} is on the world body already")
+    links: dict = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        a, b = joint.parent_body().index(), joint.child_body().index()
+        if {a, b} == {world.index(), body.index()}:
+            raise InputError(f"weld frame {frame!r}: the model file already joins body "
+                             f"{body.name()!r} to the world (joint {joint.name()!r}); remove "
+                             "the weld from [model] welds")
+        links.setdefault(a, []).append((b, joint.name()))
+        links.setdefault(b, []).append((a, joint.name()))
+    seen, stack = {body.index()}, [(body.index(), [])]
+    while stack:  # is the world already reachable from the body through joints?
+        current, path = stack.pop()
+        for other, name in links.get(current, []):
+            if other == world.index():
+                raise InputError(f"weld frame {frame!r} would close a loop: body "
+                                 f"{body.name()!r} is already attached to the world through "
+                                 f"joint(s) {', '.join(repr(n) for n in [*path, name])}; "
+                                 "weld a frame of a body nothing attaches to the world")
+            if other not in seen:
+                seen.add(other)
+                stack.append((other, [*path, name]))
 
 
 def _add_actuator(plant, actuator: ActuatorSpec) -> None:

@@ -16,7 +16,7 @@ from hydroilqr.costs.frame import (
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost, StateTerm
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.statics import gravity_compensation_input
-from hydroilqr.problem import Problem
+from hydroilqr.problem import Problem, check_horizon_fits
 from hydroilqr.tasks.spec.builder import builder_from_spec
 from hydroilqr.tasks.spec.parse import FRAME_COST_KEYS, _nonnegative, _positive, _table
 
@@ -42,6 +42,7 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
     time_step = dynamics.time_step
     space, nu = dynamics.state_space, dynamics.nu
     n = _positive("horizon", horizon if horizon is not None else prob.get("horizon", 50), int)
+    check_horizon_fits(n, space.nx, space.ndx, nu)  # before the initial guess is tiled
     for key in ("x0", "Q", "Qf"):
         if key not in prob:
             raise InputError(f"[problem] needs {key} (see 'hydroilqr solve model --describe')")

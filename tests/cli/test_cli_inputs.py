@@ -1,0 +1,57 @@
+"""Hostile command lines (issue 24): one-line errors with exit status 2 and nothing written,
+and flags that must do what they say."""
+
+import pytest
+
+from hydroilqr.cli.app import build_parser, main
+from hydroilqr.core.errors import InputError
+
+
+def run_cli(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def assert_refused(capsys, argv, words, out=None):
+    code, _, err = run_cli(capsys, *argv)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "internal error" not in err, err
+    for word in words:
+        assert word in err, err
+    if out is not None:
+        assert not out.exists()
+
+
+# Item 3: an internal error (exit 1) for each of these.
+@pytest.mark.parametrize(("argv", "words"), [
+    (["mpc", "mini-cheetah", "--window", "-5", "--resolves", "1"], ["window", "-5"]),
+    (["solve", "mini-cheetah", "--window", "0"], ["window", "0"]),
+    (["solve", "cart-pole-wall", "--horizon", "1000000000000"],
+     ["horizon 1000000000000 needs about", "memory"]),
+    (["solve", "mini-cheetah", "--window", "1000000000000"],
+     ["window 1000000000000 needs about", "memory"]),
+    (["benchmark", "--suite", "robustness", "--quick", "--holdout-seed", "-1"],
+     ["--holdout-seed", "-1"]),
+])
+def test_user_input_is_never_an_internal_error(tmp_path, capsys, argv, words):
+    out = tmp_path / "out"
+    assert_refused(capsys, [*argv, "-o", str(out)], words, out)
+
+
+# Item 5: `solve mini-cheetah --window N` kept the default 40 steps.
+def test_solve_mini_cheetah_takes_its_window():
+    from hydroilqr.tasks.mini_cheetah import EXAMPLE
+
+    args = build_parser().parse_args(["solve", "mini-cheetah", "--window", "6"])
+    problem, us0 = EXAMPLE.build(args)
+    assert problem.horizon == 6 and us0.shape == (6, problem.nu)
+    assert problem.metadata["params"]["window"] == 6
+    assert EXAMPLE.rebuild(problem.metadata["params"]).horizon == 6  # what a reload rebuilds
+    args = build_parser().parse_args(["solve", "mini-cheetah", "--window", "-5"])
+    with pytest.raises(InputError, match="window must be a positive integer, got -5"):
+        EXAMPLE.build(args)
