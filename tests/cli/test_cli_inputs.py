@@ -55,3 +55,31 @@ def test_solve_mini_cheetah_takes_its_window():
     args = build_parser().parse_args(["solve", "mini-cheetah", "--window", "-5"])
     with pytest.raises(InputError, match="window must be a positive integer, got -5"):
         EXAMPLE.build(args)
+
+
+# Item 1: `--friction 1e308,1e308` aborted inside Drake (exit 1, no "hydroilqr:" prefix).
+@pytest.mark.parametrize(("argv", "words"), [
+    (["solve", "mini-cheetah", "--window", "2", "--friction", "1e308,1e308"],
+     ["--friction", "[0, 100]"]),
+    (["solve", "mini-cheetah", "--window", "2", "--body-modulus", "1e300"],
+     ["body modulus", "at most 1e+15 Pa"]),
+    (["solve", "cart-pole-wall", "--modulus", "1e300"], ["modulus", "at most 1e+15 Pa"]),
+])
+def test_material_numbers_are_bounded(tmp_path, capsys, argv, words):
+    out = tmp_path / "out"
+    assert_refused(capsys, [*argv, "-o", str(out)], words, out)
+
+
+def test_the_library_bounds_material_numbers_too():
+    from hydroilqr.model.contact import MATERIAL_LIMITS, ContactProperties
+    from hydroilqr.tasks.mini_cheetah.task import MiniCheetahBuilder
+
+    for key, limit in MATERIAL_LIMITS.items():
+        values = {"mu_static": limit} if key == "mu_dynamic" else {}
+        ContactProperties(**{**values, key: limit})  # the limit itself is allowed
+        with pytest.raises(InputError, match=f"{key} must be a number .* at most"):
+            ContactProperties(**{**values, key: 2 * limit})
+    with pytest.raises(InputError, match="ground mu_dynamic"):
+        MiniCheetahBuilder(mu_static=1e308, mu_dynamic=1e308)
+    with pytest.raises(InputError, match="robot friction"):
+        MiniCheetahBuilder(robot_friction=(1e308, 1e308))

@@ -154,3 +154,23 @@ def test_a_weld_the_file_already_makes_names_its_joint(tmp_path, capsys):
         'type="fixed"><parent link="world"/><child link="base"/></joint>'))
     assert_refused(capsys, tmp_path, spec, ["weld frame 'base'", "already joins",
                                             "'world_joint'", "[model] welds"])
+
+
+# Item 1: huge friction aborted inside Drake (sap_hunt_crossley_constraint.cc, friction >= 0.0
+# failed: 2 a b / (a + b) overflows), exit 1 with no "hydroilqr:" prefix.
+@pytest.mark.parametrize(("ground", "words"), [
+    ("mu_static = 1e308, mu_dynamic = 1e308", ["[model] ground mu_dynamic", "at most 100"]),
+    ("modulus = 1e300", ["[model] ground modulus", "at most 1e+15 Pa"]),
+    ("dissipation = 1e300", ["[model] ground dissipation", "at most 10000 s/m"]),
+])
+def test_huge_ground_material_numbers_are_refused(tmp_path, capsys, ground, words):
+    spec = replaced(write_spec(tmp_path), 'ground = { shape = "halfspace", modulus = 1e6, '
+                    'dissipation = 1.0 }', f'ground = {{ shape = "halfspace", {ground} }}')
+    assert_refused(capsys, tmp_path, spec, words)
+
+
+@pytest.mark.parametrize("material", ["mu_static = 1e308\nmu_dynamic = 1e308",
+                                      "modulus = 1e300", "resolution_hint = 1e300"])
+def test_huge_contact_material_numbers_are_refused(tmp_path, capsys, material):
+    rest = f"[contact]\ncompliance = 'compliant'\n{material}\n"
+    assert_refused(capsys, tmp_path, write_bare(tmp_path, rest=rest), ["at most"])

@@ -48,7 +48,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia, UnitInertia
 
-from hydroilqr.core.errors import InputError, check_choice
+from hydroilqr.core.errors import InputError, brief, check_choice
 
 Compliance = Literal["compliant", "rigid"]
 COMPLIANCES: tuple[str, ...] = get_args(Compliance)
@@ -57,6 +57,12 @@ PRIMITIVE_SHAPES: tuple[str, ...] = get_args(PrimitiveShape)
 # Sizes each primitive takes: box (x, y, z) edge lengths, sphere (r), cylinder (r, length).
 SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2}
 MARKER_SIZE = 0.002
+#: Largest value of each material number. Far past anything physical (moduli are below 1e12 Pa,
+#: friction coefficients below about 2, dissipation below about 100 s/m), and far below where
+#: Drake's combinations overflow: it combines two frictions as 2 a b / (a + b), which aborts the
+#: process from 1.3e154 on.
+MATERIAL_LIMITS = {"modulus": 1e15, "dissipation": 1e4, "mu_static": 100.0, "mu_dynamic": 100.0,
+                   "resolution_hint": 1e3, "slab_thickness": 1e3}
 
 _logger = logging.getLogger("hydroilqr")
 
@@ -89,13 +95,13 @@ class ContactProperties:
         if not isinstance(self.compliance, str):
             raise InputError(f"compliance must be a string, got {self.compliance!r}")
         check_choice("compliance", self.compliance, COMPLIANCES)
-        _check_number("modulus", self.modulus, "Pa", positive=True)
+        check_material("modulus", self.modulus, "Pa", positive=True)
         if self.resolution_hint is not None:
-            _check_number("resolution_hint", self.resolution_hint, "m", positive=True)
-        _check_number("dissipation", self.dissipation, "s/m")
-        _check_number("slab_thickness", self.slab_thickness, "m", positive=True)
-        _check_number("mu_dynamic", self.mu_dynamic, "")
-        _check_number("mu_static", self.mu_static, "")
+            check_material("resolution_hint", self.resolution_hint, "m", positive=True)
+        check_material("dissipation", self.dissipation, "s/m")
+        check_material("slab_thickness", self.slab_thickness, "m", positive=True)
+        check_material("mu_dynamic", self.mu_dynamic)
+        check_material("mu_static", self.mu_static)
         if self.mu_dynamic > self.mu_static:
             raise InputError(f"friction needs mu_dynamic <= mu_static, got {self.mu_dynamic!r} > "
                              f"{self.mu_static!r}")
@@ -141,12 +147,27 @@ class ContactProperties:
         return ContactProperties(**values)
 
 
-def _check_number(name: str, value, unit: str, positive: bool = False) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
-    if not ok or value < 0 or (positive and value == 0):
+def check_material(name: str, value, unit: str = "", positive: bool = False,
+                   limit: float | None = None, label: str | None = None) -> float:
+    """A material number: finite, >= 0 (> 0 if ``positive``) and at most ``limit`` (default
+    :data:`MATERIAL_LIMITS` [name]); ``label`` names it in the error (default ``name``).
+
+    Raises:
+        InputError: ``"<label> must be a number > 0 and at most <limit> <unit>, got <value>"``.
+    """
+    limit = MATERIAL_LIMITS.get(name, np.inf) if limit is None else limit
+    ok = (isinstance(value, int | float | np.integer | np.floating)
+          and not isinstance(value, bool | np.bool_) and np.isfinite(value))
+    if not ok or value < 0 or (positive and value == 0) or value > limit:
         bound = "> 0" if positive else ">= 0"
-        raise InputError(f"{name} must be a number {bound}{' ' + unit if unit else ''}, "
-                         f"got {value!r}")
+        most = f" and at most {limit:g}" if np.isfinite(limit) else ""
+        raise InputError(f"{label or name} must be a number {bound}{most}"
+                         f"{' ' + unit if unit else ''}, got {brief(value)}")
+    return float(value)
+
+
+def _check_number(name: str, value, unit: str, positive: bool = False) -> None:
+    check_material(name, value, unit, positive, limit=np.inf)
 
 
 def _default_hint(shape: Shape) -> float | None:

@@ -89,8 +89,11 @@ def add_ground(
         raise InputError("a half-space ground needs the plant's scene_graph")
 
     # A box's compliant mesh does not depend on the hint much; a large one keeps it minimal.
-    material = ContactProperties("compliant", modulus, 1.0, dissipation, mu_static, mu_dynamic,
-                                 slab_thickness=0.5 * GROUND_SIZE[2])
+    try:
+        material = ContactProperties("compliant", modulus, 1.0, dissipation, mu_static,
+                                     mu_dynamic, slab_thickness=0.5 * GROUND_SIZE[2])
+    except InputError as exc:
+        raise InputError(f"ground {exc}") from exc
 
     box = Box(*GROUND_SIZE)
     X_WG = RigidTransform([0.0, 0.0, z - 0.5 * GROUND_SIZE[2]])

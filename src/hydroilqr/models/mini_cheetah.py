@@ -22,6 +22,7 @@ from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
 from hydroilqr.core.errors import InputError
+from hydroilqr.model.contact import check_material
 
 MINI_CHEETAH_URDF: Path = Path(__file__).resolve().parent / "mini_cheetah.urdf"
 
@@ -70,6 +71,7 @@ def check_contact_properties(body_modulus: float, foot_resolution_hint: float,
 
     if not (number(body_modulus) and body_modulus > 0):
         raise InputError(f"body modulus must be a positive number of Pa, got {body_modulus!r}")
+    check_material("modulus", body_modulus, "Pa", positive=True, label="body modulus")
     if not (number(foot_resolution_hint) and foot_resolution_hint > 0):
         raise InputError(f"foot resolution hint must be a positive length in m, got "
                          f"{foot_resolution_hint!r}")
@@ -77,6 +79,7 @@ def check_contact_properties(body_modulus: float, foot_resolution_hint: float,
     if not (len(pair) == 2 and all(number(v) for v in pair) and 0 <= pair[0] <= pair[1]):
         raise InputError(f"robot friction must be (mu_dynamic, mu_static) with 0 <= mu_dynamic "
                          f"<= mu_static, got {friction!r}")
+    check_material("mu_static", pair[1], label="robot friction mu_static")
 
 
 def set_contact_properties(

@@ -8,6 +8,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from hydroilqr.model.contact import MATERIAL_LIMITS
 from hydroilqr.models.ground import GROUND_SHAPES
 from hydroilqr.models.mini_cheetah import BODY_MODULUS, FOOT_RESOLUTION_HINT
 from hydroilqr.problem import Problem
@@ -101,8 +102,10 @@ def _friction_pair(text: str) -> tuple[float, float]:
         pair = tuple(float(v) for v in text.split(","))
     except ValueError:
         pair = ()
-    if len(pair) != 2:
-        raise argparse.ArgumentTypeError(f"expected MU_D,MU_S (two numbers), got {text!r}")
+    limit = MATERIAL_LIMITS["mu_static"]
+    if len(pair) != 2 or not all(0.0 <= v <= limit for v in pair):
+        raise argparse.ArgumentTypeError(f"expected MU_D,MU_S (two numbers in [0, {limit:g}]), "
+                                         f"got {text!r}")
     return pair
 
 

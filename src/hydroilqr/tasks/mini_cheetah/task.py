@@ -23,6 +23,7 @@ from hydroilqr.core.errors import InputError, check_choice, positive_int
 from hydroilqr.costs.base import CostSum
 from hydroilqr.costs.frame import FramePositionTerm
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.model.contact import ContactProperties
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.statics import holding_torques
 from hydroilqr.models.ground import GROUND_SHAPES, add_ground
@@ -75,6 +76,11 @@ class MiniCheetahBuilder:
         check_choice("ground shape", self.ground, GROUND_SHAPES)
         check_contact_properties(self.body_modulus, self.foot_resolution_hint,
                                  self.robot_friction)
+        try:  # the ground's numbers now, not while the plant is built
+            ContactProperties("compliant", self.ground_modulus, None, self.ground_dissipation,
+                              self.mu_static, self.mu_dynamic)
+        except InputError as exc:
+            raise InputError(f"ground {exc}") from exc
         # From JSON a pair comes back as a list; a tuple keeps the builder hashable.
         object.__setattr__(self, "robot_friction", tuple(self.robot_friction))
 

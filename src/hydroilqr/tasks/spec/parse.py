@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from hydroilqr.core.errors import InputError, check_choice
-from hydroilqr.model.contact import MARKER_SIZE, ContactProperties
+from hydroilqr.model.contact import MARKER_SIZE, ContactProperties, check_material
 from hydroilqr.models.ground import GROUND_SHAPES
 
 TOP_KEYS = ("model", "contact", "problem", "cost")
@@ -133,13 +133,10 @@ class GroundSpec:
         if not isinstance(self.shape, str):
             raise InputError(f"ground shape must be a string, got {self.shape!r}")
         check_choice("ground shape", self.shape, GROUND_SHAPES)
-        for name, low, strict in (("modulus", 0.0, True), ("dissipation", 0.0, False),
-                                  ("mu_dynamic", 0.0, False), ("mu_static", 0.0, False)):
-            value = getattr(self, name)
-            ok = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (ok and np.isfinite(value) and (value > low if strict else value >= low)):
-                raise InputError(f"[model] ground {name} must be a finite number "
-                                 f"{'>' if strict else '>='} {low:g}, got {value!r}")
+        for name, unit in (("modulus", "Pa"), ("dissipation", "s/m"), ("mu_dynamic", ""),
+                           ("mu_static", "")):
+            check_material(name, getattr(self, name), unit, positive=name == "modulus",
+                           label=f"[model] ground {name}")
 
 
 @dataclass(frozen=True)
