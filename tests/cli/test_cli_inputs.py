@@ -83,3 +83,17 @@ def test_the_library_bounds_material_numbers_too():
         MiniCheetahBuilder(mu_static=1e308, mu_dynamic=1e308)
     with pytest.raises(InputError, match="robot friction"):
         MiniCheetahBuilder(robot_friction=(1e308, 1e308))
+
+
+# Item 2: `--option workers=N` bypassed the 4-per-core cap of --workers, and under `benchmark
+# --suite` it was accepted and ignored (the suite's solvers run on --workers).
+def test_option_workers_has_the_cap_of_workers(tmp_path, capsys):
+    from hydroilqr.cli.parser import MAX_WORKERS
+
+    for value in (MAX_WORKERS + 1, 1000):
+        out = tmp_path / "out"
+        assert_refused(capsys, ["solve", "cart-pole-wall", "--option", f"workers={value}",
+                                "-o", str(out)], [f"workers={value}", "4 per core"], out)
+    assert_refused(capsys, ["benchmark", "--suite", "robustness", "--quick", "--option",
+                            "workers=2", "-o", str(tmp_path / "b")], ["--option workers",
+                                                                       "--workers"])

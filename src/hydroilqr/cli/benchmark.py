@@ -39,7 +39,8 @@ def add_parser(subparsers) -> None:
                          help="with --suite: a two-case smoke subset at short horizons")
     bench_p.add_argument("--solver-options", type=Path, default=None, metavar="JSON",
                          help="with --suite: SolverOptions fields of the candidate (a JSON "
-                         "object, e.g. a result.json's 'options'); --option applies last")
+                         "object, e.g. a result.json's 'options'; its workers are --workers'); "
+                         "--option applies last")
     bench_p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                          help="with --suite: set a SolverOptions field of the candidate")
     bench_p.add_argument("--resolves", type=_positive_int, default=10,
@@ -94,7 +95,11 @@ def _suite_options(args: argparse.Namespace) -> SolverOptions:
             changes = changes["options"]
         for name in changes:
             check_choice("solver option", name, [f.name for f in fields(SolverOptions)])
-    changes.update(_option_overrides(args.option))
+    overrides = _option_overrides(args.option)
+    if "workers" in overrides:  # the suite runs both solvers on --workers: it would be ignored
+        raise InputError("--option workers: with --suite both solvers run on --workers N; give "
+                         "that instead")
+    changes.update(overrides)
     try:
         return SolverOptions(**changes)
     except TypeError as exc:

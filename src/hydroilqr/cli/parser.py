@@ -57,10 +57,13 @@ MAX_WORKERS = 4 * (os.cpu_count() or 1)
 def _workers(text: str) -> int:
     value = _positive_int(text)
     if value > MAX_WORKERS:
-        raise argparse.ArgumentTypeError(
-            f"{value} processes on {os.cpu_count() or 1} cores: at most {MAX_WORKERS} "
-            "(4 per core) are allowed")
+        raise argparse.ArgumentTypeError(_too_many_workers(value))
     return value
+
+
+def _too_many_workers(value: int) -> str:
+    return (f"{value} processes on {os.cpu_count() or 1} cores: at most {MAX_WORKERS} "
+            "(4 per core) are allowed")
 
 
 def _positive_float(text: str) -> float:
@@ -221,5 +224,7 @@ def _option_overrides(items: list[str]) -> dict:
                 value = text
         except ValueError:
             raise InputError(f"--option {name}: {text!r} is not a valid {kind.__name__}") from None
+        if name == "workers" and value > MAX_WORKERS:  # the cap --workers has
+            raise InputError(f"--option workers={value}: {_too_many_workers(value)}")
         out[name] = value
     return out
