@@ -97,3 +97,27 @@ def test_option_workers_has_the_cap_of_workers(tmp_path, capsys):
     assert_refused(capsys, ["benchmark", "--suite", "robustness", "--quick", "--option",
                             "workers=2", "-o", str(tmp_path / "b")], ["--option workers",
                                                                        "--workers"])
+
+
+# Item 7: `--cases ''` (or ',') ran the whole suite.
+@pytest.mark.parametrize("suite", [["--suite", "robustness", "--quick"], []])
+@pytest.mark.parametrize("cases", ["", ",", " , "])
+def test_cases_that_name_nothing_are_refused(tmp_path, capsys, suite, cases):
+    out = tmp_path / "out"
+    assert_refused(capsys, ["benchmark", *suite, "--cases", cases, "-o", str(out)],
+                   ["--cases", "names no case"], out)
+
+
+# Item 10 (part): held-out names were listed as cart-pole-NN (they are cart-pole-s5-NN), and
+# `--quick --cases 'kinova-*'` said nothing matches while listing kinova-*.
+def test_a_glob_that_matches_nothing_lists_the_names_it_could_match():
+    from hydroilqr.tasks.robustness import select_cases
+
+    with pytest.raises(InputError) as info:
+        select_cases(["nothing-*"], holdout_seed=5)
+    assert "cart-pole-s5-00..cart-pole-s5-17 (18)" in str(info.value)
+    assert "cart-pole-NN" not in str(info.value)
+    with pytest.raises(InputError) as info:
+        select_cases(["kinova-*"], quick=True)
+    assert "kinova" not in str(info.value).split(";")[1]  # not among the --quick cases
+    assert "--quick cases here: cart-pole-00, pusher-ahead-y+0.00" in str(info.value)

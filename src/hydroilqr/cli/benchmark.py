@@ -63,8 +63,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--quick, --holdout-seed, --solver-options and --option need --suite "
                          "robustness")
     check_output_dir(args.output)
-    cases = tuple(c.strip() for c in (args.cases or ",".join(EXAMPLE_CASES)).split(",")
-                  if c.strip())
+    cases = _case_list(args.cases) or EXAMPLE_CASES
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
     records = run_all(args.workers or os.cpu_count() or 1, cases, args.resolves,
@@ -79,6 +78,18 @@ def run(args: argparse.Namespace) -> int:
             samples, title="seconds per iteration (vanilla = paper's algorithm)"),
     })
     return 0
+
+
+def _case_list(text: str | None) -> tuple[str, ...] | None:
+    """``--cases`` as names (None when not given); one that names nothing is an error, not
+    the whole suite."""
+    if text is None:
+        return None
+    cases = tuple(c.strip() for c in text.split(",") if c.strip())
+    if not cases:
+        raise InputError(f"--cases {text!r} names no case; give comma-separated names (or "
+                         "globs with --suite), or leave --cases out for all of them")
+    return cases
 
 
 def _suite_options(args: argparse.Namespace) -> SolverOptions:
@@ -119,7 +130,7 @@ def _run_robustness(args: argparse.Namespace) -> int:
     from hydroilqr.viz.plots import ratio_scatter_png
 
     options = _suite_options(args)
-    patterns = [c.strip() for c in args.cases.split(",") if c.strip()] if args.cases else None
+    patterns = _case_list(args.cases)
     cases = select_cases(patterns, quick=args.quick, holdout_seed=args.holdout_seed)
     output = (args.output if args.output != Path("results/benchmark")
               else Path("results/robustness"))

@@ -234,11 +234,22 @@ def select_cases(patterns: Sequence[str] | None = None, quick: bool = False,
     if quick:
         cases = [c for c in cases if c.name in QUICK_CASES]
     if patterns:
-        cases = [c for c in cases if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
-        if not cases:
-            raise InputError(f"no robustness case matches {','.join(patterns)!r} "
-                             f"(names: cart-pole-NN, kinova-*, pusher-*)")
+        chosen = [c for c in cases if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
+        if not chosen:
+            among = "the --quick cases" if quick else "the cases"
+            raise InputError(f"no robustness case matches {','.join(patterns)!r}; {among} "
+                             f"here: {_case_names(cases)}")
+        cases = chosen
     return cases
+
+
+def _case_names(cases: Sequence[SuiteCase]) -> str:
+    """The cases' names, as first..last (count) per system: the names a glob can match."""
+    groups: dict[str, list[str]] = {}
+    for case in cases:
+        groups.setdefault(case.system, []).append(case.name)
+    return ", ".join(names[0] if len(names) == 1 else f"{names[0]}..{names[-1]} ({len(names)})"
+                     for names in groups.values())
 
 
 def _solve(case: SuiteCase, label: str, problem: Problem, us0: np.ndarray,
