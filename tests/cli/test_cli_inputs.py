@@ -121,3 +121,53 @@ def test_a_glob_that_matches_nothing_lists_the_names_it_could_match():
         select_cases(["kinova-*"], quick=True)
     assert "kinova" not in str(info.value).split(";")[1]  # not among the --quick cases
     assert "--quick cases here: cart-pole-00, pusher-ahead-y+0.00" in str(info.value)
+
+
+@pytest.fixture(scope="module")
+def cart_pole_result(tmp_path_factory):
+    """A saved 30-step cart-pole plan (31 knots)."""
+    out = tmp_path_factory.mktemp("view") / "cp"
+    assert main(["solve", "cart-pole-wall", "--horizon", "30", "--max-iterations", "1",
+                 "--workers", "1", "-o", str(out)]) == 0
+    return out
+
+
+def _files(directory):
+    return sorted(p.name for p in directory.iterdir())
+
+
+# Item 8: `view --filmstrip K` was unbounded (K = 300 on 11 knots: a 144000 px wide PNG).
+@pytest.mark.parametrize(("flags", "words"), [
+    (["--filmstrip", "300"], ["--filmstrip 300", "only 31 knots"]),
+    (["--filmstrip", "100000"], ["--filmstrip 100000", "only 31 knots"]),
+    (["--filmstrip", "25"], ["--filmstrip 25", "at most 24"]),
+    (["--filmstrip", "2", "--snapshots", ",".join(map(str, range(25)))],
+     ["--snapshots 25", "at most 24"]),
+])
+def test_a_filmstrip_is_bounded_by_the_knots_and_the_image(cart_pole_result, capsys, flags,
+                                                             words):
+    before = _files(cart_pole_result)
+    assert_refused(capsys, ["view", str(cart_pole_result), *flags], words)
+    assert _files(cart_pole_result) == before
+
+
+def test_mpc_filmstrip_is_bounded_before_the_run(tmp_path, capsys):
+    out = tmp_path / "mpc"
+    assert_refused(capsys, ["mpc", "mini-cheetah", "--window", "2", "--resolves", "1",
+                            "--shift", "1", "--filmstrip", "3", "-o", str(out)],
+                   ["--filmstrip 3", "only 2 knots"], out)
+
+
+# Item 11: `view --html P --video P` exited 0 and the GIF overwrote the HTML.
+def test_two_outputs_on_one_path_are_refused(cart_pole_result, tmp_path, capsys):
+    same = tmp_path / "same.gif"
+    before = _files(cart_pole_result)
+    assert_refused(capsys, ["view", str(cart_pole_result), "--html", str(same), "--video",
+                            str(same)], ["--video", "--html", "different files"])
+    assert not same.exists()
+    assert_refused(capsys, ["view", str(cart_pole_result), "--html",
+                            str(cart_pole_result / "snapshot_0003.png"), "--snapshots", "3"],
+                   ["--snapshots knot 3", "--html"])
+    assert_refused(capsys, ["view", str(cart_pole_result), "--filmstrip", "2", "--html",
+                            str(cart_pole_result / "filmstrip.png")], ["--filmstrip", "--html"])
+    assert _files(cart_pole_result) == before

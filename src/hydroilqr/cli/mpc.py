@@ -18,7 +18,7 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _push,
 )
-from hydroilqr.cli.view import _check_renderer, _even_knots, _filmstrip
+from hydroilqr.cli.view import _check_filmstrip, _check_renderer, _even_knots, _filmstrip
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
 from hydroilqr.ilqr.options import SolverOptions
@@ -130,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     if args.filmstrip:
         _check_renderer()
+        _check_filmstrip("--filmstrip", args.filmstrip, config.resolves * config.shift + 1)
     # Everything that can be refused is checked before the progress bar starts.
     done = resolves_done(out, config, identity, identity_defaults, push) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:

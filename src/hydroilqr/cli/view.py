@@ -50,6 +50,43 @@ def _check_renderer() -> None:
         raise InputError("--filmstrip needs Drake's VTK renderer, which this build lacks")
 
 
+#: Most snapshots in one filmstrip: 24 panels of 480 px make an 11520 px wide image (the paper's
+#: have 6 to 8; matplotlib cannot save one past 65536 px).
+MAX_FILMSTRIP = 24
+
+
+def _check_filmstrip(option: str, k: int, knots: int) -> None:
+    """A filmstrip of ``k`` panels must fit the result's ``knots`` and the image size."""
+    if k > knots:
+        raise InputError(f"{option} {k}: the result has only {knots} knots")
+    if k > MAX_FILMSTRIP:
+        raise InputError(f"{option} {k}: at most {MAX_FILMSTRIP} snapshots fit one filmstrip "
+                         f"({MAX_FILMSTRIP} x 480 px wide); use --video for every knot")
+
+
+def _outputs(args: argparse.Namespace, html: Path, knots: list[int] | None) -> dict[str, Path]:
+    """What each output option writes to (snapshots and filmstrip go into the result)."""
+    out = {"--html": html}
+    for k in knots or ():
+        out[f"--snapshots knot {k}"] = args.result / f"snapshot_{k:04d}.png"
+    if args.filmstrip:
+        out["--filmstrip"] = args.result / f"filmstrip.{args.format}"
+    if args.video is not None:
+        out["--video"] = args.video
+    return out
+
+
+def _check_distinct(outputs: dict[str, Path]) -> None:
+    """Two outputs on one path would silently overwrite each other in the batch."""
+    seen: dict[Path, str] = {}
+    for option, path in outputs.items():
+        key = path.resolve()
+        if key in seen:
+            raise InputError(f"{option} {path} is also where {seen[key]} writes; give them "
+                             "different files")
+        seen[key] = option
+
+
 def _even_knots(n: int, k: int) -> list[int]:
     """k knot indices evenly spaced over 0..n-1."""
     return np.linspace(0, n - 1, k).round().astype(int).tolist()
@@ -96,6 +133,10 @@ def run(args: argparse.Namespace) -> int:
             knots = [int(k) for k in args.snapshots.split(",") if k.strip()]
         except ValueError as exc:
             raise InputError(f"--snapshots must be comma-separated knot numbers: {exc}") from exc
+    if args.filmstrip:  # before anything renders
+        _check_filmstrip("--snapshots" if knots else "--filmstrip",
+                         len(knots) if knots else args.filmstrip, len(xs))
+    _check_distinct(_outputs(args, html_path, knots))
     files = {}
     files[html_path] = record_html(problem.dynamics, xs, dt, title=title, camera=camera,
                                    target=target).encode()
