@@ -105,10 +105,12 @@ class Problem:
         return bool(np.any(np.isfinite(self.u_lower)) or np.any(np.isfinite(self.u_upper)))
 
     def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
-        """Total cost of a trajectory (xs (N+1, nx), us (N, nu))."""
-        return float(
-            np.sum(self.running_cost.values(xs[:-1], us)) + self.terminal_cost.value(xs[-1])
-        )
+        """Total cost of a trajectory (xs (N+1, nx), us (N, nu)); +inf where it overflows."""
+        # An overflow is +inf, which the solver rejects (a trial) or reports (the initial guess);
+        # numpy's warning would add nothing but a multi-line message.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return float(np.sum(self.running_cost.values(xs[:-1], us))
+                         + self.terminal_cost.value(xs[-1]))
 
     def check_inputs(self, us) -> np.ndarray:
         """Validates an input trajectory (N, nu) and clips it to the bounds."""

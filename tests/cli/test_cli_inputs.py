@@ -171,3 +171,69 @@ def test_two_outputs_on_one_path_are_refused(cart_pole_result, tmp_path, capsys)
     assert_refused(capsys, ["view", str(cart_pole_result), "--filmstrip", "2", "--html",
                             str(cart_pole_result / "filmstrip.png")], ["--filmstrip", "--html"])
     assert _files(cart_pole_result) == before
+
+
+# Item 9: numpy RuntimeWarnings for huge finite inputs, a matplotlib warning for a cost of 0,
+# a path with a newline: none was one line. Huge inputs are now bounded (weights capped as Q is).
+@pytest.mark.parametrize(("argv", "words"), [
+    (["solve", "mini-cheetah", "--window", "2", "--swing-height", "1e308", "--trot-prior", "1"],
+     ["swing_height", "at most 10"]),
+    (["solve", "mini-cheetah", "--window", "2", "--v-des", "1e308"], ["v_des", "100 m/s"]),
+    (["solve", "mini-cheetah", "--window", "2", "--trot-prior", "1e308"],
+     ["trot_prior", "at most 1e+150"]),
+    (["mpc", "mini-cheetah", "--push", "0.05,1e308"], ["--push", "100 m/s"]),
+])
+def test_huge_finite_inputs_are_refused_in_one_line(tmp_path, capsys, argv, words):
+    out = tmp_path / "out"
+    assert_refused(capsys, [*argv, "-o", str(out)], words, out)
+
+
+def test_other_libraries_warnings_are_one_line_each(monkeypatch, capsys):
+    import warnings
+
+    import numpy as np
+
+    from hydroilqr.cli import solve
+
+    def noisy(args):
+        for _ in range(3):  # repeated (as at every knot): shown once
+            np.ones(2) @ np.full(2, 1e308)  # numpy: overflow encountered in matmul
+        warnings.warn("Data has no positive values,\nand therefore cannot be log-scaled.",
+                      UserWarning, stacklevel=1)
+        return 0
+
+    monkeypatch.setattr(solve, "run", noisy)
+    code, _, err = run_cli(capsys, "solve", "cart-pole-wall")
+    assert code == 0
+    lines = err.strip().splitlines()
+    assert len(lines) == 2 and all(line.startswith("hydroilqr: warning: ") for line in lines)
+    assert "overflow encountered in matmul (RuntimeWarning in " in lines[0]
+    assert "log-scaled. (UserWarning in cli/test_cli_inputs.py:" in lines[1]
+
+
+def test_an_error_naming_a_path_with_a_newline_is_one_line(tmp_path, capsys):
+    spec = tmp_path / "problem.toml"
+    spec.write_text('[model]\nfiles = ["ar\\nm.urdf"]\n[problem]\nx0 = [0.0]\nQ = [1.0]\n'
+                    'Qf = [1.0]\n')
+    assert_refused(capsys, ["solve", "model", "--spec", str(spec), "-o",
+                            str(tmp_path / "out")], ["model file not found", "ar\\nm.urdf"])
+
+
+def test_an_overflowing_cost_is_inf_without_a_warning():
+    import warnings
+
+    import numpy as np
+    from systems import DoubleIntegrator
+
+    from hydroilqr import DrakeDynamics, DynamicsConfig, Problem
+    from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
+
+    dyn = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.01))
+    space = dyn.state_space
+    zero = np.zeros(2)
+    problem = Problem(dyn, zero, 3, QuadraticRunningCost(space, 1, [1e150, 1.0], 1.0, zero),
+                      QuadraticTerminalCost(space, [1e150, 1.0], zero))
+    xs, us = np.full((4, 2), 1e200), np.zeros((3, 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert problem.cost(xs, us) == np.inf

@@ -174,3 +174,33 @@ def test_huge_ground_material_numbers_are_refused(tmp_path, capsys, ground, word
 def test_huge_contact_material_numbers_are_refused(tmp_path, capsys, material):
     rest = f"[contact]\ncompliance = 'compliant'\n{material}\n"
     assert_refused(capsys, tmp_path, write_bare(tmp_path, rest=rest), ["at most"])
+
+
+# Item 9 (part): terminal_weight = 1e300 gave numpy overflow warnings; weights are capped as Q.
+@pytest.mark.parametrize("key", ["weight", "terminal_weight"])
+def test_frame_weights_are_capped_as_q_is(tmp_path, capsys, key):
+    spec = write_spec(tmp_path)
+    spec.write_text(spec.read_text() + "\n[[cost.frame]]\nframe = \"arm\"\ntarget = [0.5, 0, 0.3]"
+                    f"\n{key} = 1e300\n")
+    assert_refused(capsys, tmp_path, spec, ["[[cost.frame]] arm", key, "at most 1e+150"])
+
+
+def test_a_cost_of_zero_plots_without_a_warning(tmp_path, capsys):
+    spec = write_spec(tmp_path)
+    for old, new in (("Q = [1.0, 0.01]", "Q = [0.0, 0.0]"), ("Qf = [100.0, 1.0]", "Qf = [0, 0]"),
+                     ("R = 0.001", "R = 0.0")):
+        replaced(spec, old, new)
+    code, err, out = run_spec(capsys, tmp_path, spec)
+    assert code == 0 and (out / "convergence.png").is_file()
+    assert all(line.startswith("hydroilqr: ") for line in err.strip().splitlines()), err
+    import warnings
+
+    from hydroilqr.storage.results import load_result
+    from hydroilqr.viz.plots import convergence_png
+
+    result = load_result(out).result
+    assert result.cost == 0.0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert convergence_png({"default": result}).startswith(b"\x89PNG")
+    assert [str(w.message) for w in caught] == []

@@ -56,18 +56,32 @@ def _sigterm_as_exit():
         signal.signal(signal.SIGTERM, previous)
 
 
+def _line(text) -> str:
+    """``text`` on one line: a newline (say, in a file name) is shown as ``\\n``."""
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")
+
+
+def _warning_line(message, category, filename: str, lineno: int) -> str:
+    """One ``hydroilqr: warning:`` line; another library's warning (numpy's overflow,
+    matplotlib's) also says its kind and where it was raised."""
+    if issubclass(category, HydroIlqrWarning):
+        return f"hydroilqr: warning: {one_line(message)}"
+    parts = os.path.normpath(filename).split(os.sep)
+    where = os.sep.join(parts[-2:])  # package/module.py: enough to tell whose it is
+    return f"hydroilqr: warning: {one_line(message)} ({category.__name__} in {where}:{lineno})"
+
+
 @contextlib.contextmanager
 def _warnings_as_lines():
-    """The library's warnings as one ``hydroilqr: warning:`` line each on stderr, once."""
+    """Every warning as one ``hydroilqr: warning:`` line on stderr, each text once (a numpy
+    overflow repeats at every knot)."""
     shown: set[str] = set()
-    previous = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if not issubclass(category, HydroIlqrWarning):
-            previous(message, category, filename, lineno, file, line)
-        elif str(message) not in shown:
-            shown.add(str(message))
-            print(f"hydroilqr: warning: {one_line(message)}", file=sys.stderr)
+        text = _warning_line(message, category, filename, lineno)
+        if text not in shown:
+            shown.add(text)
+            print(text, file=sys.stderr)
 
     with warnings.catch_warnings():
         warnings.simplefilter("always", HydroIlqrWarning)
@@ -109,13 +123,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HydroIlqrError as exc:
         if debug:
             raise
-        print(f"hydroilqr: error: {exc}", file=sys.stderr)
+        print(f"hydroilqr: error: {_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # permissions, a full disk, a vanished file: the user's to fix
         if debug:
             raise
         where = f": {exc.filename}" if exc.filename else ""
-        print(f"hydroilqr: error: {exc.strerror or one_line(exc)}{where}", file=sys.stderr)
+        print(f"hydroilqr: error: {_line(exc.strerror or one_line(exc))}{_line(where)}",
+              file=sys.stderr)
         return 2
     except Exception as exc:  # a bug: say so in one line, never hide it
         if debug:

@@ -76,14 +76,19 @@ def _positive_float(text: str) -> float:
     return value
 
 
+#: Largest --push velocity change, m/s (a shove, not a launch: the recovery is what is measured).
+MAX_PUSH = 100.0
+
+
 def _push(text: str) -> tuple[float, float]:
     try:
         values = [float(t) for t in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 2 or not all(np.isfinite(values)) or values[0] < 0:
-        raise argparse.ArgumentTypeError(f"expected T,VY (time >= 0 s, velocity m/s), got "
-                                         f"{text!r}")
+    if (len(values) != 2 or not all(np.isfinite(values)) or values[0] < 0
+            or abs(values[1]) > MAX_PUSH):
+        raise argparse.ArgumentTypeError(f"expected T,VY (time >= 0 s, velocity within "
+                                         f"+-{MAX_PUSH:g} m/s), got {text!r}")
     return values[0], values[1]
 
 

@@ -26,7 +26,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 
-from hydroilqr.core.errors import InputError, as_array, real_array
+from hydroilqr.core.errors import MAX_WEIGHT, InputError, as_array, real_array
 from hydroilqr.core.state import _quat_conj, _quat_mul, quat_log, so3_left_jacobian_inverse
 from hydroilqr.costs.base import CostTerm, TermExpansion
 from hydroilqr.model.dynamics import DrakeDynamics
@@ -69,6 +69,8 @@ def _weight(name: str, value, size: int | None) -> np.ndarray | float:
         raise InputError(f"{name} must be a number or {size} numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise InputError(f"{name} must be finite and non-negative, got {arr.tolist()}")
+    if np.any(arr > MAX_WEIGHT):  # the cap of Q and R: beyond it a cost overflows to inf
+        raise InputError(f"{name} must be at most {MAX_WEIGHT:.0e}, got {np.max(arr):.3g}")
     return float(arr) if arr.ndim == 0 else arr
 
 

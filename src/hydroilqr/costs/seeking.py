@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError
+from hydroilqr.core.errors import MAX_WEIGHT, InputError
 from hydroilqr.costs.base import (
     CostSum,
     RunningCost,
@@ -30,8 +30,9 @@ class _GapTerm:
                  margin: float) -> None:
         if not pairs:
             raise InputError("contact seeking needs at least one body pair")
-        if not (np.isfinite(weight) and weight > 0):
-            raise InputError(f"contact-seeking weight must be > 0, got {weight!r}")
+        if not (np.isfinite(weight) and 0 < weight <= MAX_WEIGHT):
+            raise InputError(f"contact-seeking weight must be > 0 and at most {MAX_WEIGHT:.0e}, "
+                             f"got {weight!r}")
         if not (np.isfinite(margin) and margin >= 0):
             raise InputError(f"contact-seeking margin must be >= 0 m, got {margin!r}")
         self.dynamics = dynamics

@@ -60,29 +60,38 @@ def readable_log_axis(axis) -> None:
 
 def convergence_png(results: Mapping[str, SolveResult], title: str = "",
                     fmt: str = "png") -> bytes:
-    """Cost after each iteration (log scale) for one or more labelled solves; of a portfolio,
-    the winning member's curve and where each other member ended (its own seconds)."""
+    """Cost after each iteration (log scale; linear if some cost is 0) for one or more labelled
+    solves; of a portfolio, the winning member's curve and where each other member ended (its
+    own seconds)."""
     fig, (ax_cost, ax_time) = _figure(1, 2, figsize=(10, 3.8))
+    plotted = []
     for label, result in results.items():
         h = result.history_arrays()
         iterations = np.concatenate([[0], h["iteration"]])
         costs = np.concatenate([[result.initial_cost], h["cost"]])
         name = f"{label}: {result.member}" if result.member else label
-        ax_cost.semilogy(iterations, costs, marker=".", label=f"{name} ({result.cost:.4g})")
+        ax_cost.plot(iterations, costs, marker=".", label=f"{name} ({result.cost:.4g})")
         elapsed = np.concatenate([[0.0], np.cumsum(result.iteration_times())])
-        ax_time.semilogy(elapsed, costs, marker=".", label=name)
+        ax_time.plot(elapsed, costs, marker=".", label=name)
+        plotted.extend(costs)
         for other in result.members:
             if other.get("chosen"):
                 continue
             text = f"{label}: {other['name']} ({other['cost']:.4g}, {other['status']})"
-            ax_cost.semilogy([other["iterations"]], [other["cost"]], "x", label=text)
-            ax_time.semilogy([other["time_s"]], [other["cost"]], "x", label=text)
+            ax_cost.plot([other["iterations"]], [other["cost"]], "x", label=text)
+            ax_time.plot([other["time_s"]], [other["cost"]], "x", label=text)
+            plotted.append(other["cost"])
+    plotted = np.asarray(plotted, dtype=float)
+    # A log axis needs positive values (a cost of exactly 0 made matplotlib warn).
+    log = bool(np.any(plotted > 0) and np.all(plotted[np.isfinite(plotted)] > 0))
     ax_cost.set_xlabel("iteration")
     ax_cost.set_ylabel("cost")
     ax_time.set_xlabel("solver time [s]")
     ax_time.set_ylabel("cost")
     for ax in (ax_cost, ax_time):
-        readable_log_axis(ax.yaxis)
+        if log:
+            ax.set_yscale("log")
+            readable_log_axis(ax.yaxis)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     if title:

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, check_choice, positive_int
+from hydroilqr.core.errors import MAX_WEIGHT, InputError, check_choice, positive_int
 from hydroilqr.costs.base import CostSum
 from hydroilqr.costs.frame import FramePositionTerm
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
@@ -43,6 +43,9 @@ from hydroilqr.models.mini_cheetah import (
 )
 from hydroilqr.problem import Problem, check_horizon_fits
 
+#: Bounds of the run's numbers, far past the robot (3.7 m/s at most, legs 0.4 m long) and far
+#: below where the targets or the prior's cost overflow. The prior's weight has Q's cap.
+MAX_SPEED, MAX_DURATION, MAX_SWING = 100.0, 1e4, 10.0
 Q_GROUPS = (2.0, 1.0, 0.0, 0.01, 0.01, 0.01)
 QF_GROUPS = (10.0, 5.0, 0.1, 1.0, 1.0, 0.01)
 
@@ -128,16 +131,19 @@ class MiniCheetahParams:
 
     def __post_init__(self) -> None:
         positive_int("window", self.window)
-        if not np.isfinite(self.v_des):
-            raise InputError(f"v_des must be a finite speed in m/s, got {self.v_des!r}")
-        if not (np.isfinite(self.ramp_time) and self.ramp_time >= 0):
-            raise InputError(f"ramp_time must be a finite duration >= 0 s, got "
+        if not (np.isfinite(self.v_des) and abs(self.v_des) <= MAX_SPEED):
+            raise InputError(f"v_des must be a speed within +-{MAX_SPEED:g} m/s, got "
+                             f"{self.v_des!r}")
+        if not (np.isfinite(self.ramp_time) and 0 <= self.ramp_time <= MAX_DURATION):
+            raise InputError(f"ramp_time must be a duration in [0, {MAX_DURATION:g}] s, got "
                              f"{self.ramp_time!r}")
-        for name in ("trot_prior", "trot_period", "swing_height"):
+        for name, most in (("trot_prior", MAX_WEIGHT), ("trot_period", MAX_DURATION),
+                           ("swing_height", MAX_SWING)):
             value = getattr(self, name)
             bound = "> 0" if name == "trot_period" else ">= 0"
-            if not (np.isfinite(value) and value >= 0) or (name == "trot_period" and value == 0):
-                raise InputError(f"{name} must be finite and {bound}, got {value!r}")
+            if (not (np.isfinite(value) and 0 <= value <= most)
+                    or (name == "trot_period" and value == 0)):
+                raise InputError(f"{name} must be {bound} and at most {most:g}, got {value!r}")
 
     def target_velocity(self, k: int) -> float:
         """Target forward speed (m/s) at absolute knot k."""

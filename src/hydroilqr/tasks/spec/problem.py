@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_array, as_vector, check_choice, real_array
+from hydroilqr.core.errors import (
+    MAX_WEIGHT,
+    InputError,
+    as_array,
+    as_vector,
+    check_choice,
+    real_array,
+)
 from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from hydroilqr.costs.frame import (
     FrameOrientationTerm,
@@ -109,6 +116,9 @@ def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, h
     """The running and terminal terms of one ``[[cost.frame]]`` entry."""
     weights = {k: _nonnegative(k, entry.get(k, 0.0)) for k in
                ("weight", "terminal_weight", "rotation_weight", "terminal_rotation_weight")}
+    for key, value in weights.items():
+        if value > MAX_WEIGHT:  # the cap of Q: beyond it the cost overflows to inf
+            raise InputError(f"{key} must be at most {MAX_WEIGHT:.0e}, got {value:.3g}")
     if "target" not in entry and "rotation_target" not in entry:
         raise InputError("needs a target or a rotation_target")
     dt, run, end = dynamics.time_step, [], []
