@@ -237,3 +237,20 @@ def test_an_overflowing_cost_is_inf_without_a_warning():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert problem.cost(xs, us) == np.inf
+
+
+# Item 10 (part): a full disk gave no path.
+def test_a_full_disk_names_the_file(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr("hydroilqr.storage.atomic.os.fsync", full)
+    out = tmp_path / "out"
+    code, _, err = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "5",
+                           "--max-iterations", "1", "--workers", "1", "-o", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "No space left on device" in err and str(out / "result.npz") in err, err
+    assert not [p for p in out.iterdir() if p.suffix == ".tmp"]

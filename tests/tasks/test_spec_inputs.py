@@ -4,7 +4,7 @@ nothing written; never an internal error, a Drake abort or a silently converted 
 import textwrap
 
 import pytest
-from test_model_file import write_bare, write_spec
+from test_model_file import BARE_ACTUATED, write_bare, write_spec
 
 from hydroilqr.cli.app import main
 from hydroilqr.core.errors import InputError
@@ -204,3 +204,94 @@ def test_a_cost_of_zero_plots_without_a_warning(tmp_path, capsys):
         warnings.simplefilter("always")
         assert convergence_png({"default": result}).startswith(b"\x89PNG")
     assert [str(w.message) for w in caught] == []
+
+
+# Item 10: misleading messages.
+BARE_NO_GROUND = BARE_ACTUATED.replace('ground = { shape = "halfspace" }\n', "")
+FREE_BOX = """[[model.bodies]]
+name = "b"
+shape = "box"
+size = {size}
+xyz = [0.5, 0, 0.3]
+{more}
+"""
+
+
+def test_a_joint_actuated_twice_by_the_spec_says_so(tmp_path, capsys):
+    rest = "[[model.actuators]]\njoint = 'shoulder'\n[contact]\ncompliance = 'rigid'\n"
+    assert_refused(capsys, tmp_path, write_bare(tmp_path, rest=rest),
+                   ["[[model.actuators]] names joint 'shoulder' twice"])
+
+
+def test_a_missing_mesh_in_a_declared_package_is_not_a_missing_package(tmp_path, capsys):
+    spec = write_bare(tmp_path)
+    urdf = tmp_path / "arm_description" / "arm.urdf"
+    urdf.write_text(urdf.read_text().replace("knob.obj", "missing.stl"))
+    code, err, _ = run_spec(capsys, tmp_path, spec)
+    assert code == 2 and "mesh file not found" in err and "missing.stl" in err, err
+    assert "add package" not in err and "package_paths" not in err
+
+
+def test_a_corrupt_stl_is_not_a_missing_module(tmp_path, capsys):
+    spec = write_bare(tmp_path)
+    urdf = tmp_path / "arm_description" / "arm.urdf"
+    urdf.write_text(urdf.read_text().replace("knob.obj", "knob.stl"))
+    (tmp_path / "arm_description" / "knob.stl").write_bytes(b"solid x \x00\xff\xfe" * 30)
+    code, err, _ = run_spec(capsys, tmp_path, spec)
+    assert code == 2 and "knob.stl" in err and len(err.strip().splitlines()) == 1, err
+    assert "No module named" not in err and "charset_normalizer" not in err
+
+
+def test_a_huge_time_step_names_the_time_step(tmp_path, capsys):
+    spec = replaced(write_spec(tmp_path), "time_step = 0.01", "time_step = 1e300")
+    code, err, _ = run_spec(capsys, tmp_path, spec)
+    assert code == 2 and "time_step must be at most 1 s" in err and "Q entries" not in err
+
+
+def test_two_rigid_geometries_in_contact_are_named(tmp_path, capsys):
+    rest = FREE_BOX.format(size="[0.1, 0.1, 0.1]", more="") + "[contact]\ncompliance = 'rigid'\n"
+    spec = write_bare(tmp_path, model=BARE_NO_GROUND, rest=rest)
+    code, err, _ = run_spec(capsys, tmp_path, spec)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    for word in ("geometry 'pusher::tip' of body 'arm'", "geometry 'b::b' of body 'b'",
+                 "both are rigid", "compliant"):
+        assert word in err, err
+    assert "with id" not in err and "fallback" not in err and not err.strip().endswith("...")
+
+
+def test_a_body_size_prints_as_numbers_and_names_the_body(tmp_path, capsys):
+    for size, words in (("[0, 1, 1]", ["[[model.bodies]] 'b'", "got [0.0, 1.0, 1.0]"]),
+                        ("[1e300, 1, 1]", ["[[model.bodies]] 'b'", "at most 1000 m"])):
+        rest = FREE_BOX.format(size=size, more="mass = 1.0") + "[contact]\ncompliance = 'rigid'\n"
+        code, err, _ = run_spec(capsys, tmp_path, write_bare(tmp_path, rest=rest))
+        assert code == 2 and "np.float64" not in err and "inertia" not in err.lower(), err
+        for word in words:
+            assert word in err, err
+
+
+def test_a_bad_mesh_cache_says_it_is_the_cache(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("HYDROILQR_CACHE", str(tmp_path / "cache-file"))
+    (tmp_path / "cache-file").write_text("a file, not a directory")
+    spec = write_bare(tmp_path)
+    urdf = tmp_path / "arm_description" / "arm.urdf"
+    urdf.write_text(urdf.read_text().replace("knob.obj", "knob.stl"))
+    import trimesh
+
+    trimesh.creation.box((0.04, 0.04, 0.04)).export(tmp_path / "arm_description" / "knob.stl")
+    code, err, _ = run_spec(capsys, tmp_path, spec)
+    assert code == 2 and "HYDROILQR_CACHE" in err and "cache" in err, err
+
+
+def test_seek_contact_with_a_pair_without_a_distance_says_why(tmp_path, capsys):
+    rest = FREE_BOX.format(size="[0.1, 0.1, 0.1]", more="mass = 1.0").replace(
+        "[0.5, 0, 0.3]", "[0.2, 0, 0.05]") + "[contact]\ncompliance = 'rigid'\n"
+    spec = write_bare(tmp_path, rest=rest)
+    replaced(spec, "x0 = [0.0, 0.0]", "x0 = [0, 0, 1, 0, 0, 0, 0.2, 0, 0.05, 0, 0, 0, 0, 0, 0]")
+    replaced(replaced(spec, "Q = [1.0, 0.01]", "Q = 1.0"), "Qf = [100.0, 1.0]", "Qf = 1.0")
+    code, _, err = run_cli(capsys, "solve", "model", "--spec", str(spec), "--seek-contact",
+                           "b,world", "-o", str(tmp_path / "out"))
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    # The half space's box twin (world/ground_box) pairs with compliant geometry only.
+    assert "no signed distance for b-world/ground" in err, err
+    assert "pairs that have one: arm-b" in err, err
+    assert "bodies with geometry" not in err

@@ -42,9 +42,7 @@ class _GapTerm:
         found = {frozenset(_names(p)) for p in dynamics.signed_distances(dynamics.default_state())}
         for a, b in self.pairs:
             if not any(_matches(a, b, names) for names in found):
-                known = sorted({n for names in found for n in names})
-                raise InputError(f"no collision geometry pair between bodies {a!r} and {b!r} "
-                                 f"(bodies with geometry: {', '.join(known)})")
+                raise InputError(_no_pair_message(a, b, found, _candidates(dynamics)))
 
     def gaps(self, x: np.ndarray, gradients: bool) -> list[tuple[float, np.ndarray | None]]:
         """Per named pair: its smallest signed distance (over geometry pairs) and gradient."""
@@ -75,6 +73,33 @@ class _GapTerm:
 
 def _names(pair) -> tuple[str, str]:
     return pair.body_a, pair.body_b
+
+
+def _candidates(dynamics: DrakeDynamics) -> set[frozenset]:
+    """Body names (``world/<geometry>`` on the world) of every pair that may collide, with or
+    without a signed distance."""
+    plant, inspector = dynamics.plant, dynamics.scene_graph.model_inspector()
+
+    def name(geometry) -> str:
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry))
+        if body.index() == plant.world_body().index():
+            return f"world/{inspector.GetName(geometry)}"
+        return body.name()
+
+    return {frozenset((name(a), name(b))) for a, b in inspector.GetCollisionCandidates()}
+
+
+def _no_pair_message(a: str, b: str, found: set[frozenset], candidates: set[frozenset]) -> str:
+    """Why (a, b) cannot be priced, and the pairs that can: the body names alone would list a
+    geometry (a half space's box twin, say) that pairs with other bodies only."""
+    def text(names) -> str:
+        return "-".join(sorted(names))
+
+    lost = sorted(text(n) for n in candidates - found if _matches(a, b, n))
+    why = (f"; Drake computes no signed distance for {', '.join(lost)} (e.g. a half space "
+           "against a box)" if lost else "")
+    return (f"no collision geometry pair between bodies {a!r} and {b!r} has a signed "
+            f"distance{why}; pairs that have one: {', '.join(sorted(map(text, found)))}")
 
 
 def _matches(a: str, b: str, names: frozenset) -> bool:

@@ -21,6 +21,7 @@ What model files contain is handled as follows:
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from typing import Literal, get_args
@@ -48,7 +49,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia, UnitInertia
 
-from hydroilqr.core.errors import InputError, brief, check_choice
+from hydroilqr.core.errors import InputError, brief, check_choice, one_line
 
 Compliance = Literal["compliant", "rigid"]
 COMPLIANCES: tuple[str, ...] = get_args(Compliance)
@@ -56,6 +57,8 @@ PrimitiveShape = Literal["box", "sphere", "cylinder"]
 PRIMITIVE_SHAPES: tuple[str, ...] = get_args(PrimitiveShape)
 # Sizes each primitive takes: box (x, y, z) edge lengths, sphere (r), cylinder (r, length).
 SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2}
+#: Largest primitive dimension, m (the paper's ground is 25 m; a kilometre is no contact problem).
+MAX_SIZE = 1e3
 MARKER_SIZE = 0.002
 #: Largest value of each material number. Far past anything physical (moduli are below 1e12 Pa,
 #: friction coefficients below about 2, dissipation below about 100 s/m), and far below where
@@ -283,6 +286,27 @@ def describe_geometry(plant: MultibodyPlant, inspector, geometry: GeometryId) ->
             f"(model instance {instance!r})")
 
 
+# Drake's refusal of a rigid-rigid contact: "... two rigid objects (Sphere with id 20, Box with
+# id 26) ...".
+_RIGID_PAIR = re.compile(r"two rigid objects \((\w+) with id (\d+), (\w+) with id (\d+)\)")
+
+
+def drake_failure(plant: MultibodyPlant, scene_graph: SceneGraph, exc: Exception) -> str:
+    """Drake's error on one line; two rigid geometries in contact are named as a user can find
+    them (Drake gives shape types, internal ids and a point-contact fallback this library
+    refuses)."""
+    match = _RIGID_PAIR.search(str(exc))
+    if match is None:
+        return one_line(exc)
+    inspector = scene_graph.model_inspector()
+    ids = {g.get_value(): g for g in inspector.GetAllGeometryIds()}
+    names = [describe_geometry(plant, inspector, ids[int(i)]) if int(i) in ids else f"a {shape}"
+             for shape, i in (match.groups()[:2], match.groups()[2:])]
+    return (f"{names[0]} and {names[1]} touch and both are rigid: strict hydroelastic contact "
+            "needs one of them compliant (compliance = \"compliant\" in the spec's [contact] or "
+            "[[contact.bodies]], or a compliant ContactProperties in the builder)")
+
+
 def check_hydroelastic(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
     """Raises if a geometry that can collide lacks hydroelastic properties (strict contact).
 
@@ -319,9 +343,12 @@ def primitive_shape(shape: str, size) -> Shape:
     check_choice("shape", shape, PRIMITIVE_SHAPES)
     values = np.atleast_1d(np.asarray(size, dtype=float)) if _numeric(size) else None
     count = SHAPE_SIZES[shape]
+    shown = values.tolist() if values is not None else brief(size)  # [0.1], not np.float64(0.1)
     if (values is None or values.ndim != 1 or values.shape[0] != count
             or not np.all(np.isfinite(values)) or np.any(values <= 0)):
-        raise InputError(f"a {shape}'s size must be {count} positive numbers (m), got {size!r}")
+        raise InputError(f"a {shape}'s size must be {count} positive numbers (m), got {shown}")
+    if np.any(values > MAX_SIZE):  # the inertia of a larger one overflows
+        raise InputError(f"a {shape}'s size must be at most {MAX_SIZE:g} m, got {shown}")
     if shape == "box":
         return Box(*values)
     if shape == "sphere":
@@ -330,8 +357,9 @@ def primitive_shape(shape: str, size) -> Shape:
 
 
 def _numeric(value) -> bool:
-    items = value if isinstance(value, list | tuple) else [value]
-    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in items)
+    items = value if isinstance(value, list | tuple | np.ndarray) else [value]
+    return all(isinstance(v, int | float | np.integer | np.floating)
+               and not isinstance(v, bool | np.bool_) for v in items)
 
 
 def solid_inertia(shape: Shape, mass: float) -> SpatialInertia:

@@ -32,13 +32,15 @@ from hydroilqr.core.errors import (
     one_line,
 )
 from hydroilqr.core.state import StateSpace
-from hydroilqr.model.contact import check_hydroelastic
+from hydroilqr.model.contact import check_hydroelastic, drake_failure
 from hydroilqr.model.recipes import register_system, system_from_recipe
 
 ContactApproximation = Literal["lagged", "sap", "similar"]
 ContactModel = Literal["hydroelastic", "hydroelastic_with_fallback", "point"]
 CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
 CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
+#: Longest discrete step, s: contact needs many steps per second (the examples take 5-10 ms).
+MAX_TIME_STEP = 1.0
 
 
 def _first_bad(values: np.ndarray) -> str:
@@ -89,7 +91,7 @@ class DynamicsConfig:
     """How the plant is discretized.
 
     Attributes:
-        time_step: Discrete step dt in seconds (> 0).
+        time_step: Discrete step dt in seconds (> 0, at most 1).
         contact_approximation: Drake's discrete contact solver: ``lagged`` (default; convex,
             smooth in the state), ``sap`` or ``similar``.
         contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
@@ -116,6 +118,9 @@ class DynamicsConfig:
             raise InputError(
                 f"time_step must be a positive number of seconds, got {self.time_step}"
             )
+        if self.time_step > MAX_TIME_STEP:  # else its errors surface as a Q times dt too large
+            raise InputError(f"time_step must be at most {MAX_TIME_STEP:g} s, got "
+                             f"{self.time_step:g}")
         check_choice("contact approximation", self.contact_approximation, CONTACT_APPROXIMATIONS)
         check_choice("contact model", self.contact_model, CONTACT_MODELS)
 
@@ -331,7 +336,7 @@ class DrakeDynamics:
         try:
             x_next = self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value()
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
         return x_next.copy()
@@ -387,7 +392,7 @@ class DrakeDynamics:
         try:
             out = plant_ad.EvalUniquePeriodicDiscreteUpdate(plant_context_ad).value()
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         value = ExtractValue(out)[:, 0]
         if not np.isfinite(value).all():
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
@@ -403,7 +408,7 @@ class DrakeDynamics:
         try:
             return self.plant.get_contact_results_output_port().Eval(self._plant_context)
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
 
     def contact_pairs(self, x: np.ndarray, u: np.ndarray) -> list[tuple[str, str, int]]:
         """(body, body, number of contact-surface faces) for each hydroelastic contact of a step."""

@@ -40,7 +40,10 @@ def resolve_uri(uri: str, base: Path, package_map: PackageMap) -> Path:
         try:
             return Path(package_map.ResolveUrl(uri))
         except RuntimeError as exc:
-            package = uri.split("://", 1)[1].split("/", 1)[0]
+            package, _, rest = uri.split("://", 1)[1].partition("/")
+            if package_map.Contains(package):  # the package is there; the file is not
+                raise InputError(f"mesh file not found: {Path(package_map.GetPath(package)) / rest}"
+                                 f" ({uri!r}, in package {package!r})") from exc
             raise InputError(f"cannot resolve {uri!r}: add package {package!r} to [model] "
                              f"package_paths ({one_line(exc, 120)})") from exc
     if uri.startswith("file://"):
@@ -51,7 +54,14 @@ def resolve_uri(uri: str, base: Path, package_map: PackageMap) -> Path:
 def _atomic_write(path: Path, data: bytes) -> None:
     # Worker processes rebuild the same system at once: each writes its own temporary file and
     # renames it (io's one atomic writer), so a reader never sees a partial file.
-    write_files_atomically({path: data})
+    try:
+        write_files_atomically({path: data})
+    except (OSError, InputError) as exc:
+        where = ("HYDROILQR_CACHE" if os.environ.get("HYDROILQR_CACHE")
+                 else "the default cache ~/.cache/hydroilqr/meshes")
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else one_line(exc)
+        raise InputError(f"cannot write the converted-mesh cache {path.parent} ({where}): "
+                         f"{reason}; point HYDROILQR_CACHE at a writable directory") from exc
 
 
 def convert_mesh(source: Path, directory: Path | None = None) -> Path:
@@ -79,6 +89,10 @@ def convert_mesh(source: Path, directory: Path | None = None) -> Path:
         text = trimesh.exchange.obj.export_obj(mesh, include_normals=True,
                                                include_color=False, include_texture=False)
     except Exception as exc:  # trimesh raises many kinds for bad or unsupported files
+        if isinstance(exc, ImportError) and source.suffix.lower() != ".dae":
+            # trimesh reaches for optional modules (charset_normalizer) on files it cannot parse
+            raise InputError(f"cannot convert mesh {source}: it is not a readable "
+                             f"{source.suffix[1:].upper()} file (convert it to .obj)") from exc
         raise InputError(f"cannot convert mesh {source}: {one_line(exc, 150)} (convert it to "
                          ".obj, or install pycollada for .dae)") from exc
     if len(mesh.faces) == 0:

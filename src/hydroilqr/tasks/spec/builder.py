@@ -71,7 +71,9 @@ class ModelFileBuilder:
             _check_weld(plant, weld.frame)
             pose = RigidTransform(RollPitchYaw(weld.rpy), np.asarray(weld.xyz, dtype=float))
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(weld.frame), pose)
-        for actuator in self.actuators:
+        for i, actuator in enumerate(self.actuators):
+            if any(a.joint == actuator.joint for a in self.actuators[:i]):
+                raise InputError(f"[[model.actuators]] names joint {actuator.joint!r} twice")
             _add_actuator(plant, actuator)
         if plant.num_actuators() == 0:
             joints = [j.name() for j in _movable_joints(plant)]
@@ -131,11 +133,14 @@ def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuil
         mass = item.get("mass")
         bodies.append(BodySpec(
             name, _string(f"{where} shape", item["shape"]),
-            tuple(as_vector(f"{where} size", item["size"])),
+            tuple(float(v) for v in as_vector(f"{where} size", item["size"])),
             tuple(as_vector(f"{where} xyz", item.get("xyz", [0] * 3), 3)),
             tuple(as_vector(f"{where} rpy", item.get("rpy", [0] * 3), 3)),
             None if mass is None else _number(f"{where} mass", mass), material))
-        primitive_shape(bodies[-1].shape, list(bodies[-1].size))  # checks shape and size now
+        try:  # checks shape and size now, naming the body
+            primitive_shape(bodies[-1].shape, list(bodies[-1].size))
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from exc
     actuators = []
     for item in _tables(model.get("actuators", []), "model.actuators", ACTUATOR_KEYS):
         if "joint" not in item:
