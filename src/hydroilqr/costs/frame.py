@@ -88,6 +88,12 @@ def _quaternions(value) -> np.ndarray:
     arr = real_array("rotation_target", value)
     if arr.shape[-2:] == (3, 3):
         mats = as_array("rotation_target", arr, arr.shape).reshape(-1, 3, 3)
+        # Drake checks orthonormality only in debug builds: a scaled or mirrored matrix would
+        # give a quaternion of some other rotation.
+        gram = np.swapaxes(mats, -1, -2) @ mats
+        if not (np.allclose(gram, np.eye(3), atol=1e-6) and np.all(np.linalg.det(mats) > 0)):
+            raise InputError("rotation_target matrices must be rotations (orthonormal, "
+                             "determinant +1)")
         try:
             quats = [RotationMatrix(m).ToQuaternion().wxyz() for m in mats]
         except RuntimeError as exc:

@@ -131,11 +131,12 @@ class ILQR:
             "max_iterations", max_iterations)
         if mu0 is not None:
             mu0 = _nonnegative("mu0", mu0)
+        if not isinstance(problem, Problem):
+            raise InputError(f"start(problem, ...) needs a hydroilqr Problem, got "
+                             f"{type(problem).__name__}")
         capacity = self.pool.size if self.pool is not None else 1
         if workers is not None:
-            workers = _positive_int("workers", workers)
-            if workers > capacity:
-                raise InputError(f"workers must be at most the pool's {capacity}, got {workers}")
+            workers = self._checked_workers(workers)
         dyn = problem.dynamics
         N, nu = problem.horizon, problem.nu
         us = problem.check_inputs(np.zeros((N, nu)) if us0 is None else us0)
@@ -162,6 +163,14 @@ class ILQR:
             started=started,
         )
 
+    def _checked_workers(self, workers) -> int:
+        """A worker count for one solve or step: 1 <= workers <= the pool's size."""
+        capacity = self.pool.size if self.pool is not None else 1
+        workers = _positive_int("workers", workers)
+        if workers > capacity:
+            raise InputError(f"workers must be at most the pool's {capacity}, got {workers}")
+        return workers
+
     def step(self, state: SolverState, workers: int | None = None) -> IterationRecord:
         """One iteration: Jacobians if the trajectory changed, the backward pass (raising mu
         until it succeeds), the line search and the mu schedule.
@@ -178,7 +187,7 @@ class ILQR:
             raise HydroIlqrError(f"the solve has already stopped ({state.status.value})")
         opts = self.options
         problem = state.problem
-        workers = state.workers if workers is None else workers
+        workers = state.workers if workers is None else self._checked_workers(workers)
         iteration = state.iteration + 1
         cost, mu = state.cost, state.mu
         t0 = t1 = time.perf_counter()

@@ -113,14 +113,59 @@ def save_result(
     if not isinstance(result, SolveResult):
         raise InputError(f"save_result(directory, result, ...) needs a SolveResult as result, "
                          f"got {type(result).__name__}")
+    for name, value, method in (("problem", problem, "describe"), ("options", options, "to_dict")):
+        if value is not None and not callable(getattr(value, method, None)):
+            raise InputError(f"save_result {name} must be a hydroilqr "
+                             f"{'Problem' if name == 'problem' else 'SolverOptions'} (or None), "
+                             f"got {type(value).__name__}")
+    _check_extra(extra, summary)
+    attachments = _checked_attachments(attachments)
     directory = Path(directory)
     check_output_dir(directory, "result directory")
     files = bundle_files(directory, RESULT_NPZ, result_arrays(result), RESULT_JSON,
                          result_metadata(result, problem, options, summary, extra))
-    for name, data in (attachments or {}).items():
+    for name, data in attachments.items():
         files[directory / name] = data
     write_files_atomically(files)
     return directory
+
+
+#: Top-level ``result.json`` entries the library writes and :func:`load_result` reads.
+RESERVED_KEYS = frozenset({
+    "format", "created", "status", "hint", "converged", "cost", "initial_cost", "iterations",
+    "accepted_iterations", "solve_time", "derivative_method", "final_regularization",
+    "policy_time", "member", "members", "phase_times", "state_space", "versions", "problem",
+    "options", "summary", "files"})
+
+
+def _check_extra(extra, summary) -> None:
+    if extra is not None and not isinstance(extra, dict):
+        raise InputError(f"save_result extra must be a dict, got {type(extra).__name__}")
+    if summary is not None and not isinstance(summary, dict):
+        raise InputError(f"save_result summary must be a dict, got {type(summary).__name__}")
+    taken = sorted(str(k) for k in (extra or {}) if str(k) in RESERVED_KEYS)
+    if taken:
+        raise InputError(f"save_result extra key {taken[0]!r} would replace what "
+                         f"result.json records itself; choose another name")
+
+
+def _checked_attachments(attachments) -> dict[str, bytes]:
+    """Attachments as plain file names in the result directory, none of them the bundle's."""
+    if attachments is None:
+        return {}
+    if not isinstance(attachments, dict):
+        raise InputError(f"attachments must map file names to bytes, got "
+                         f"{type(attachments).__name__}")
+    for name, data in attachments.items():
+        if (not isinstance(name, str) or not name or Path(name).name != name
+                or name in (".", "..") or "\\" in name):
+            raise InputError(f"attachment name {name!r} must be a plain file name (no "
+                             "directories): attachments go into the result directory")
+        if name in (RESULT_NPZ, RESULT_JSON) or name.startswith("."):
+            raise InputError(f"attachment name {name!r} is taken by the result's own files")
+        if not isinstance(data, bytes | bytearray | memoryview):
+            raise InputError(f"attachment {name!r} must be bytes, got {type(data).__name__}")
+    return {name: bytes(data) for name, data in attachments.items()}
 
 
 @dataclass(frozen=True)
