@@ -295,3 +295,54 @@ def test_seek_contact_with_a_pair_without_a_distance_says_why(tmp_path, capsys):
     assert "no signed distance for b-world/ground" in err, err
     assert "pairs that have one: arm-b" in err, err
     assert "bodies with geometry" not in err
+
+
+# Item 13: names that said something else.
+def test_the_solve_line_names_solve_time_as_result_json_does(tmp_path, capsys):
+    import json
+
+    spec = write_spec(tmp_path)
+    code, stdout, err = run_cli(capsys, "solve", "model", "--spec", str(spec),
+                                "--max-iterations", "1", "--workers", "1", "-o",
+                                str(tmp_path / "out"))
+    assert code == 0, err
+    line = json.loads(stdout.strip().splitlines()[-1])
+    saved = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert "solve_time_s" not in line
+    assert line["solve_time"] == pytest.approx(saved["solve_time"], abs=1e-3)
+
+
+def test_every_summary_key_of_a_spec_run_is_documented(tmp_path):
+    from pathlib import Path
+
+    from hydroilqr.tasks.spec import EXAMPLE, problem_from_spec, read_spec
+
+    spec = write_spec(tmp_path)
+    spec.write_text(spec.read_text() + FRAME_ENTRY.format(target="[0.5, 0.0, 0.3]"))
+    problem, us = problem_from_spec(read_spec(spec))
+    summary = EXAMPLE.summarize(problem, problem.dynamics.rollout(problem.x0, us), us)
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "own_robot.md").read_text()
+    section = " ".join(docs.split("### The summary", 1)[1].split("\n## ", 1)[0].split())
+    assert set(summary) == {"final_state_error", "final_frame_errors", "max_input_over_limit"}
+    for key in summary:
+        assert f"`{key}`" in section, key
+    assert "|u| / effort limit" in section  # a ratio, not an excess
+
+
+def test_drake_messages_name_the_users_file_not_the_converted_copy(tmp_path, capsys, caplog):
+    import logging
+
+    import trimesh
+
+    spec = write_bare(tmp_path)
+    urdf = tmp_path / "arm_description" / "arm.urdf"
+    urdf.write_text(urdf.read_text().replace("knob.obj", "knob.stl").replace(
+        "<limit ", '<calibration rising="0"/><limit '))
+    trimesh.creation.box((0.04, 0.04, 0.04)).export(tmp_path / "arm_description" / "knob.stl")
+    with caplog.at_level(logging.WARNING, logger="drake"):
+        run_spec(capsys, tmp_path, spec)
+    warned = [r.getMessage() for r in caplog.records if "calibration" in r.getMessage()]
+    assert warned and all(str(urdf) in m and ".cache" not in m for m in warned), warned
+    urdf.write_text(urdf.read_text().replace("<limit ", '<mimic joint="nope"/><limit '))
+    code, err, _ = run_spec(capsys, tmp_path, spec)
+    assert code == 2 and f"{urdf}:" in err and "hydroilqr/meshes" not in err, err

@@ -119,12 +119,12 @@ def run(args: argparse.Namespace) -> int:
                 "status": result.status.value,
                 "cost": round(result.cost, 6),
                 "iterations": result.iterations,
-                "solve_time_s": round(result.solve_time, 3),
+                "solve_time": round(result.solve_time, 3),  # seconds, as in result.json
                 **({"member": result.member} if result.member else {}),
                 "output": str(out),
                 **({"hint": result.hint} if result.hint else {}),
                 **({"warm_start_iterations": sum(r["iterations"] for r in stage_records),
-                    "warm_start_time_s": round(sum(r["solve_time"] for r in stage_records), 3)}
+                    "warm_start_time": round(sum(r["solve_time"] for r in stage_records), 3)}
                    if stage_records else {}),
                 **{k: v for k, v in summary.items() if not isinstance(v, list)},
             }

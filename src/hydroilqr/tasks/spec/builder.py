@@ -3,6 +3,7 @@ added actuators and bodies, contact properties, ground and gravity (:class:`Mode
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,12 +60,18 @@ class ModelFileBuilder:
             if not Path(path).is_file():
                 raise InputError(f"model file not found: {path}")
             prepared = prepare_model_file(path, parser.package_map())
+            # A converted copy keeps the file's lines; Drake's messages name the user's file.
+            rename = _RenamedFile(prepared, str(path))
+            drake_log = logging.getLogger("drake")
+            drake_log.addFilter(rename)
             try:
                 parser.AddModels(prepared)
             except RuntimeError as exc:
                 hint = ("; add it to [model] package_paths" if "unknown package" in str(exc)
                         else "")
-                raise InputError(f"{Path(path).name}: {one_line(exc)}{hint}") from exc
+                raise InputError(f"{Path(path).name}: {rename.text(one_line(exc))}{hint}") from exc
+            finally:
+                drake_log.removeFilter(rename)
         for weld in self.welds:
             if not plant.HasFrameNamed(weld.frame):
                 raise InputError(f"weld frame {weld.frame!r} is not in the model")
@@ -94,6 +101,23 @@ class ModelFileBuilder:
                        scene_graph, z=g.z)
         if self.gravity is not None:
             plant.mutable_gravity_field().set_gravity_vector(np.asarray(self.gravity))
+
+
+class _RenamedFile(logging.Filter):
+    """Shows ``copy`` (a converted model file in the cache) as ``original`` in log records."""
+
+    def __init__(self, copy: str, original: str) -> None:
+        super().__init__()
+        self.copy, self.original = copy, original
+
+    def text(self, message: str) -> str:
+        return message.replace(self.copy, self.original) if self.copy != self.original else message
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        if self.copy != self.original and self.copy in message:
+            record.msg, record.args = self.text(message), ()
+        return True
 
 
 def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuilder:

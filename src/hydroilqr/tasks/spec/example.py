@@ -55,6 +55,8 @@ class ModelFileExample(Example):
         return None
 
     def summarize(self, problem: Problem, xs: np.ndarray, us: np.ndarray) -> dict:
+        """The terminal errors and ``max_input_over_limit``: max over steps and inputs of
+        |u| / effort limit (1 is at the limit; 0 without limits)."""
         return {**terminal_errors(problem.terminal_cost, xs[-1]),
                 "max_input_over_limit": float(np.max(np.abs(us) / problem.dynamics.u_upper))}
 
