@@ -170,6 +170,9 @@ def test_two_outputs_on_one_path_are_refused(cart_pole_result, tmp_path, capsys)
                    ["--snapshots knot 3", "--html"])
     assert_refused(capsys, ["view", str(cart_pole_result), "--filmstrip", "2", "--html",
                             str(cart_pole_result / "filmstrip.png")], ["--filmstrip", "--html"])
+    # A file of the result itself (in result.json's list) would break it.
+    assert_refused(capsys, ["view", str(cart_pole_result), "--html",
+                            str(cart_pole_result / "convergence.png")], ["the result itself"])
     assert _files(cart_pole_result) == before
 
 

@@ -181,17 +181,18 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
     arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
               "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
               "contacts": contacts}
-    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta)
+    figures = {}  # in mpc.json's list of files, as the npz is
     nq = setup.dynamics.state_space.nq
     if setup.dynamics.state_space.quaternion_starts:
         v_des = setup.identity.get("v_des", 0.0)
-        files[out / "velocity.png"] = base_velocity_png(
+        figures["velocity.png"] = base_velocity_png(
             {f"v_des {v_des:g}": (times, result.xs[:, nq + 3], v_des)},
             title=f"{example.name}: forward base velocity")
     if contacts.size:
-        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
-                                                   title=f"{example.name}: foot contact")
-    if args.filmstrip:
+        figures["gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
+                                               title=f"{example.name}: foot contact")
+    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta, figures)
+    if args.filmstrip:  # not listed: 'view --filmstrip' may write another one in its place
         files[out / "filmstrip.png"] = _filmstrip(
             example, setup.dynamics, result.xs, result.time_step, _even_knots(len(result.xs),
                                                                             args.filmstrip),

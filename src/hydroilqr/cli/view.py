@@ -76,9 +76,11 @@ def _outputs(args: argparse.Namespace, html: Path, knots: list[int] | None) -> d
     return out
 
 
-def _check_distinct(outputs: dict[str, Path]) -> None:
-    """Two outputs on one path would silently overwrite each other in the batch."""
-    seen: dict[Path, str] = {}
+def _check_distinct(outputs: dict[str, Path], result: Path, listed) -> None:
+    """Two outputs on one path would silently overwrite each other in the batch, and one on a
+    file of the result (``listed`` in its JSON) would break it."""
+    seen: dict[Path, str] = {(result / str(name)).resolve(): "the result itself"
+                             for name in listed}
     for option, path in outputs.items():
         key = path.resolve()
         if key in seen:
@@ -136,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     if args.filmstrip:  # before anything renders
         _check_filmstrip("--snapshots" if knots else "--filmstrip",
                          len(knots) if knots else args.filmstrip, len(xs))
-    _check_distinct(_outputs(args, html_path, knots))
+    _check_distinct(_outputs(args, html_path, knots), args.result, meta.get("files") or {})
     files = {}
     files[html_path] = record_html(problem.dynamics, xs, dt, title=title, camera=camera,
                                    target=target).encode()

@@ -7,6 +7,12 @@ killed before the commit point leaves the old files untouched (its temporary fil
 by the next writer or reader of that directory); one killed after it leaves a journal that the
 next reader or writer rolls forward (:func:`recover`), so nobody ever sees old and new files
 mixed.
+
+A batch holds an exclusive lock on each of its directories (``flock`` on the directory itself,
+:func:`directory_lock`) from its first temporary file to its last rename, and so do
+:func:`recover` and the bundle readers: two writers of one directory take turns (the later one's
+files win, whole), and no recovery runs while a live batch is between its journal and its
+renames. The kernel drops a killed process's lock.
 """
 
 from __future__ import annotations
@@ -17,8 +23,14 @@ import os
 import re
 import secrets
 import tempfile
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: batches are still atomic, just not mutually excluded
+    fcntl = None
 
 from hydroilqr.core.errors import InputError, one_line
 
@@ -46,9 +58,19 @@ def write_files_atomically(files: dict[Path, bytes]) -> None:
     files = {Path(path): data for path, data in files.items()}
     if not files:
         return
-    for directory in dict.fromkeys(path.parent for path in files):
-        if directory.is_dir():
+    directories = list(dict.fromkeys(path.parent for path in files))
+    for directory in directories:
+        directory.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as locks:
+        for directory in sorted(directories, key=lambda d: os.path.realpath(d)):
+            locks.enter_context(directory_lock(directory))  # one order: no deadlock
+        for directory in directories:
             recover(directory)  # finish or discard an earlier interrupted batch first
+        _write_batch(files)
+
+
+def _write_batch(files: dict[Path, bytes]) -> None:
+    """Temporary files, the commit journal and the renames (the directories locked)."""
     temps: list[tuple[Path, Path]] = []
     mode = 0o666 & ~_umask()
     committed = False
@@ -92,6 +114,11 @@ def recover(directory: str | Path) -> None:
             (e.g. it is read-only).
     """
     directory = Path(directory)
+    with directory_lock(directory):  # no live batch commits meanwhile (its temps look stale)
+        _recover(directory)
+
+
+def _recover(directory: Path) -> None:
     try:
         journals = sorted(directory.glob(f"{JOURNAL_PREFIX}*.json"),
                           key=lambda p: p.stat().st_mtime_ns)
@@ -115,6 +142,62 @@ def recover(directory: str | Path) -> None:
     except PermissionError as exc:
         raise InputError(f"{directory} holds an interrupted write that cannot be completed "
                          f"here ({one_line(exc)}); rerun with write access to it") from exc
+
+
+# Locks this process holds: real path -> [thread lock, directory fd or None, depth]. A thread
+# that holds a directory may take it again (a batch recovers its own directory).
+_HELD: dict[str, list] = {}
+_HELD_GUARD = threading.Lock()
+
+
+@contextlib.contextmanager
+def directory_lock(directory: str | Path) -> Iterator[None]:
+    """Holds an exclusive lock on ``directory`` (re-entrant within a thread, exclusive between
+    threads and processes). Where a directory cannot be opened or locked (it does not exist, a
+    file system without ``flock``) it is not locked: nobody can write there either, or nothing
+    would be gained."""
+    key = os.path.realpath(directory)
+    with _HELD_GUARD:
+        entry = _HELD.setdefault(key, [threading.RLock(), None, 0])
+    with entry[0]:
+        if entry[2] == 0:
+            entry[1] = _flock(key)
+        entry[2] += 1
+        try:
+            yield
+        finally:
+            entry[2] -= 1
+            if entry[2] == 0 and entry[1] is not None:
+                os.close(entry[1])  # releases the flock
+                entry[1] = None
+
+
+def _flock(path: str) -> int | None:
+    if fcntl is None:
+        return None
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _forget_locks() -> None:
+    """In a forked child: the parent's locks are not the child's to hold or release."""
+    for entry in _HELD.values():
+        if entry[1] is not None:
+            with contextlib.suppress(OSError):
+                os.close(entry[1])
+    _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_locks)
 
 
 def _write_temp(path: Path, data: bytes, mode: int) -> Path:

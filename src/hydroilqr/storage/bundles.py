@@ -1,7 +1,8 @@
-"""An npz archive of arrays and its JSON metadata as one checked pair.
+"""An npz archive of arrays and its JSON metadata as one checked pair (with attachments).
 
-The JSON records the npz's size and SHA-256, so a reader catches files mixed or damaged by any
-means (copied from another run, truncated, corrupted); arrays never hold pickled objects.
+The JSON records the size and SHA-256 of the npz and of every attachment (a figure written in
+the same batch), so a reader catches files mixed or damaged by any means (copied from another
+run, truncated, corrupted); arrays never hold pickled objects.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from hydroilqr.core.errors import InputError, one_line
 from hydroilqr.core.result import SolveStatus
-from hydroilqr.storage.atomic import recover
+from hydroilqr.storage.atomic import directory_lock, recover
 
 
 def versions() -> dict[str, str]:
@@ -71,14 +72,19 @@ def clean_json(value):
 
 
 def bundle_files(directory: str | Path, npz_name: str, arrays: dict[str, np.ndarray],
-                 json_name: str, meta: dict) -> dict[Path, bytes]:
-    """An npz + JSON pair for :func:`write_files_atomically`, the JSON recording the npz's
-    size and SHA-256 under ``"files"`` (checked by :func:`read_bundle`)."""
+                 json_name: str, meta: dict, attachments: dict[str, bytes] | None = None
+                 ) -> dict[Path, bytes]:
+    """An npz + JSON pair (and ``attachments``, name -> bytes, in the same directory) for
+    :func:`write_files_atomically`, the JSON recording each file's size and SHA-256 under
+    ``"files"`` (checked by :func:`read_bundle`)."""
     directory = Path(directory)
     data = npz_bytes(arrays)
-    meta = {**meta, "files": {npz_name: {"bytes": len(data),
-                                         "sha256": hashlib.sha256(data).hexdigest()}}}
-    return {directory / npz_name: data, directory / json_name: json_bytes(meta)}
+    files = {npz_name: data, **(attachments or {})}
+    meta = {**meta, "files": {name: {"bytes": len(content),
+                                     "sha256": hashlib.sha256(content).hexdigest()}
+                              for name, content in files.items()}}
+    return {**{directory / name: content for name, content in files.items()},
+            directory / json_name: json_bytes(meta)}
 
 
 def read_json(path: str | Path) -> dict:
@@ -117,6 +123,26 @@ def read_npz(path: str | Path, required: Sequence[str] = ()) -> dict[str, np.nda
     return arrays
 
 
+def _check_manifest(directory: Path, json_path: Path, manifest) -> None:
+    """Every file the JSON lists (the npz, attachments) is there with its size and SHA-256
+    (files written before this was recorded list nothing: read as they are)."""
+    if manifest is None:
+        return
+    if not isinstance(manifest, dict) or not all(
+            isinstance(e, dict) and isinstance(n, str) and Path(n).name == n
+            for n, e in manifest.items()):
+        raise InputError(f"{json_path} has a damaged list of files")
+    for name, entry in manifest.items():
+        path = directory / name
+        if not path.is_file():
+            raise InputError(f"{path} is missing; {json_path} lists it as part of the result")
+        data = path.read_bytes()
+        if len(data) != entry.get("bytes") or hashlib.sha256(data).hexdigest() != entry.get(
+                "sha256"):
+            raise InputError(f"{path} does not match {json_path} (size or SHA-256 differ: "
+                             "corrupted, or the two come from different writes)")
+
+
 def read_bundle(directory: str | Path, npz_name: str, json_name: str, *, fmt: str | None = None,
                 required: Sequence[str] = (), remedy: str = "write it again"
                 ) -> tuple[dict[str, np.ndarray], dict]:
@@ -139,8 +165,15 @@ def read_bundle(directory: str | Path, npz_name: str, json_name: str, *, fmt: st
         InputError: A file is missing, damaged, or the two come from different writes.
     """
     directory = Path(directory)
-    if directory.is_dir():
+    if not directory.is_dir():
+        return _read_bundle(directory, npz_name, json_name, fmt, required, remedy)
+    with directory_lock(directory):  # no writer replaces the files between the two reads
         recover(directory)
+        return _read_bundle(directory, npz_name, json_name, fmt, required, remedy)
+
+
+def _read_bundle(directory: Path, npz_name: str, json_name: str, fmt: str | None,
+                 required: Sequence[str], remedy: str) -> tuple[dict[str, np.ndarray], dict]:
     npz_path, json_path = directory / npz_name, directory / json_name
     missing = [p.name for p in (json_path, npz_path) if not p.is_file()]
     if missing:
@@ -149,13 +182,7 @@ def read_bundle(directory: str | Path, npz_name: str, json_name: str, *, fmt: st
         meta = read_json(json_path)
         if fmt is not None and meta.get("format") != fmt:
             raise InputError(f"{json_path} is not a {fmt} file")
-        entry = meta.get("files", {}).get(npz_name)
-        if entry is not None:
-            data = npz_path.read_bytes()
-            if (len(data) != entry.get("bytes")
-                    or hashlib.sha256(data).hexdigest() != entry.get("sha256")):
-                raise InputError(f"{npz_path} does not match {json_path} (size or SHA-256 "
-                                 f"differ: corrupted, or the two come from different writes)")
+        _check_manifest(directory, json_path, meta.get("files"))
         arrays = read_npz(npz_path, required)
     except InputError as exc:
         raise InputError(f"{exc}; {remedy}") from exc

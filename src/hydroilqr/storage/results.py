@@ -123,9 +123,7 @@ def save_result(
     directory = Path(directory)
     check_output_dir(directory, "result directory")
     files = bundle_files(directory, RESULT_NPZ, result_arrays(result), RESULT_JSON,
-                         result_metadata(result, problem, options, summary, extra))
-    for name, data in attachments.items():
-        files[directory / name] = data
+                         result_metadata(result, problem, options, summary, extra), attachments)
     write_files_atomically(files)
     return directory
 
