@@ -215,7 +215,9 @@ def add_hydroelastic_properties(
 ) -> list[str]:
     """Gives hydroelastic properties to every collision geometry that has none.
 
-    Existing hydroelastic properties are kept (a model file's own tags win). Call it on a
+    Existing hydroelastic properties are kept, and so is every other property a model file
+    states (friction, dissipation: a file's own tags win; a friction of exactly 1, 1 is what
+    Drake's parsers give untagged geometry, and counts as not stated). Call it on a
     not-yet-finalized plant, after the models are added, e.g. in a system builder::
 
         Parser(plant).AddModels("arm.urdf")
@@ -266,8 +268,32 @@ def add_hydroelastic_properties(
                 _logger.info(notes[-1])
                 continue
             props = material.proximity_properties(shape)
+            _keep_file_values(current, props)
             scene_graph.AssignRole(source, geometry, props, RoleAssign.kReplace)
     return notes
+
+
+#: The friction Drake's URDF and SDF parsers give a collision whose file states none.
+PARSER_DEFAULT_FRICTION = (1.0, 1.0)
+
+
+def _keep_file_values(file_props: ProximityProperties, props: ProximityProperties) -> None:
+    """Every property the model file states (friction, dissipation, a modulus or hint without
+    a compliance type) replaces the material's in ``props``: the file's own tags win. Friction
+    equal to the parsers' default counts as not stated."""
+    for group in file_props.GetGroupNames():
+        for name in file_props.GetPropertiesInGroup(group):
+            try:
+                value = file_props.GetProperty(group, name)
+            except (RuntimeError, TypeError):  # a type pydrake does not bind: Drake's own
+                continue
+            if isinstance(value, CoulombFriction) and (
+                    value.static_friction(), value.dynamic_friction()) == PARSER_DEFAULT_FRICTION:
+                continue
+            if props.HasProperty(group, name):
+                props.UpdateProperty(group, name, value)
+            else:
+                props.AddProperty(group, name, value)
 
 
 def _bodies(plant: MultibodyPlant) -> list[Body]:
