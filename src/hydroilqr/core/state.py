@@ -79,6 +79,12 @@ def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) - 0.5 * hat + coef * (hat @ hat)
 
 
+#: Drake joint types whose velocities v are the tangent dq (q-dot = v, or a quaternion joint's
+#: world-frame angular and linear velocity): a Jacobian with respect to v is one with respect to
+#: dq. Others (roll-pitch-yaw floating, ball) need q-dot times :meth:`StateSpace.tangent_basis`.
+TANGENT_IS_V = frozenset({"revolute", "prismatic", "weld", "quaternion_floating"})
+
+
 @dataclass(frozen=True)
 class StateSpace:
     """Sizes of x = [q; v] and the location of every unit quaternion in it.

@@ -27,7 +27,13 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 
 from hydroilqr.core.errors import MAX_WEIGHT, InputError, as_array, real_array
-from hydroilqr.core.state import _quat_conj, _quat_mul, quat_log, so3_left_jacobian_inverse
+from hydroilqr.core.state import (
+    TANGENT_IS_V,
+    _quat_conj,
+    _quat_mul,
+    quat_log,
+    so3_left_jacobian_inverse,
+)
 from hydroilqr.costs.base import CostTerm, TermExpansion
 from hydroilqr.model.dynamics import DrakeDynamics
 
@@ -111,9 +117,7 @@ def rpy_quaternion(rpy) -> np.ndarray:
     return RollPitchYaw(np.asarray(rpy, dtype=float)).ToQuaternion().wxyz()
 
 
-#: Joints whose velocities are the tangent dq of :mod:`hydroilqr.core.state` (q-dot = v, or a
-#: quaternion joint's world-frame angular and linear velocity).
-_TANGENT_IS_V = frozenset({"revolute", "prismatic", "weld", "quaternion_floating"})
+_TANGENT_IS_V = TANGENT_IS_V  # see hydroilqr.core.state
 
 
 class _FrameTerm(CostTerm):

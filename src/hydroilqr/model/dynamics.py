@@ -31,7 +31,7 @@ from hydroilqr.core.errors import (
     check_choice,
     one_line,
 )
-from hydroilqr.core.state import StateSpace
+from hydroilqr.core.state import TANGENT_IS_V, StateSpace
 from hydroilqr.model.contact import check_hydroelastic, drake_failure
 from hydroilqr.model.recipes import register_system, system_from_recipe
 
@@ -443,11 +443,16 @@ class DrakeDynamics:
 
         Pairs whose distance Drake cannot compute (e.g. half space vs box) are left out.
         ``gradients`` adds d distance / d dx from the closest points' translational Jacobians
-        along the contact normal (tangent coordinates: world-frame rotations, as Drake's v).
+        along the contact normal, in the tangent coordinates of :mod:`hydroilqr.core.state`:
+        Drake's v where v is the tangent dq (:data:`TANGENT_IS_V`), else q-dot times the
+        tangent basis (roll-pitch-yaw floating and ball joints, whose v is an angular velocity).
         """
         from pydrake.multibody.tree import JacobianWrtVariable
 
         x = as_vector("x", x, self.nx)
+        simple = all(self.plant.get_joint(i).type_name() in TANGENT_IS_V
+                     for i in self.plant.GetJointIndices())
+        wrt = JacobianWrtVariable.kV if simple else JacobianWrtVariable.kQDot
         self._set_state(x)
         sg_context = self.scene_graph.GetMyContextFromRoot(self._context)
         query = self.scene_graph.get_query_output_port().Eval(sg_context)
@@ -466,11 +471,12 @@ class DrakeDynamics:
                     frame = self.plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).body_frame()
                     p_FC = inspector.GetPoseInFrame(gid) @ p_GC
                     jacobians.append(self.plant.CalcJacobianTranslationalVelocity(
-                        self._plant_context, JacobianWrtVariable.kV, frame, p_FC, world, world))
+                        self._plant_context, wrt, frame, p_FC, world, world))
                 # nhat_BA_W points from B to A: moving A's point along it grows the distance.
+                row = pair.nhat_BA_W @ (jacobians[0] - jacobians[1])
+                nq, nv = self.state_space.nq, self.state_space.nv
                 gradient = np.zeros(self.ndx)
-                gradient[: self.plant.num_velocities()] = pair.nhat_BA_W @ (
-                    jacobians[0] - jacobians[1])
+                gradient[:nv] = row if simple else row @ self.state_space.tangent_basis(x)[:nq, :nv]
             out.append(PairDistance(self._geometry_body_name(inspector, a),
                                     self._geometry_body_name(inspector, b),
                                     float(pair.distance), gradient))
