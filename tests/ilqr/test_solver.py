@@ -1,7 +1,6 @@
 """The iLQR solver: Riccati equivalence, monotone descent, regularization, limits, robustness."""
 
 import itertools
-from importlib import metadata
 
 import numpy as np
 import pytest
@@ -154,29 +153,44 @@ def cart_pole_solves():
     return problem, default, vanilla
 
 
-# Cart-pole + wall figures (cost, iterations) as measured, by Drake version: `pip install drake`
-# gives 1.51.1 on Python 3.11 and 1.58.0 on 3.12. Drake is not pinned and rounding can differ
-# between releases, so each figure is checked on the version it was measured on only.
-CART_POLE_FIGURES = {
-    "1.51.1": {"default": (4.791714, 13), "vanilla": (16.883839, 29)},
-    "1.58.0": {"default": (4.791714, 13), "vanilla": (16.883839, 29)},
-}
-DRAKE_VERSION = metadata.version("drake")
+def cost_gradient(problem, xs, us) -> np.ndarray:
+    """dJ/du (N, nu) of the total cost along (xs, us), by the adjoint recursion with Jacobians
+    from central differences (independent of the solver's own derivatives)."""
+    A, B = make_differentiator("central").jacobians(problem.dynamics, xs, us)
+    running = problem.running_cost.expand(xs[:-1], us)
+    adjoint = problem.terminal_cost.expand(xs[-1]).lx
+    gradient = np.zeros_like(us)
+    for k in range(problem.horizon - 1, -1, -1):
+        gradient[k] = running.lu[k] + B[k].T @ adjoint
+        adjoint = running.lx[k] + A[k].T @ adjoint
+    return gradient
 
 
-@pytest.mark.parametrize("drake", [
-    pytest.param(v, marks=pytest.mark.skipif(
-        v != DRAKE_VERSION, reason=f"figures measured on Drake {v}; this is {DRAKE_VERSION}"))
-    for v in sorted(CART_POLE_FIGURES)])
-def test_cart_pole_figures_on_a_measured_drake(cart_pole_solves, drake):
-    """The paper's algorithm reaches its 16.88 (drake_notes.md), the default 4.79."""
+def test_cart_pole_default_ends_at_a_local_optimum(cart_pole_solves):
+    """What the default's figure (4.79) stood for, on any Drake: a stationary point that a
+    restart cannot improve. Tolerances from the stop rule: it stops when a full step gains
+    less than rel_cost_tolerance (1e-4) of the cost, so a restart (three such steps at most
+    before the stall rule) gains under 1e-3, and the gradient is small against the start's
+    (measured on Drake 1.51: 6.6e-5 of it; restart 6e-5 of the cost)."""
+    problem, default, _ = cart_pole_solves
+    assert default.status.value == "converged"
+    start = np.zeros((problem.horizon, problem.nu))
+    g0 = cost_gradient(problem, problem.dynamics.rollout(problem.x0, start), start)
+    assert np.linalg.norm(cost_gradient(problem, default.xs, default.us)) < 1e-3 * (
+        np.linalg.norm(g0))
+    restart = ILQR(SolverOptions(derivative_method="forward", strategy="single",
+                                 mu_init=1e-6)).solve(problem, default.us)
+    assert restart.cost <= default.cost + 1e-9  # never worse from its own plan
+    assert default.cost - restart.cost < 1e-3 * default.cost
+
+
+def test_cart_pole_default_finds_the_better_basin_sooner(cart_pole_solves):
+    """Compared in the same run with the paper's algorithm (which stalls in its 16.9 basin,
+    drake_notes.md): the default lands in a basin at most half as costly (4.79 measured, a
+    factor 3.5) in fewer iterations (13 against 29 measured)."""
     _, default, vanilla = cart_pole_solves
-    for result, (cost, iterations) in zip((default, vanilla), CART_POLE_FIGURES[drake].values(),
-                                          strict=True):
-        # 1e-5 relative: a fresh venv's numpy moved the default's 7th digit (4.791714 ->
-        # 4.791693); a changed basin or schedule moves far more.
-        assert result.cost == pytest.approx(cost, rel=1e-5)
-        assert result.iterations == iterations
+    assert default.cost < 0.5 * vanilla.cost
+    assert default.iterations < vanilla.iterations
 
 
 def test_vanilla_reaches_the_paper_cost_on_any_drake(cart_pole_solves):
