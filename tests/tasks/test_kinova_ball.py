@@ -26,9 +26,10 @@ def forward_solve():
     # depending on Drake's version (1.51 yes, 1.58 no). A 1000 weight pulls the ball towards
     # the target from the first iterations on both.
     problem = make_problem(scenario="forward", horizon=20, target_weight=1000.0)
-    # 30 iterations: the unconverged plan at 20 happened, on Drake 1.58 with numpy 2.5, to be
-    # one whose policy misses it by 7.8 cm at 1 ms steps (15: 0.6 cm, 30: 0.4 cm; 1.51: 1.1 cm).
-    options = SolverOptions(max_iterations=30, derivative_method="autodiff")
+    # Solved until the stop rule says converged (the default cap of 100 is far: 16 iterations
+    # on Drake 1.51, 3 on 1.58), so the playback checks hold for the plan the solver stands by
+    # rather than for one a cap picked.
+    options = SolverOptions(derivative_method="autodiff")
     result = ILQR(options).solve(problem, gravity_compensation(problem))
     return problem, result
 
@@ -84,13 +85,18 @@ def test_short_forward_push_moves_the_ball_forward(forward_solve):
 
 def test_playback_with_the_policy_reproduces_the_plan(forward_solve):
     problem, result = forward_solve
+    assert result.converged
     same = play(result, problem.dynamics, PlaybackConfig(controller="ilqr", speed=1.0))
     assert np.allclose(same.xs, result.xs, atol=1e-9)
     fine = problem.dynamics.with_config(time_step=0.001)
     run = play(result, fine, PlaybackConfig(controller="ilqr"))
     assert run.xs.shape == (201, 27)
     planned, executed = ball_positions(problem, result.xs), ball_positions(problem, run.xs)
-    assert np.linalg.norm(executed[-1] - planned[-1]) < 0.02
+    # The plan's 10 ms steps against 1 ms ones: the policy must keep the ball on the planned
+    # push, within a third of how far the plan moves it (measured: 0.9 mm of 6.3 cm on Drake
+    # 1.51, 3.5 mm of 3.2 cm on 1.58).
+    push = np.linalg.norm(planned[-1] - planned[0])
+    assert np.linalg.norm(executed[-1] - planned[-1]) < push / 3
     pd_half = play(result, fine, PlaybackConfig(controller="pd", speed=0.5))
     assert pd_half.times[-1] == pytest.approx(0.4)
     assert ball_positions(problem, pd_half.xs)[-1, 0] > planned[0, 0]
