@@ -243,3 +243,23 @@ def test_zero_quaternion_is_an_input_error(systems):
     terminal = QuadraticTerminalCost(space, np.ones(space.ndx), x)
     with pytest.raises(InputError, match="zero quaternion"):
         Problem(dyn, bad, 3, running, terminal)
+
+
+@FUZZ
+@given(key=st.sampled_from(["x0", "x_nom", "Q", "Qf", "R", "initial_guess"]),
+       poison=st.one_of(st.booleans(), st.text(st.characters(min_codepoint=32, max_codepoint=126),
+                                               max_size=4)),
+       at=st.integers(0, 1))
+def test_spec_arrays_with_a_boolean_or_string_are_refused(spec_dir, key, poison, at):
+    """numpy would read True as 1 and "0.5" as 0.5: the spec refuses both, naming the key."""
+    arrays = {"x0": [0.0, 0.0], "x_nom": [-0.5, 0.0], "Q": [1.0, 0.1], "Qf": [10.0, 1.0],
+              "R": [0.01], "initial_guess": [0.0]}
+    values = list(arrays[key])
+    values[min(at, len(values) - 1)] = poison
+    arrays[key] = values
+    lines = ['[model]', 'files = ["arm.urdf"]', 'welds = [{ frame = "base" }]', '[problem]',
+             "horizon = 3", *(f"{k} = {toml_value(v)}" for k, v in arrays.items())]
+    path = spec_dir / "poisoned.toml"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=f"{key} must be numeric"):
+        problem_from_spec(read_spec(path))
