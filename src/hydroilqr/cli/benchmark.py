@@ -10,7 +10,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from hydroilqr.cli.common import _json_line
-from hydroilqr.cli.parser import _option_overrides, _positive_int, _workers
+from hydroilqr.cli.parser import _nonnegative_int, _option_overrides, _positive_int, _workers
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.ilqr.options import SolverOptions
 from hydroilqr.tasks.benchmark import EXAMPLE_CASES
@@ -32,14 +32,15 @@ def add_parser(subparsers) -> None:
     bench_p.add_argument("--suite", choices=("robustness",), default=None,
                          help="robustness: the fixed grid of untuned problems, default vs "
                          "vanilla on the same workers (see hydroilqr.tasks.robustness)")
-    bench_p.add_argument("--holdout-seed", type=int, default=None, metavar="SEED",
+    bench_p.add_argument("--holdout-seed", type=_nonnegative_int, default=None, metavar="SEED",
                          help="with --suite: cart-pole and pusher cases drawn from the grid's "
                          "ranges with this seed instead (a held-out check)")
     bench_p.add_argument("--quick", action="store_true",
                          help="with --suite: a two-case smoke subset at short horizons")
     bench_p.add_argument("--solver-options", type=Path, default=None, metavar="JSON",
                          help="with --suite: SolverOptions fields of the candidate (a JSON "
-                         "object, e.g. a result.json's 'options'); --option applies last")
+                         "object, e.g. a result.json's 'options'; its workers are --workers'); "
+                         "--option applies last")
     bench_p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
                          help="with --suite: set a SolverOptions field of the candidate")
     bench_p.add_argument("--resolves", type=_positive_int, default=10,
@@ -62,8 +63,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--quick, --holdout-seed, --solver-options and --option need --suite "
                          "robustness")
     check_output_dir(args.output)
-    cases = tuple(c.strip() for c in (args.cases or ",".join(EXAMPLE_CASES)).split(",")
-                  if c.strip())
+    cases = _case_list(args.cases) or EXAMPLE_CASES
     for case in cases:
         check_choice("benchmark case", case, EXAMPLE_CASES)
     records = run_all(args.workers or os.cpu_count() or 1, cases, args.resolves,
@@ -80,6 +80,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _case_list(text: str | None) -> tuple[str, ...] | None:
+    """``--cases`` as names (None when not given); one that names nothing is an error, not
+    the whole suite."""
+    if text is None:
+        return None
+    cases = tuple(c.strip() for c in text.split(",") if c.strip())
+    if not cases:
+        raise InputError(f"--cases {text!r} names no case; give comma-separated names (or "
+                         "globs with --suite), or leave --cases out for all of them")
+    return cases
+
+
 def _suite_options(args: argparse.Namespace) -> SolverOptions:
     """The candidate's options: SolverOptions() with --solver-options, then --option."""
     changes = {}
@@ -94,7 +106,11 @@ def _suite_options(args: argparse.Namespace) -> SolverOptions:
             changes = changes["options"]
         for name in changes:
             check_choice("solver option", name, [f.name for f in fields(SolverOptions)])
-    changes.update(_option_overrides(args.option))
+    overrides = _option_overrides(args.option)
+    if "workers" in overrides:  # the suite runs both solvers on --workers: it would be ignored
+        raise InputError("--option workers: with --suite both solvers run on --workers N; give "
+                         "that instead")
+    changes.update(overrides)
     try:
         return SolverOptions(**changes)
     except TypeError as exc:
@@ -114,7 +130,7 @@ def _run_robustness(args: argparse.Namespace) -> int:
     from hydroilqr.viz.plots import ratio_scatter_png
 
     options = _suite_options(args)
-    patterns = [c.strip() for c in args.cases.split(",") if c.strip()] if args.cases else None
+    patterns = _case_list(args.cases)
     cases = select_cases(patterns, quick=args.quick, holdout_seed=args.holdout_seed)
     output = (args.output if args.output != Path("results/benchmark")
               else Path("results/robustness"))

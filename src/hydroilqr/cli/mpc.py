@@ -18,7 +18,7 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _push,
 )
-from hydroilqr.cli.view import _check_renderer, _even_knots, _filmstrip
+from hydroilqr.cli.view import _check_filmstrip, _check_renderer, _even_knots, _filmstrip
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
 from hydroilqr.ilqr.options import SolverOptions
@@ -131,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     if args.filmstrip:
         _check_renderer()
+        _check_filmstrip("--filmstrip", args.filmstrip, config.resolves * config.shift + 1)
     # Everything that can be refused is checked before the progress bar starts.
     done = resolves_done(out, config, identity, identity_defaults, push) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
@@ -181,18 +182,19 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
     arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
               "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
               "contacts": contacts}
-    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta)
+    figures = {}  # in mpc.json's list of files, as the npz is
     nq = setup.dynamics.state_space.nq
     if setup.dynamics.state_space.quaternion_starts:
         v_des = setup.identity.get("v_des", 0.0)
-        files[out / "velocity.png"] = base_velocity_png(
+        figures["velocity.png"] = base_velocity_png(
             {f"v_des {v_des:g}": (times, result.xs[:, nq + 3], v_des)},
             title=f"{example.name}: forward base velocity")
     if contacts.size:
         feet = tuple(summary.pop("foot_names", ("FL", "FR", "HL", "HR")))
-        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, feet,
-                                                   title=f"{example.name}: foot contact")
-    if args.filmstrip:
+        figures["gait.png"] = gait_diagram_png(times[:-1], contacts, feet,
+                                               title=f"{example.name}: foot contact")
+    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta, figures)
+    if args.filmstrip:  # not listed: 'view --filmstrip' may write another one in its place
         files[out / "filmstrip.png"] = _filmstrip(
             example, setup.dynamics, result.xs, result.time_step, _even_knots(len(result.xs),
                                                                             args.filmstrip),

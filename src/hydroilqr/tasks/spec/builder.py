@@ -77,19 +77,28 @@ class ModelFileBuilder:
         add_packages(package_map, self.package_paths)
         renderer = scene_graph.RendererCount() > 0  # snapshots: visuals VTK can read
         files = [_resolve_file(f, package_map, "model file") for f in self.files]
+        drake_log = logging.getLogger("drake")
         for path in files:
+            rename = None
             try:
                 prepared = prepare_model_file(path, package_map, renderer=renderer)
+                # A converted copy keeps the file's lines; Drake's messages name the user's file.
+                rename = _RenamedFile(prepared, str(path))
+                drake_log.addFilter(rename)
                 parser.AddModels(prepared)
             except (RuntimeError, InputError) as exc:
-                text = one_line(exc)
+                text = one_line(exc) if rename is None else rename.text(one_line(exc))
                 if "package_paths" not in text:
                     text += self._package_hint(text)
                 raise InputError(text if text.startswith(path.name) else f"{path.name}: {text}"
                                  ) from exc
+            finally:
+                if rename is not None:
+                    drake_log.removeFilter(rename)
         for weld in self.welds:
             if not plant.HasFrameNamed(weld.frame):
                 raise InputError(f"weld frame {weld.frame!r} is not in the model")
+            _check_weld(plant, weld.frame)
             pose = RigidTransform(RollPitchYaw(weld.rpy), np.asarray(weld.xyz, dtype=float))
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(weld.frame), pose)
         add_actuators(plant, self.actuators, file_effort_limits(files))
@@ -175,6 +184,23 @@ def _resolve_file(name: str, package_map, kind: str) -> Path:
     return path
 
 
+class _RenamedFile(logging.Filter):
+    """Shows ``copy`` (a converted model file in the cache) as ``original`` in log records."""
+
+    def __init__(self, copy: str, original: str) -> None:
+        super().__init__()
+        self.copy, self.original = copy, original
+
+    def text(self, message: str) -> str:
+        return message.replace(self.copy, self.original) if self.copy != self.original else message
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        if self.copy != self.original and self.copy in message:
+            record.msg, record.args = self.text(message), ()
+        return True
+
+
 def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuilder:
     """The builder described by a spec's ``[model]`` and ``[contact]`` tables."""
     welds = []
@@ -215,11 +241,14 @@ def builder_from_spec(model: dict, contact: dict | None = None) -> ModelFileBuil
         mass = item.get("mass")
         bodies.append(BodySpec(
             name, _string(f"{where} shape", item["shape"]),
-            tuple(as_vector(f"{where} size", item["size"])),
+            tuple(float(v) for v in as_vector(f"{where} size", item["size"])),
             tuple(as_vector(f"{where} xyz", item.get("xyz", [0] * 3), 3)),
             tuple(as_vector(f"{where} rpy", item.get("rpy", [0] * 3), 3)),
             None if mass is None else _number(f"{where} mass", mass), material))
-        primitive_shape(bodies[-1].shape, list(bodies[-1].size))  # checks shape and size now
+        try:  # checks shape and size now, naming the body
+            primitive_shape(bodies[-1].shape, list(bodies[-1].size))
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from exc
     actuators = []
     for item in _tables(model.get("actuators", []), "model.actuators", ACTUATOR_KEYS):
         if "joint" not in item:
@@ -283,3 +312,34 @@ def _package_xml_name(xml: Path) -> str | None:
     except ET.ParseError as exc:
         raise InputError(f"{xml}: {exc}") from exc
     return None if node is None or not node.text else node.text.strip()
+
+
+def _check_weld(plant, frame: str) -> None:
+    """A weld of ``frame`` to the world must not repeat a joint of the files or close a loop
+    (Drake's own errors name its internal graph, or only come at Finalize)."""
+    body = plant.GetFrameByName(frame).body()
+    world = plant.world_body()
+    if body.index() == world.index():
+        raise InputError(f"weld frame {frame!r} is on the world body already")
+    links: dict = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        a, b = joint.parent_body().index(), joint.child_body().index()
+        if {a, b} == {world.index(), body.index()}:
+            raise InputError(f"weld frame {frame!r}: the model file already joins body "
+                             f"{body.name()!r} to the world (joint {joint.name()!r}); remove "
+                             "the weld from [model] welds")
+        links.setdefault(a, []).append((b, joint.name()))
+        links.setdefault(b, []).append((a, joint.name()))
+    seen, stack = {body.index()}, [(body.index(), [])]
+    while stack:  # is the world already reachable from the body through joints?
+        current, path = stack.pop()
+        for other, name in links.get(current, []):
+            if other == world.index():
+                raise InputError(f"weld frame {frame!r} would close a loop: body "
+                                 f"{body.name()!r} is already attached to the world through "
+                                 f"joint(s) {', '.join(repr(n) for n in [*path, name])}; "
+                                 "weld a frame of a body nothing attaches to the world")
+            if other not in seen:
+                seen.add(other)
+                stack.append((other, [*path, name]))

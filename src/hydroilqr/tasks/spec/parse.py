@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from hydroilqr.core.errors import InputError, as_vector, check_choice
-from hydroilqr.model.contact import MARKER_SIZE, ContactProperties, primitive_shape
+from hydroilqr.model.contact import MARKER_SIZE, ContactProperties, check_material, primitive_shape
 from hydroilqr.models.ground import GROUND_SHAPES
 
 TOP_KEYS = ("model", "contact", "problem", "cost", "mpc")
@@ -32,6 +32,8 @@ FRAME_COST_KEYS = ("frame", "point", "target", "weight", "terminal_weight", "rot
 def read_spec(path: str | Path) -> dict:
     """The spec file as a dict with model paths made absolute (what result metadata stores)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"problem spec {path} is a directory, not a TOML file")
     if not path.is_file():
         raise InputError(f"problem spec not found: {path}")
     try:
@@ -41,6 +43,8 @@ def read_spec(path: str | Path) -> dict:
                          f"{exc.start}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: {exc}") from exc
+    except RecursionError:  # tomllib recurses once per level of nested arrays or tables
+        raise InputError(f"{path}: arrays or inline tables nested too deeply to read") from None
     _table(spec, "top level", TOP_KEYS)
     model = _table(spec.get("model", {}), "model", MODEL_KEYS)
     _table(spec.get("problem", {}), "problem", PROBLEM_KEYS)
@@ -181,13 +185,10 @@ class GroundSpec:
         if not isinstance(self.shape, str):
             raise InputError(f"ground shape must be a string, got {self.shape!r}")
         check_choice("ground shape", self.shape, GROUND_SHAPES)
-        for name, low, strict in (("modulus", 0.0, True), ("dissipation", 0.0, False),
-                                  ("mu_dynamic", 0.0, False), ("mu_static", 0.0, False)):
-            value = getattr(self, name)
-            ok = isinstance(value, int | float) and not isinstance(value, bool)
-            if not (ok and np.isfinite(value) and (value > low if strict else value >= low)):
-                raise InputError(f"[model] ground {name} must be a finite number "
-                                 f"{'>' if strict else '>='} {low:g}, got {value!r}")
+        for name, unit in (("modulus", "Pa"), ("dissipation", "s/m"), ("mu_dynamic", ""),
+                           ("mu_static", "")):
+            check_material(name, getattr(self, name), unit, positive=name == "modulus",
+                           label=f"[model] ground {name}")
 
 
 @dataclass(frozen=True)
