@@ -253,8 +253,9 @@ def test_two_rigid_geometries_in_contact_are_named(tmp_path, capsys):
     spec = write_bare(tmp_path, model=BARE_NO_GROUND, rest=rest)
     code, err, _ = run_spec(capsys, tmp_path, spec)
     assert code == 2 and len(err.strip().splitlines()) == 1, err
-    for word in ("geometry 'pusher::tip' of body 'arm'", "geometry 'b::b' of body 'b'",
-                 "both are rigid", "compliant"):
+    # Found when the system is built, named by body with the spec keys that fix it.
+    for word in ("bodies 'arm' and 'b'", "both rigid", "compliance = \"compliant\"",
+                 "[[contact.exclude]]"):
         assert word in err, err
     assert "with id" not in err and "fallback" not in err and not err.strip().endswith("...")
 
@@ -284,10 +285,13 @@ def test_a_bad_mesh_cache_says_it_is_the_cache(tmp_path, capsys, monkeypatch):
 
 def test_seek_contact_with_a_pair_without_a_distance_says_why(tmp_path, capsys):
     rest = FREE_BOX.format(size="[0.1, 0.1, 0.1]", more="mass = 1.0").replace(
-        "[0.5, 0, 0.3]", "[0.2, 0, 0.05]") + "[contact]\ncompliance = 'rigid'\n"
+        "[0.5, 0, 0.3]", "[0.2, 0, 0.05]") + "[contact]\ncompliance = 'rigid'\n" + (
+        "[[contact.bodies]]\nbody = 'arm'\ncompliance = 'compliant'\n")
     spec = write_bare(tmp_path, rest=rest)
     replaced(spec, "x0 = [0.0, 0.0]", "x0 = [0, 0, 1, 0, 0, 0, 0.2, 0, 0.05, 0, 0, 0, 0, 0, 0]")
     replaced(replaced(spec, "Q = [1.0, 0.01]", "Q = 1.0"), "Qf = [100.0, 1.0]", "Qf = 1.0")
+    # The box rests on the ground only at its edge: no static balance to start from.
+    replaced(spec, 'initial_guess = "gravity"', 'initial_guess = "zero"')
     code, _, err = run_cli(capsys, "solve", "model", "--spec", str(spec), "--seek-contact",
                            "b,world", "-o", str(tmp_path / "out"))
     assert code == 2 and len(err.strip().splitlines()) == 1, err

@@ -57,8 +57,10 @@ def quat_log(q: np.ndarray) -> np.ndarray:
     s = np.linalg.norm(vec, axis=-1, keepdims=True)
     angle = 2.0 * np.arctan2(s, w)
     small = s < 1e-8
-    scale = np.where(small, 2.0 / np.where(small, w, 1.0), angle / np.where(small, 1.0, s))
-    return scale * vec
+    # A zero quaternion (not a rotation) gives NaN here, without numpy's warnings.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(small, 2.0 / np.where(small, w, 1.0), angle / np.where(small, 1.0, s))
+        return scale * vec
 
 
 def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
