@@ -174,3 +174,19 @@ class FakeJacobian(Differentiator):
     def jacobians(self, dynamics, xs, us, knots=None):
         self.calls += 1
         return super().jacobians(dynamics, xs, us, knots)
+
+
+@dataclass(frozen=True)
+class SpinningBody:
+    """A free box in zero gravity with an actuated hinge whose arm sits on the hinge's axis
+    (so spinning the box about a principal axis leaves the hinge unloaded); no contact."""
+
+    def __call__(self, plant, scene_graph) -> None:
+        del scene_graph
+        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+        box = plant.AddRigidBody("box", SpatialInertia.SolidBoxWithMass(1.5, 0.3, 0.2, 0.1))
+        arm = plant.AddRigidBody("arm", SpatialInertia.SolidSphereWithMass(0.3, 0.05))
+        plant.AddJoint(
+            RevoluteJoint("hinge", box.body_frame(), arm.body_frame(), [0.0, 1.0, 0.0])
+        )
+        plant.AddJointActuator("hinge_motor", plant.GetJointByName("hinge"))

@@ -85,24 +85,27 @@ def test_execution_on_another_plant(task):
         run(task, 1, plant=task.dynamics.with_config(time_step=0.003))
 
 
-def test_feedback_at_every_plant_step_reads_the_state_between_knots(task):
-    """``step`` feedback: the same first command per knot, a different executed path, and each
-    plant step's command is the knot's policy at the state the plant reached."""
+def test_feedback_at_every_plant_step_follows_the_plan_more_closely(task):
+    """``step`` feedback: the same first command per knot as ``knot`` feedback, a different
+    executed path on the 1 ms plant, closer to the plan (the semantics on exact systems are
+    in tests/control/test_receding.py)."""
     from hydroilqr.control.receding import execute
 
     plan = ILQR(OPTIONS).solve(task.window_problem(0, task.x0), task.initial_guess(),
                                max_iterations=1)
     fine = task.dynamics.with_config(time_step=0.001)
-    held_xs, held_us = execute(fine, plan, 2, feedback="knot")
-    step_xs, step_us = execute(fine, plan, 2, feedback="step")
+    held_xs, held_us = execute(fine, plan, WINDOW, feedback="knot")
+    step_xs, step_us = execute(fine, plan, WINDOW, feedback="step")
     np.testing.assert_array_equal(step_us[0], held_us[0])  # both read the plan's x_0
-    assert not np.array_equal(step_xs, held_xs)
-    policy = plan.policy()
-    x = plan.xs[0]
-    for _ in range(5):  # the first knot's five 1 ms steps, by hand
-        x = fine.step(x, np.clip(policy(0, x), fine.u_lower, fine.u_upper))
-    np.testing.assert_array_equal(x, step_xs[0])
-    same = execute(task.dynamics, plan, 2)  # one plant step per knot
+    space = task.dynamics.state_space
+
+    def error(xs):
+        return np.abs(space.diff(xs, plan.xs[1:])).max(axis=1)
+
+    assert error(step_xs).max() < error(held_xs).max()
+    assert error(step_xs).mean() < error(held_xs).mean()
+    same = execute(task.dynamics, plan, 2)  # one plant step per knot: the plan itself
+    np.testing.assert_array_equal(same[0], plan.xs[1:3])
     np.testing.assert_array_equal(same[0], execute(task.dynamics, plan, 2, feedback="knot")[0])
     with pytest.raises(InputError, match="feedback"):
         execute(fine, plan, 2, feedback="fast")

@@ -15,8 +15,9 @@ after a rejected step). ``None`` carries the previous resolve's final mu instead
 With the planning model as the executed model, step 3 is exactly the plan's first ``shift``
 states. Given a separate ``plant`` (e.g. the same scene at 1 ms), step 3 instead runs the plan's
 policy u = clip(u_bar_k - K_k diff(x(t), x_bar_k)) as a controller at the plant's rate (the
-state read at every plant step between knots k and k + 1; ``feedback="knot"`` reads it at the
-knots only and holds u_k in between), and the next window starts from the state the plant
+state read at every plant step between knots k and k + 1 and compared with the plan
+interpolated between x_bar_k and x_bar_{k+1}; ``feedback="knot"`` reads it at the knots only
+and holds u_k in between), and the next window starts from the state the plant
 reached: model predictive control in the loop against a different simulator.
 With ``shrinking`` the windows share one final knot instead (resolve r plans the remaining
 window - r * shift steps, warm-started from the rest of the previous plan): shrinking-horizon
@@ -77,8 +78,8 @@ class RecedingHorizon:
             that divides the planning step (see module docstring).
         push: A disturbance of the executed system, if any.
         feedback: How often the executed plant's controller reads its state: ``step`` (at
-            every plant step, against the knot's reference: a controller running at the
-            plant's rate, as ``playback --controller ilqr`` does) or ``knot`` (at the planning
+            every plant step, against the plan interpolated between its knots: a controller
+            running at the plant's rate) or ``knot`` (at the planning
             knots, the command held over the plant steps in between; what runs before this
             option existed did).
     """
@@ -196,19 +197,23 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
 
     ``kick = (j, delta_v)`` adds delta_v to the plant's velocities at knot j, before the
     policy reads the state there. ``feedback``: ``step`` recomputes the command from the state
-    at every plant step (u_bar_k - K_k diff(x, x_bar_k) between knots k and k + 1); ``knot``
-    holds each knot's command over the plant steps to the next knot. Returns the plant's states at
-    the knot times (steps, nx) and the commands at the knots (steps, nu).
+    at every plant step, u = u_bar_k - K_k diff(x(t), x_ref(t)), against the plan interpolated
+    on the state manifold between its knots, x_ref(t) = x_bar_k (+) s diff(x_bar_{k+1},
+    x_bar_k) at the fraction s of the interval (u_bar_k and K_k are held, as the plan held its
+    input); ``knot`` holds each knot's command over the plant steps to the next knot. Returns
+    the plant's states at the knot times (steps, nx) and the commands at the knots (steps, nu).
     """
     check_choice("feedback", feedback, FEEDBACK_RATES)
     if plant.nx != plan.xs.shape[1] or plant.nu != plan.us.shape[1]:
         raise InputError("the executed plant's state/input sizes differ from the plan's")
-    nq = plant.state_space.nq
+    space = plant.state_space
+    nq = space.nq
     if kick is not None and len(kick[1]) != plant.nx - nq:
         raise InputError(f"the push has {len(kick[1])} velocities, the plant {plant.nx - nq}")
     sub = _substeps(plant, plan.time_step)
     # The plant's actuators saturate, whatever bounds the plan was solved with.
-    policy = replace(plan.policy(), u_lower=plant.u_lower, u_upper=plant.u_upper)
+    lower, upper = plant.u_lower, plant.u_upper
+    policy = replace(plan.policy(), u_lower=lower, u_upper=upper)
     x = plan.xs[0]
     xs, us = np.empty((steps, plant.nx)), np.empty((steps, plant.nu))
     for k in range(steps):
@@ -216,9 +221,12 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
             x = x.copy()
             x[nq:] += kick[1]
         us[k] = u = policy(k, x)
+        # Holding x_bar_k over the interval would read the plan's own motion as an error.
+        along = space.diff(plan.xs[k + 1], plan.xs[k]) if feedback == "step" else None
         for i in range(sub):
-            if i and feedback == "step":
-                u = policy(k, x)
+            if i and along is not None:
+                reference = space.integrate(plan.xs[k], (i / sub) * along)
+                u = np.clip(plan.us[k] - plan.gains[k] @ space.diff(x, reference), lower, upper)
             x = plant.step(x, u)
         xs[k] = x
     return xs, us
