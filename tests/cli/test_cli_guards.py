@@ -236,13 +236,15 @@ def test_mpc_resumes_a_checkpoint_older_than_its_options(tmp_path, capsys, monke
             del meta["identity"]["options"][key]
         del meta["identity"]["params"]["trot_prior"]
         del meta["identity"]["execute_time_step"]
+        del meta["run"]  # the driver's own record of feedback, plant and options
 
     write_old(predates)
     code, _, err = run_cli(capsys, *common, "--resume")
     assert code == 0, err
     assert err.count("hydroilqr: warning:") == 1 and len(err.strip().splitlines()) == 1, err
     for name in ("config.first_max_iterations", "options.final_policy", "options.strategy",
-                 "params.trot_prior", "execute_time_step", "resuming with the defaults"):
+                 "params.trot_prior", "execute_time_step", "run.feedback",
+                 "resuming with the defaults"):
         assert name in err, err
     assert json.loads((run / "mpc.json").read_text())["stats"] == first["stats"]  # resumed
     # A lacking field resumes only if this run uses its default ...
@@ -256,7 +258,7 @@ def test_mpc_resumes_a_checkpoint_older_than_its_options(tmp_path, capsys, monke
     assert code == 0 and "predates params.ramp_time; resuming with the default" in err, err
     # Runs before --feedback held each knot's command; older builders had the URDF's contact.
     def before_feedback(meta):
-        del meta["identity"]["feedback"]
+        del meta["identity"]["feedback"], meta["run"]
         for key in ("body_modulus", "foot_resolution_hint", "robot_friction"):
             del meta["identity"]["params"]["builder"][key]
 

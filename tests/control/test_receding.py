@@ -1,12 +1,27 @@
 """Receding horizon on small systems: executing a plan on a finer plant, the checkpoint's record
 of the run, reuse of Jacobians across resolves, iteration caps and time budgets."""
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from systems import DoubleIntegrator, SpinningBody
 
-from hydroilqr import DrakeDynamics, DynamicsConfig
-from hydroilqr.control.receding import execute
+from hydroilqr import (
+    ILQR,
+    DrakeDynamics,
+    DynamicsConfig,
+    InputError,
+    Problem,
+    QuadraticRunningCost,
+    QuadraticTerminalCost,
+    SolverOptions,
+)
+from hydroilqr.control.checkpoint import CHECKPOINT_JSON
+from hydroilqr.control.receding import RecedingHorizon, execute
+from hydroilqr.control.windows import RecedingHorizonConfig
+from hydroilqr.core.errors import HydroIlqrWarning
 from hydroilqr.core.result import SolveResult, SolveStatus
 
 DT, N, V = 0.1, 10, 1.0
@@ -59,3 +74,71 @@ def test_step_feedback_interpolates_rotations_on_the_manifold():
     assert np.max(np.abs(np.diff(xs[:, :4], axis=0))) > 0.01  # it does turn
     np.testing.assert_allclose(commands, 0.0, atol=1e-9)
     np.testing.assert_allclose(space.diff(executed, xs[1:]), 0.0, atol=1e-10)
+
+
+# ---- what a checkpoint records of the run ---------------------------------------------------
+
+def tiny_problem(k0, x_start):
+    dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
+    space = dynamics.state_space
+    target = np.array([1.0 + 0.01 * k0, 0.0])
+    return Problem(dynamics, x_start, 6,
+                   QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), target),
+                   QuadraticTerminalCost(space, 10 * np.eye(2), target))
+
+
+CONFIG = RecedingHorizonConfig(window=6, shift=2, resolves=3, max_iterations=3)
+FORWARD = SolverOptions(derivative_method="forward")
+
+
+def interrupted(directory, **driver_args):
+    """A run killed right after resolve 0's checkpoint."""
+    def stop(stats):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        driver(**driver_args).run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=directory,
+                                  identity={"tiny": 1}, on_resolve=stop)
+
+
+def driver(options=FORWARD, plant=None, feedback="step"):
+    return RecedingHorizon(ILQR(options), tiny_problem, CONFIG, plant, feedback=feedback)
+
+
+def test_resume_refuses_another_feedback_plant_or_solver(tmp_path):
+    """The library's checkpoint records what the driver executes, not only what the caller
+    names in ``identity`` (which said nothing of them: each resume below was accepted and
+    diverged)."""
+    fine = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.01))
+    interrupted(tmp_path, plant=fine, feedback="step")
+    others = {"feedback": {"plant": fine, "feedback": "knot"},
+              "plant": {"plant": DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.025)),
+                        "feedback": "step"},
+              "solver options": {"plant": fine, "options": replace(FORWARD, mu_init=1.0)}}
+    for what, args in others.items():
+        with pytest.raises(InputError, match=f"different {what};"):
+            driver(**args).run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=tmp_path,
+                               resume=True, identity={"tiny": 1})
+    with pytest.raises(InputError, match="different plant;"):  # the planning model instead
+        driver().resolves_done(tmp_path, {"tiny": 1})
+    # The worker count, the strategy and the options' cap (the config's governs) do not count.
+    same = driver(replace(FORWARD, strategy="portfolio", max_iterations=9), plant=fine)
+    assert same.resolves_done(tmp_path, {"tiny": 1}) == 1
+    full = driver(plant=fine).run(np.zeros(2), np.zeros((6, 1)))
+    resumed = same.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=tmp_path, resume=True,
+                       identity={"tiny": 1})
+    np.testing.assert_array_equal(resumed.xs, full.xs)
+
+
+def test_a_checkpoint_without_the_run_record_needs_its_defaults(tmp_path):
+    interrupted(tmp_path)
+    meta = json.loads((tmp_path / CHECKPOINT_JSON).read_text())
+    del meta["run"]  # as written before the driver recorded it
+    (tmp_path / CHECKPOINT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(InputError, match=r"predates the record of its run \(feedback, plant, "
+                                         r"options, differentiator\);"):
+        driver().resolves_done(tmp_path, {"tiny": 1})
+    current = driver()
+    with pytest.warns(HydroIlqrWarning, match="predates run.feedback, run.plant, run.options"):
+        assert current.resolves_done(tmp_path, {"tiny": 1},
+                                     run_defaults=current.run_record) == 1

@@ -241,9 +241,13 @@ def tiny_problem(k0, x_start):
 CONFIG = RecedingHorizonConfig(window=6, shift=2, resolves=4, max_iterations=3)
 
 
+def mpc_driver():
+    return RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
+                           CONFIG)
+
+
 def run_mpc(checkpoint=None, resume=False):
-    driver = RecedingHorizon(ILQR(SolverOptions(derivative_method="forward")), tiny_problem,
-                             CONFIG)
+    driver = mpc_driver()
     return driver.run(np.zeros(2), np.zeros((6, 1)), checkpoint_dir=checkpoint, resume=resume,
                       identity={"tiny": 1})
 
@@ -271,14 +275,12 @@ KILLED_MPC = textwrap.dedent("""
     ("renamed", 0, 3),    # torn on disk (new npz, old json): rolled forward to resolve 2's
 ])
 def test_resume_after_a_kill_while_checkpointing_is_bit_exact(tmp_path, stage, index, done):
-    from hydroilqr.control.checkpoint import resolves_done
-
     full = run_mpc()
     proc = subprocess.run([sys.executable, "-c", KILLED_MPC, str(tmp_path), stage, str(index),
                            os.pathsep.join([str(Path(__file__).parent), str(TESTS)])],
                           capture_output=True, check=False)
     assert proc.returncode == -9, proc.stderr
-    assert resolves_done(tmp_path, CONFIG, {"tiny": 1}) == done
+    assert mpc_driver().resolves_done(tmp_path, {"tiny": 1}) == done
     resumed = run_mpc(tmp_path, resume=True)
     assert np.array_equal(resumed.xs, full.xs) and np.array_equal(resumed.us, full.us)
     assert np.array_equal(resumed.gains, full.gains)

@@ -102,7 +102,7 @@ def _push_of(args: argparse.Namespace, example, setup, config):
 
 def run(args: argparse.Namespace) -> int:
     """Run (or resume) the receding horizon, write its files and print its JSON line."""
-    from hydroilqr.control.checkpoint import clear_checkpoint, resolves_done
+    from hydroilqr.control.checkpoint import clear_checkpoint
     from hydroilqr.control.receding import RecedingHorizon
     from hydroilqr.control.windows import RecedingHorizonConfig
     from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
@@ -130,15 +130,19 @@ def run(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     if args.filmstrip:
         _check_renderer()
-    # Everything that can be refused is checked before the progress bar starts.
-    done = resolves_done(out, config, identity, identity_defaults, push) if args.resume else 0
-    with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
-        task = bar.add_task(f"{example.name} resolves", total=config.resolves)
-        bar.update(task, completed=done)
+    with ILQR(options) as solver:
         driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback)
-        result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
-                            identity=identity, identity_defaults=identity_defaults,
-                            on_resolve=lambda st: bar.advance(task))
+        # The identity pins the options, feedback and plant, so a checkpoint from before the
+        # driver recorded them was written with this run's.
+        resume = {"identity": identity, "identity_defaults": identity_defaults,
+                  "run_defaults": driver.run_record}
+        # Everything that can be refused is checked before the progress bar starts.
+        done = driver.resolves_done(out, **resume) if args.resume else 0
+        with progress_bar(disable=args.no_progress) as bar:
+            task = bar.add_task(f"{example.name} resolves", total=config.resolves)
+            bar.update(task, completed=done)
+            result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
+                                on_resolve=lambda st: bar.advance(task), **resume)
     files, meta, summary = _run_files(args, example, setup, config, options, push, result, out)
     write_files_atomically(files)
     clear_checkpoint(out)

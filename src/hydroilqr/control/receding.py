@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydroilqr.control.checkpoint import RunState, checkpoint_meta
+from hydroilqr.control.checkpoint import RunState, checkpoint_meta, resolves_done, run_record
 from hydroilqr.control.windows import (
     FEEDBACK_RATES,
     Push,
@@ -107,6 +107,7 @@ class RecedingHorizon:
         on_resolve: Callable[[ResolveStats], None] | None = None,
         identity: dict | None = None,
         identity_defaults: dict | None = None,
+        run_defaults: dict | None = None,
     ) -> RecedingHorizonResult:
         """Runs all resolves (or the remaining ones when resuming).
 
@@ -121,9 +122,15 @@ class RecedingHorizon:
             identity_defaults: What each (nested) key of ``identity`` meant in runs whose
                 checkpoints predate it; a resume fills a key the checkpoint lacks from here
                 (warning once), and refuses the checkpoint if a lacking key has no entry.
+            run_defaults: The same for the entries of :attr:`run_record` (a checkpoint written
+                before they were recorded has none); a caller whose ``identity`` already pins
+                them (the CLI's does) may pass :attr:`run_record` itself.
+
+        A resume also refuses a checkpoint whose :attr:`run_record` differs from this driver's.
         """
         cfg = self.config
-        meta = checkpoint_meta(cfg, identity, identity_defaults, self.push)
+        meta = checkpoint_meta(cfg, identity, identity_defaults, self.push, self.run_record,
+                               run_defaults)
         state = RunState.start(np.asarray(x0, dtype=float), np.asarray(us0, dtype=float))
         if resume:
             if checkpoint_dir is None:
@@ -152,6 +159,22 @@ class RecedingHorizon:
             if on_resolve is not None:
                 on_resolve(state.stats[-1])
         return state.result()
+
+    @property
+    def run_record(self) -> dict:
+        """What this driver executes, as its checkpoints record it
+        (:func:`~hydroilqr.control.checkpoint.run_record`)."""
+        return run_record(self.solver.options, self.feedback, self.plant,
+                          type(innermost(self.solver.differentiator)).__name__)
+
+    def resolves_done(self, checkpoint_dir: str | Path, identity: dict | None = None,
+                      identity_defaults: dict | None = None,
+                      run_defaults: dict | None = None) -> int:
+        """The resolves a resume from ``checkpoint_dir`` would skip, or the refusal it would
+        raise (:class:`~hydroilqr.core.errors.InputError`), before any work; the arguments are
+        those of :meth:`run`."""
+        return resolves_done(checkpoint_dir, self.config, identity, identity_defaults,
+                             self.push, self.run_record, run_defaults)
 
     def _kick(self, k0: int, steps: int, time_step: float) -> tuple[int, np.ndarray] | None:
         """(knot within this resolve's executed steps, delta_v) of the push, if it falls there."""
