@@ -66,3 +66,19 @@ def test_euclidean_space_is_plain_arithmetic(rng):
     assert space.ndx == space.nx == 4
     assert np.array_equal(space.diff(x, y), x - y)
     assert np.array_equal(space.integrate(x, y), x + y)
+
+
+def test_normalizing_twice_gives_the_bits_of_once(rng):
+    """A normalized state is a fixed point: a plan's knot handed to the next receding-horizon
+    window (whose problem normalizes its start) keeps its bits, so the window's rollout repeats
+    the plan's knots exactly (dividing by the computed norm again changed the last bits of
+    about a third of these)."""
+    space = StateSpace(nq=7, nv=6, quaternion_starts=(0,), rotation_starts=(0,))
+    raw = rng.normal(size=(200, 13))
+    once = space.normalize(raw)
+    np.testing.assert_allclose(np.linalg.norm(once[:, :4], axis=1), 1.0, rtol=0, atol=1e-15)
+    assert np.array_equal(space.normalize(once), once)
+    near = once.copy()
+    near[:, :4] *= 1.0 + 1e-9  # not unit: scaled back
+    np.testing.assert_allclose(space.normalize(near)[:, :4], once[:, :4], rtol=0, atol=1e-15)
+    assert not np.array_equal(space.normalize(near), near)

@@ -79,6 +79,10 @@ def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) - 0.5 * hat + coef * (hat @ hat)
 
 
+#: A quaternion this close to unit length is unit already (a few rounding errors of the norm).
+UNIT_TOLERANCE = 1e-14
+
+
 @dataclass(frozen=True)
 class StateSpace:
     """Sizes of x = [q; v] and the location of every unit quaternion in it.
@@ -139,12 +143,20 @@ class StateSpace:
         return np.array(x_idx, dtype=int), np.array(dx_idx, dtype=int)
 
     def normalize(self, x: np.ndarray) -> np.ndarray:
-        """Returns ``x`` (..., nx) with every quaternion scaled to unit length."""
+        """Returns ``x`` (..., nx) with every quaternion scaled to unit length.
+
+        A quaternion whose length is 1 to rounding (within :data:`UNIT_TOLERANCE`) is left as
+        it is, so normalizing twice gives the same bits as once: a state that was normalized
+        (e.g. a plan's knot handed to the next receding-horizon window) stays bit for bit
+        what it was, where dividing by its computed length again could change its last bits.
+        """
         if self.is_euclidean:
             return x
         x = np.array(x, dtype=float, copy=True)
         for s in self.quaternion_starts:
-            x[..., s : s + 4] /= np.linalg.norm(x[..., s : s + 4], axis=-1, keepdims=True)
+            q = x[..., s : s + 4]
+            norm = np.linalg.norm(q, axis=-1, keepdims=True)
+            x[..., s : s + 4] = np.where(np.abs(norm - 1.0) <= UNIT_TOLERANCE, q, q / norm)
         return x
 
     def integrate(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
