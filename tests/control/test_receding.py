@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from systems import DoubleIntegrator, SpinningBody
+from systems import DoubleIntegrator, FloatingBodyOnGround, SpinningBody
 
 from hydroilqr import (
     ILQR,
@@ -142,3 +142,95 @@ def test_a_checkpoint_without_the_run_record_needs_its_defaults(tmp_path):
     with pytest.warns(HydroIlqrWarning, match="predates run.feedback, run.plant, run.options"):
         assert current.resolves_done(tmp_path, {"tiny": 1},
                                      run_defaults=current.run_record) == 1
+
+
+# ---- reuse across resolves, iteration caps and budgets --------------------------------------
+
+def hinge_problem(k0, x_start, window=8):
+    """The box on the ground swinging its arm towards an angle that moves with the knot:
+    contact, so every knot's Jacobians differ."""
+    dynamics = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
+    space = dynamics.state_space
+    target = dynamics.default_state()
+    target[6] = 0.045
+    target[7] = 0.8 + 0.02 * k0
+    Q = np.diag([0.0] * 6 + [1.0] + [0.0] * 6 + [0.01])
+    return Problem(dynamics, x_start, window,
+                   QuadraticRunningCost(space, 1, Q, 0.01 * np.eye(1), target),
+                   QuadraticTerminalCost(space, 10 * Q, target))
+
+
+HINGE = RecedingHorizonConfig(window=8, shift=2, resolves=4, max_iterations=3)
+
+
+def hinge_start():
+    x0 = hinge_problem(0, np.r_[1.0, np.zeros(5), 0.045, np.zeros(8)]).x0
+    return x0, np.zeros((8, 1))
+
+
+def hinge_run(options=FORWARD, config=HINGE, **driver_args):
+    with ILQR(options) as solver:
+        return RecedingHorizon(solver, hinge_problem, config, **driver_args).run(*hinge_start())
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_reuse_gives_the_windows_of_recomputation(workers):
+    """Each resolve after the first reuses the Jacobians of all but its last ``shift`` knots
+    from the previous resolve's final policy pass, and every window comes out bit for bit as
+    when every knot is linearized again."""
+    options = replace(FORWARD, workers=workers)
+    fresh = hinge_run(options, reuse=False)
+    reused = hinge_run(options)
+    for name in ("xs", "us", "gains"):
+        np.testing.assert_array_equal(getattr(reused, name), getattr(fresh, name))
+    assert [s.cost for s in reused.stats] == [s.cost for s in fresh.stats]
+    assert [s.reused for s in reused.stats] == [0] + [HINGE.window - HINGE.shift] * 3
+    assert [s.jacobians for s in fresh.stats] == [0] * 4  # no reuse, nothing counted
+    iterations = [s.iterations for s in reused.stats]
+    # Every linearization but the reused knots: one per iteration moved plus the final pass.
+    for s in reused.stats:
+        assert s.jacobians + s.reused <= (s.iterations + 1) * HINGE.window
+    assert reused.stats[1].jacobians < iterations[1] * HINGE.window + HINGE.window
+    # On a finer plant each window starts where the plant went: no knot repeats.
+    fine = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.005))
+    assert [s.reused for s in hinge_run(options, plant=fine).stats] == [0] * 4
+
+
+def test_a_tiny_budget_executes_the_first_iterate(monkeypatch):
+    """With no time left after the first iteration every resolve stops there and executes
+    that iterate (iLQR only accepts decreases: the best so far), as a cap of one would."""
+    one = hinge_run(config=replace(HINGE, max_iterations=1))
+    budget = hinge_run(config=replace(HINGE, resolve_budget=1e-9))
+    np.testing.assert_array_equal(budget.xs, one.xs)
+    np.testing.assert_array_equal(budget.gains, one.gains)
+    assert all(s.iterations == 1 and s.cost <= s.initial_cost for s in budget.stats)
+    assert {s.status for s in budget.stats} <= {"stopped_by_callback", "converged",
+                                                "converged_expected_reduction"}
+    assert "stopped_by_callback" in {s.status for s in budget.stats}
+    assert all(s.real_time_factor == s.solve_time / (HINGE.shift * 0.01) for s in budget.stats)
+
+
+def test_the_budget_stops_iterating_when_the_next_iteration_would_not_fit(monkeypatch):
+    """On a clock that ticks one second per reading the solver's phases take whole seconds,
+    so how many iterations fit in a budget is known: the resolve stops with the seconds spent
+    plus its longest iteration and linearization just past the budget, and executes what a
+    cap at that many iterations gives."""
+    import time
+
+    ticks = iter(range(10**6))
+    monkeypatch.setattr(time, "perf_counter", lambda: float(next(ticks)))
+    # No convergence test ends a resolve before the budget or the cap.
+    endless = replace(FORWARD, rel_cost_tolerance=0.0, expected_reduction_tolerance=0.0)
+    config = replace(HINGE, max_iterations=20, resolves=2)
+    counts = {}
+    for seconds in (12.0, 30.0):
+        budgeted = hinge_run(endless, replace(config, resolve_budget=seconds))
+        counts[seconds] = [s.iterations for s in budgeted.stats]
+        assert all(s.status == "stopped_by_callback" for s in budgeted.stats)
+        capped = hinge_run(endless, replace(config, resolves=1,
+                                            max_iterations=counts[seconds][0]))
+        np.testing.assert_array_equal(budgeted.xs[: HINGE.shift + 1], capped.xs)
+        np.testing.assert_array_equal(budgeted.gains[: HINGE.shift], capped.gains)
+    assert 1 < min(counts[12.0]) and max(counts[12.0]) < min(counts[30.0]) < 20, counts
+    with pytest.raises(InputError, match="resolve_budget"):
+        replace(HINGE, resolve_budget=0.0)

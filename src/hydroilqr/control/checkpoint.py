@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hydroilqr.control.windows import (
+    INT_STATS,
     STATS_FIELDS,
     Push,
     RecedingHorizonConfig,
@@ -40,6 +41,8 @@ if TYPE_CHECKING:
 
 CHECKPOINT_NPZ = "checkpoint.npz"
 CHECKPOINT_JSON = "checkpoint.json"
+#: Numeric stats per resolve in the oldest checkpoints (before time_policy and the rest).
+OLDEST_STATS = 8
 
 
 def resolves_done(checkpoint_dir: str | Path, config: RecedingHorizonConfig,
@@ -194,9 +197,13 @@ class RunState:
         try:
             stats = []
             for row, status in zip(a["stats"], info["status"], strict=True):
-                values = dict(zip(numeric, row.tolist(), strict=True))
-                values["resolve"] = int(values["resolve"])
-                values["iterations"] = int(values["iterations"])
+                # Older checkpoints lack the trailing fields (their defaults apply).
+                if not OLDEST_STATS <= len(row) <= len(numeric):
+                    raise ValueError(f"{len(row)} stats per resolve")
+                values = dict(zip(numeric, row.tolist(), strict=False))
+                for name in INT_STATS:
+                    if name in values:
+                        values[name] = int(values[name])
                 stats.append(ResolveStats(status=status, **values))
             state = cls(int(info["next_resolve"]), a["x"], a["guess"], list(a["xs"]),
                         list(a["us"]), list(a["gains"]), stats, a["iteration_times"].tolist(),

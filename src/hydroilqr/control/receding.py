@@ -4,9 +4,18 @@ For resolve r = 0..R-1 the window starts at knot k0 = r * shift from the state r
 
     1. problem = make_problem(k0, x_start)            (the target may move with k0)
     2. solve it from the warm start (the previous window's inputs shifted by ``shift``, the last
-       input repeated), at most ``max_iterations`` iterations
+       input repeated), at most ``max_iterations`` iterations (and, with a ``resolve_budget``,
+       while its seconds last)
     3. execute the first ``shift`` steps of the solution: they join the stitched trajectory and
        x_start becomes the state after them
+
+Reuse: on the planning model, step 2's first rollout repeats the previous plan from its knot
+``shift`` on bit for bit, so the first linearization of the window finds all but its last
+``shift`` knots already linearized by the previous resolve's final policy pass; the driver
+wraps the solver's differentiator in :class:`~hydroilqr.derivatives.reuse.ReuseJacobians`,
+which passes those exact Jacobians on (results are identical with ``reuse=False``). Each
+resolve's :class:`ResolveStats` counts its linearized and reused knots and its real-time factor
+(solver seconds per second executed).
 
 Every resolve starts its regularization at ``regularization`` (0 by default: a warm start is
 close to optimal, so it takes undamped Newton steps as in the paper; the solver still raises mu
@@ -14,11 +23,12 @@ after a rejected step). ``None`` carries the previous resolve's final mu instead
 
 With the planning model as the executed model, step 3 is exactly the plan's first ``shift``
 states. Given a separate ``plant`` (e.g. the same scene at 1 ms), step 3 instead runs the plan's
-policy u = clip(u_bar_k - K_k diff(x(t), x_bar_k)) as a controller at the plant's rate (the
+policy u = clip(u_bar_k - K_k diff(x(t), x_ref(t))) as a controller at the plant's rate (the
 state read at every plant step between knots k and k + 1 and compared with the plan
-interpolated between x_bar_k and x_bar_{k+1}; ``feedback="knot"`` reads it at the knots only
-and holds u_k in between), and the next window starts from the state the plant
-reached: model predictive control in the loop against a different simulator.
+interpolated on the state manifold between x_bar_k and x_bar_{k+1}; ``feedback="knot"`` reads
+it at the knots only and holds u_k in between), and the next window starts from the state the
+plant reached: model predictive control in the loop against a different simulator (its start
+then differs from the plan's, so the first rollout meets no knot seen before).
 With ``shrinking`` the windows share one final knot instead (resolve r plans the remaining
 window - r * shift steps, warm-started from the rest of the previous plan): shrinking-horizon
 MPC for a task with a fixed end time, such as replanning a Kinova plan while it is executed.
@@ -34,8 +44,9 @@ importable from here.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -49,8 +60,9 @@ from hydroilqr.control.windows import (
     ResolveStats,
 )
 from hydroilqr.core.errors import InputError, check_choice
-from hydroilqr.core.result import SolveResult
+from hydroilqr.core.result import IterationRecord, SolveResult
 from hydroilqr.derivatives.methods import AutoSelect, innermost, make_differentiator, method_name
+from hydroilqr.derivatives.reuse import reuse_of, with_reuse
 from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.model.dynamics import DrakeDynamics
 from hydroilqr.problem import Problem
@@ -82,21 +94,28 @@ class RecedingHorizon:
             running at the plant's rate) or ``knot`` (at the planning
             knots, the command held over the plant steps in between; what runs before this
             option existed did).
+        reuse: Pass each resolve's exact Jacobians on to the next (see module docstring);
+            results are identical either way.
     """
 
     def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
                  config: RecedingHorizonConfig, plant: DrakeDynamics | None = None,
-                 push: Push | None = None, feedback: str = "step") -> None:
+                 push: Push | None = None, feedback: str = "step", reuse: bool = True) -> None:
         check_choice("feedback", feedback, FEEDBACK_RATES)
-        if solver.options.strategy != "single":
-            # Each resolve is warm-started from the last: one solver, not a portfolio.
-            solver = solver.with_options(replace(solver.options, strategy="single"))
+        # Each resolve is warm-started from the last: one solver, not a portfolio. A copy
+        # sharing the caller's pool, so that the reuse wrapper stays this driver's.
+        solver = solver.with_options(replace(solver.options, strategy="single"))
+        if reuse:
+            solver.differentiator = with_reuse(solver.differentiator)
         self.solver = solver
         self.make_problem = make_problem
         self.config = config
         self.plant = plant
         self.push = push
         self.feedback = feedback
+        self.reuse = reuse_of(solver.differentiator)
+        # Seconds of the longest iteration and linearization so far (for the budget).
+        self._longest = (0.0, 0.0)
 
     def run(
         self,
@@ -138,27 +157,37 @@ class RecedingHorizon:
             state = RunState.load(Path(checkpoint_dir), meta)
             self._restore_method(state.method)
         for r in range(state.next_resolve, cfg.resolves):
-            k0 = r * cfg.shift
-            problem = self.make_problem(k0, state.x)
-            if problem.horizon != cfg.horizon(r):
-                raise InputError(f"make_problem gave horizon {problem.horizon}, not "
-                                 f"{cfg.horizon(r)}")
-            if self.plant is not None:
-                _substeps(self.plant, problem.dynamics.time_step)  # fail before solving
-            mu0 = state.mu if cfg.regularization is None else cfg.regularization
-            result = self.solver.solve(problem, state.guess, mu0=mu0,
-                                       max_iterations=cfg.iterations(r))
-            steps = cfg.executed(r)
-            kick = self._kick(k0, steps, result.time_step)
-            plant = self.plant if self.plant is not None or kick is None else problem.dynamics
-            executed = None if plant is None else execute(plant, result, steps, kick,
-                                                          self.feedback)
-            _advance(state, r, result, cfg, self.solver.differentiator, executed)
+            self._resolve(r, state)
             if checkpoint_dir is not None:
                 state.save(Path(checkpoint_dir), meta)
             if on_resolve is not None:
                 on_resolve(state.stats[-1])
         return state.result()
+
+    def _resolve(self, r: int, state: RunState) -> None:
+        """Solves window ``r`` from ``state`` and executes its first steps (steps 1-3)."""
+        cfg = self.config
+        k0 = r * cfg.shift
+        problem = self.make_problem(k0, state.x)
+        if problem.horizon != cfg.horizon(r):
+            raise InputError(f"make_problem gave horizon {problem.horizon}, not {cfg.horizon(r)}")
+        if self.plant is not None:
+            _substeps(self.plant, problem.dynamics.time_step)  # fail before solving
+        mu0 = state.mu if cfg.regularization is None else cfg.regularization
+        budget = None if cfg.resolve_budget is None else _Budget(cfg.resolve_budget,
+                                                                 *self._longest)
+        before = (0, 0) if self.reuse is None else (self.reuse.computed, self.reuse.reused)
+        result = self.solver.solve(problem, state.guess, budget, mu0=mu0,
+                                   max_iterations=cfg.iterations(r))
+        counts = (0, 0) if self.reuse is None else (self.reuse.computed - before[0],
+                                                    self.reuse.reused - before[1])
+        self._longest = (max([self._longest[0], *result.iteration_times().tolist()]),
+                         max([self._longest[1], *(h.time_derivatives for h in result.history)]))
+        steps = cfg.executed(r)
+        kick = self._kick(k0, steps, result.time_step)
+        plant = self.plant if self.plant is not None or kick is None else problem.dynamics
+        executed = None if plant is None else execute(plant, result, steps, kick, self.feedback)
+        _advance(state, r, result, cfg, self.solver.differentiator, executed, counts)
 
     @property
     def run_record(self) -> dict:
@@ -191,8 +220,10 @@ class RecedingHorizon:
 
 
 def _advance(state: RunState, r: int, result: SolveResult, cfg: RecedingHorizonConfig,
-             differentiator, executed: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-    """Adds resolve ``r``'s executed steps to ``state`` and shifts its warm start (step 3)."""
+             differentiator, executed: tuple[np.ndarray, np.ndarray] | None = None,
+             jacobians: tuple[int, int] = (0, 0)) -> None:
+    """Adds resolve ``r``'s executed steps to ``state`` and shifts its warm start (step 3);
+    ``jacobians``: (knots linearized, knots reused) by the resolve."""
     s = cfg.executed(r)
     xs, us = (result.xs[1 : s + 1], result.us[:s]) if executed is None else executed
     state.xs.extend(xs)
@@ -205,7 +236,8 @@ def _advance(state: RunState, r: int, result: SolveResult, cfg: RecedingHorizonC
     state.stats.append(ResolveStats(r, result.iterations, result.cost, result.initial_cost,
                                     result.status.value, result.solve_time,
                                     phases["derivatives"], phases["backward"],
-                                    phases["forward"]))
+                                    phases["forward"], result.policy_time,
+                                    s * result.time_step, *jacobians))
     state.iteration_times.extend(result.iteration_times().tolist())
     state.method = _method_of(differentiator)
     state.time_step = result.time_step
@@ -253,6 +285,33 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
             x = plant.step(x, u)
         xs[k] = x
     return xs, us
+
+
+@dataclass
+class _Budget:
+    """The solver callback of :attr:`RecedingHorizonConfig.resolve_budget`: stop once another
+    iteration and the final policy pass would not fit in the seconds left.
+
+    Attributes:
+        seconds: The budget. longest_iteration, longest_linearization: Seconds of the longest
+            iteration and Jacobian phase seen so far (this resolve's and earlier ones').
+        started: ``time.perf_counter()`` when the resolve started.
+    """
+
+    seconds: float
+    longest_iteration: float = 0.0
+    longest_linearization: float = 0.0
+    started: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.started = time.perf_counter()
+
+    def __call__(self, record: IterationRecord) -> bool:
+        self.longest_iteration = max(self.longest_iteration, record.time_total)
+        self.longest_linearization = max(self.longest_linearization, record.time_derivatives)
+        spent = time.perf_counter() - self.started
+        # A plain bool: the solver stops on ``True`` itself, not on a numpy True.
+        return bool(spent + self.longest_iteration + self.longest_linearization > self.seconds)
 
 
 def _substeps(plant: DrakeDynamics, time_step: float) -> int:

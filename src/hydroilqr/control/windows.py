@@ -31,6 +31,12 @@ class RecedingHorizonConfig:
             :mod:`~hydroilqr.control.receding`); needs ``(resolves - 1) * shift < window``.
         first_max_iterations: Iteration cap of resolve 0, which starts from the initial guess
             rather than a warm start (None: ``max_iterations``).
+        resolve_budget: Seconds of solver time per resolve (> 0), or None for no budget. A
+            resolve starts another iteration only while the seconds spent plus those of its
+            longest iteration so far and of the final policy pass (estimated from the run's
+            longest linearization) stay within it, and then executes its best iterate (iLQR
+            accepts only decreases, so the latest). At least one iteration always runs, and
+            ``max_iterations`` still caps them. Results then depend on the machine's speed.
     """
 
     window: int = 40
@@ -40,6 +46,7 @@ class RecedingHorizonConfig:
     regularization: float | None = 0.0
     shrinking: bool = False
     first_max_iterations: int | None = None
+    resolve_budget: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("window", "shift", "resolves", "max_iterations", "first_max_iterations"):
@@ -51,6 +58,12 @@ class RecedingHorizonConfig:
             np.isfinite(self.regularization) and self.regularization >= 0
         ):
             raise InputError(f"regularization must be >= 0, got {self.regularization!r}")
+        budget = self.resolve_budget
+        if budget is not None and (isinstance(budget, bool) or not isinstance(
+                budget, int | float | np.integer | np.floating) or not (
+                np.isfinite(budget) and budget > 0)):
+            raise InputError(f"resolve_budget must be a positive number of seconds, got "
+                             f"{budget!r}")
         if self.shift > self.window:
             raise InputError(f"shift ({self.shift}) must not exceed the window ({self.window})")
         if self.shrinking and (self.resolves - 1) * self.shift >= self.window:
@@ -75,7 +88,19 @@ class RecedingHorizonConfig:
 
 @dataclass(frozen=True)
 class ResolveStats:
-    """One resolve: its iterations, final cost, status and timings."""
+    """One resolve: its iterations, final cost, status and timings.
+
+    Attributes:
+        resolve: Index. iterations: Iterations run. cost, initial_cost: Final and warm-start
+            cost of the window. status: Why the solve stopped.
+        solve_time: Solver seconds. time_derivatives, time_backward, time_forward: Seconds of
+            each phase over the iterations. time_policy: Seconds of the final policy pass.
+        executed_time: Seconds of motion this resolve executed (its steps times dt).
+        jacobians: Knots linearized by the Jacobian method. reused: Knots whose Jacobians were
+            reused from the previous resolve (:mod:`~hydroilqr.derivatives.reuse`).
+
+    A checkpoint from before the last four fields existed loads them as 0.
+    """
 
     resolve: int
     iterations: int
@@ -86,9 +111,20 @@ class ResolveStats:
     time_derivatives: float
     time_backward: float
     time_forward: float
+    time_policy: float = 0.0
+    executed_time: float = 0.0
+    jacobians: int = 0
+    reused: int = 0
+
+    @property
+    def real_time_factor(self) -> float:
+        """Solver seconds per second of executed motion (< 1: faster than real time)."""
+        return self.solve_time / self.executed_time if self.executed_time > 0 else float("nan")
 
 
 STATS_FIELDS = tuple(f.name for f in fields(ResolveStats))
+#: Integer-valued stats (a checkpoint stores the numeric ones as one float array).
+INT_STATS = ("resolve", "iterations", "jacobians", "reused")
 
 
 @dataclass(frozen=True)
@@ -142,3 +178,8 @@ class RecedingHorizonResult:
     def wall_time(self) -> float:
         """Total solver seconds over all resolves."""
         return float(sum(s.solve_time for s in self.stats))
+
+    @property
+    def real_time_factor(self) -> float:
+        """Solver seconds per second of executed motion over the whole run."""
+        return self.wall_time / ((len(self.xs) - 1) * self.time_step)

@@ -1,5 +1,6 @@
 """Jacobians of the discrete dynamics by a pluggable method: autodiff, finite differences, the
-``auto`` rule, keypoint interpolation, and the same on a worker pool."""
+``auto`` rule, keypoint interpolation, the same on a worker pool, and reuse of exact Jacobians
+at knots seen before (receding horizon)."""
 
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import (
@@ -16,6 +17,7 @@ from hydroilqr.derivatives.methods import (
     method_name,
 )
 from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize
+from hydroilqr.derivatives.reuse import ReuseJacobians, with_reuse
 
 __all__ = [
     "AUTODIFF_FROM_PARTIALS",
@@ -28,8 +30,10 @@ __all__ = [
     "ForwardDifference",
     "KeypointDifferentiator",
     "ParallelDifferentiator",
+    "ReuseJacobians",
     "innermost",
     "make_differentiator",
     "method_name",
     "parallelize",
+    "with_reuse",
 ]

@@ -12,6 +12,7 @@ import numpy as np
 
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import AutoSelect, Differentiator
+from hydroilqr.derivatives.reuse import ReuseJacobians
 from hydroilqr.model.recipes import system_from_recipe
 from hydroilqr.parallel.chunks import balanced_chunks, contiguous_chunks
 from hydroilqr.parallel.pool import WorkerPool
@@ -111,7 +112,11 @@ def parallelize(differentiator: Differentiator, pool: WorkerPool) -> Differentia
     process and hands each round to its inner method, so the parallel layer goes around that
     inner method (a copy is returned; the caller's object is left as it was). Wrapped the other
     way round, the workers would call the keypoints' per-knot ``knot`` and compute every knot.
+    A :class:`ReuseJacobians` stays in this process too (a new one around the parallel inner
+    method), where the knots it remembers are.
     """
     if isinstance(differentiator, KeypointDifferentiator):
         return differentiator.with_inner(parallelize(differentiator.inner, pool))
+    if isinstance(differentiator, ReuseJacobians):
+        return ReuseJacobians(parallelize(differentiator.inner, pool), differentiator.windows)
     return ParallelDifferentiator(differentiator, pool)
