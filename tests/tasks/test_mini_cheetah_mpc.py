@@ -349,3 +349,33 @@ def test_cli_contact_flags_reach_the_model_and_bad_ones_are_one_line(tmp_path, c
     with pytest.raises(SystemExit) as exc:
         main([*common, "--friction", "0.5", "-o", str(tmp_path / "bad")])
     assert exc.value.code == 2 and "MU_D,MU_S" in capsys.readouterr().err
+
+
+def test_cli_iteration_caps_reach_every_resolve(tmp_path, capsys):
+    """``--option max_iterations=K`` caps each resolve as ``--iterations-per-resolve K`` does
+    (it was recorded in mpc.json and ignored: 5 per resolve); two different caps are refused;
+    mpc.json gives the real-time factor per resolve and overall."""
+    import json
+
+    from hydroilqr.cli.app import main
+
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
+              "--derivatives", "forward", "--no-progress")
+    for flags in (("--option", "max_iterations=1"), ("--iterations-per-resolve", "1")):
+        out = tmp_path / flags[0].strip("-")
+        assert main([*common, *flags, "-o", str(out)]) == 0
+        line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        meta = json.loads((out / "mpc.json").read_text())
+        assert meta["config"]["max_iterations"] == 1
+        assert [s["iterations"] for s in meta["stats"]] == [1, 1]
+        rtf = [s["solve_time"] / (2 * 0.005) for s in meta["stats"]]
+        assert [s["real_time_factor"] for s in meta["stats"]] == pytest.approx(rtf)
+        assert meta["real_time_factor"] == pytest.approx(meta["wall_time"] / (4 * 0.005))
+        assert line["real_time_factor"] == round(meta["real_time_factor"], 2)
+        assert meta["jacobians"]["reused"] == 4  # resolve 1: all but the 2 new knots
+    bad = tmp_path / "bad"
+    code = main([*common, "--iterations-per-resolve", "2", "--max-iterations", "3", "-o",
+                 str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2 and "given twice" in err and len(err.strip().splitlines()) == 1
+    assert not bad.exists()

@@ -12,6 +12,7 @@ import numpy as np
 from hydroilqr.cli.common import _check_divides, _json_line
 from hydroilqr.cli.parser import (
     _add_solver_arguments,
+    _option_overrides,
     _options,
     _Parser,
     _positive_float,
@@ -53,9 +54,21 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       help="number of windows solved (100)")
     ex_p.add_argument("--shift", type=_positive_int, default=4,
                       help="steps executed per resolve (4)")
+    ex_p.add_argument("--iterations-per-resolve", type=_positive_int, default=None,
+                      metavar="K", help=f"iteration cap of each resolve (default "
+                      f"{ITERATIONS_PER_RESOLVE}; --max-iterations and --option "
+                      "max_iterations=K say the same)")
     ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
                       help="iteration cap of the first window, solved from the initial "
-                      "guess (default: --max-iterations)")
+                      "guess (default: --iterations-per-resolve)")
+    ex_p.add_argument("--resolve-budget", type=_positive_float, default=None, metavar="S",
+                      help="solver seconds per resolve: iterate while they last (at least "
+                      "once, at most K times) and execute the best iterate so far; results "
+                      "then depend on the machine (default: none)")
+    ex_p.add_argument("--no-reuse", action="store_true",
+                      help="linearize every knot of every resolve instead of passing the "
+                      "previous resolve's exact Jacobians on (same results, slower; for "
+                      "measurements)")
     ex_p.add_argument("--resume", action="store_true",
                       help="continue an interrupted run from its checkpoint in --output")
     ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -78,6 +91,23 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       help="at T s add VY m/s to the base's sideways (world y) velocity in "
                       "the executed simulation, unknown to the planner; mpc.json reports "
                       "the recovery (default: no push)")
+
+
+#: Iterations per resolve unless a flag says otherwise.
+ITERATIONS_PER_RESOLVE = 5
+
+
+def _iterations(args: argparse.Namespace) -> int:
+    """The per-resolve cap: ``--iterations-per-resolve``, ``--max-iterations`` or ``--option
+    max_iterations`` (which must agree when several are given), else the default."""
+    given = {"--iterations-per-resolve": args.iterations_per_resolve,
+             "--max-iterations": args.max_iterations,
+             "--option max_iterations": _option_overrides(args.option).get("max_iterations")}
+    values = {flag: value for flag, value in given.items() if value is not None}
+    if len(set(values.values())) > 1:
+        said = ", ".join(f"{flag} {value}" for flag, value in values.items())
+        raise InputError(f"the iterations per resolve are given twice ({said}): give one")
+    return next(iter(values.values()), ITERATIONS_PER_RESOLVE)
 
 
 def _push_of(args: argparse.Namespace, example, setup, config):
@@ -113,8 +143,9 @@ def run(args: argparse.Namespace) -> int:
     options = _options(args)
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=args.max_iterations or 5,
-                                   first_max_iterations=args.first_iterations)
+                                   max_iterations=_iterations(args),
+                                   first_max_iterations=args.first_iterations,
+                                   resolve_budget=args.resolve_budget)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
@@ -131,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
     if args.filmstrip:
         _check_renderer()
     with ILQR(options) as solver:
-        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback)
+        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback,
+                                 reuse=not args.no_reuse)
         # The identity pins the options, feedback and plant, so a checkpoint from before the
         # driver recorded them was written with this run's.
         resume = {"identity": identity, "identity_defaults": identity_defaults,
@@ -148,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
     clear_checkpoint(out)
     print(_json_line({"example": example.name, "resolves": config.resolves,
                       "wall_time_s": round(result.wall_time, 2),
+                      "real_time_factor": round(result.real_time_factor, 2),
                       "iterations_per_resolve": round(meta["iterations_per_resolve_mean"], 2),
                       "seconds_per_iteration": round(meta["seconds_per_iteration_mean"], 4),
                       "output": str(out), **summary}))
@@ -168,8 +201,8 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
         summary.update(setup.summarize_push(result.xs, result.us, push))
     contacts = np.array(summary.pop("contacts", []), dtype=bool)
     times = np.arange(len(result.xs)) * result.time_step
-    stats = [dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True))
-             for s in result.stats]
+    stats = [{**dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True)),
+              "real_time_factor": s.real_time_factor} for s in result.stats]
     iterations = [s["iterations"] for s in stats]
     meta = {
         "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
@@ -177,6 +210,10 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
         "execute_time_step": args.execute_time_step, "feedback": args.feedback,
         "push": None if push is None else {"time": push.time, "lateral_velocity": args.push[1]},
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
+        # Solver seconds per executed second, over the run (per resolve in stats).
+        "real_time_factor": result.real_time_factor,
+        "jacobians": {"computed": sum(s["jacobians"] for s in stats),
+                      "reused": sum(s["reused"] for s in stats)},
         "iterations_per_resolve_mean": float(np.mean(iterations)),
         "seconds_per_iteration_mean": float(np.mean(result.iteration_times)),
         "stats": stats, "versions": versions(),
