@@ -190,3 +190,31 @@ class SpinningBody:
             RevoluteJoint("hinge", box.body_frame(), arm.body_frame(), [0.0, 1.0, 0.0])
         )
         plant.AddJointActuator("hinge_motor", plant.GetJointByName("hinge"))
+
+
+def hinge_problem(k0: int, x_start: np.ndarray, window: int = 8):
+    """A window of a receding horizon on :class:`FloatingBodyOnGround` (dt 10 ms): the box on
+    the ground swings its arm towards an angle that moves with the absolute knot ``k0``. In
+    contact, so every knot's Jacobians differ."""
+    from hydroilqr import (
+        DrakeDynamics,
+        DynamicsConfig,
+        Problem,
+        QuadraticRunningCost,
+        QuadraticTerminalCost,
+    )
+
+    dynamics = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
+    space = dynamics.state_space
+    target = dynamics.default_state()
+    target[6] = 0.045
+    target[7] = 0.8 + 0.02 * k0
+    Q = np.diag([0.0] * 6 + [1.0] + [0.0] * 6 + [0.01])
+    return Problem(dynamics, x_start, window,
+                   QuadraticRunningCost(space, 1, Q, 0.01 * np.eye(1), target),
+                   QuadraticTerminalCost(space, 10 * Q, target))
+
+
+def hinge_start(window: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """(x0, us0) of :func:`hinge_problem`: resting on the ground, no input."""
+    return np.r_[1.0, np.zeros(5), 0.045, np.zeros(8)], np.zeros((window, 1))

@@ -6,7 +6,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from systems import DoubleIntegrator, FloatingBodyOnGround, SpinningBody
+from systems import (
+    DoubleIntegrator,
+    FloatingBodyOnGround,
+    SpinningBody,
+    hinge_problem,
+    hinge_start,
+)
 
 from hydroilqr import (
     ILQR,
@@ -146,26 +152,7 @@ def test_a_checkpoint_without_the_run_record_needs_its_defaults(tmp_path):
 
 # ---- reuse across resolves, iteration caps and budgets --------------------------------------
 
-def hinge_problem(k0, x_start, window=8):
-    """The box on the ground swinging its arm towards an angle that moves with the knot:
-    contact, so every knot's Jacobians differ."""
-    dynamics = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
-    space = dynamics.state_space
-    target = dynamics.default_state()
-    target[6] = 0.045
-    target[7] = 0.8 + 0.02 * k0
-    Q = np.diag([0.0] * 6 + [1.0] + [0.0] * 6 + [0.01])
-    return Problem(dynamics, x_start, window,
-                   QuadraticRunningCost(space, 1, Q, 0.01 * np.eye(1), target),
-                   QuadraticTerminalCost(space, 10 * Q, target))
-
-
 HINGE = RecedingHorizonConfig(window=8, shift=2, resolves=4, max_iterations=3)
-
-
-def hinge_start():
-    x0 = hinge_problem(0, np.r_[1.0, np.zeros(5), 0.045, np.zeros(8)]).x0
-    return x0, np.zeros((8, 1))
 
 
 def hinge_run(options=FORWARD, config=HINGE, **driver_args):

@@ -19,6 +19,7 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _push,
 )
+from hydroilqr.cli.scale_out import add_scale_out_arguments, open_pool
 from hydroilqr.cli.view import _check_renderer, _even_knots, _filmstrip
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
@@ -44,6 +45,7 @@ def add_parser(subparsers) -> None:
         example.add_arguments(ex_p)
         _add_run_arguments(ex_p)
         _add_solver_arguments(ex_p)
+        add_scale_out_arguments(ex_p)
         ex_p.add_argument("--output", "-o", type=Path, default=None,
                           help=f"output directory (default results/{example.name}-mpc)")
 
@@ -161,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     if args.filmstrip:
         _check_renderer()
-    with ILQR(options) as solver:
+    with open_pool(args) as pool, ILQR(options, pool=pool) as solver:
         driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback,
                                  reuse=not args.no_reuse)
         # The identity pins the options, feedback and plant, so a checkpoint from before the
@@ -208,6 +210,7 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
         "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
         "execute_time_step": args.execute_time_step, "feedback": args.feedback,
+        "executor": args.executor,
         "push": None if push is None else {"time": push.time, "lateral_velocity": args.push[1]},
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
         # Solver seconds per executed second, over the run (per resolve in stats).

@@ -47,6 +47,19 @@ def open_executor(kind: str = "local", jobs: int = 1, scheduler: str | None = No
         with WorkerPool(jobs) as pool:
             yield pool.executor
         return
+    with dask_client(jobs, scheduler) as client:
+        yield client.get_executor()
+
+
+@contextmanager
+def dask_client(workers: int = 1, scheduler: str | None = None):
+    """A ``dask.distributed`` client: of the running scheduler at ``scheduler`` (e.g.
+    ``tcp://10.0.0.5:8786``), or of a ``LocalCluster`` with ``workers`` single-threaded worker
+    processes started (and stopped) here.
+
+    Raises:
+        InputError: ``distributed`` is not installed, or the scheduler cannot be reached.
+    """
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - depends on the installation
@@ -57,11 +70,11 @@ def open_executor(kind: str = "local", jobs: int = 1, scheduler: str | None = No
         except OSError as exc:
             raise InputError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
         with client:
-            yield client.get_executor()
+            yield client
         return
-    with LocalCluster(n_workers=max(jobs, 1), threads_per_worker=1, processes=True,
+    with LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        yield client.get_executor()
+        yield client
 
 
 def run_grid(
