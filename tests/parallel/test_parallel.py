@@ -9,7 +9,7 @@ from systems import FloatingBodyOnGround
 
 from hydroilqr import ILQR, DrakeDynamics, DynamicsConfig, SolverOptions, make_differentiator
 from hydroilqr.derivatives.parallel import ParallelDifferentiator
-from hydroilqr.parallel.chunks import contiguous_chunks
+from hydroilqr.parallel.chunks import balanced_chunks, contiguous_chunks, guided_chunks
 from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.tasks.cart_pole_wall import make_problem
 
@@ -21,6 +21,25 @@ def test_contiguous_chunks_cover_everything_in_order():
             assert chunks[0][0] == 0 and chunks[-1][1] == count
             assert all(a[1] == b[0] for a, b in itertools.pairwise(chunks))
             assert len(chunks) == min(parts, count)
+
+
+def test_guided_chunks_decrease_and_cover_everything_in_order():
+    costs = np.ones(40)
+    costs[10:20] = 10.0  # a contact phase
+    for parts in (1, 2, 3, 8):
+        chunks = guided_chunks(costs, parts)
+        assert chunks[0][0] == 0 and chunks[-1][1] == 40
+        assert all(a[1] == b[0] and a[0] < a[1] for a, b in itertools.pairwise(chunks))
+        # A piece is at most half the fair share of what is left (or an eighth of the whole's),
+        # unless it is a single knot.
+        for a, b in chunks:
+            share = max(costs[a:].sum() / (2 * parts), costs.sum() / (8 * parts))
+            assert costs[a:b].sum() <= share or b == a + 1
+        assert len(chunks) <= 8 * parts + 10
+    assert guided_chunks(np.ones(3), 8) == [(0, 1), (1, 2), (2, 3)]
+    # balanced_chunks makes one piece per worker of about equal cost.
+    halves = balanced_chunks(costs, 2)
+    assert len(halves) == 2 and abs(costs[: halves[0][1]].sum() - costs.sum() / 2) <= 10
 
 
 def test_dynamics_pickle_as_recipe_and_rebuild():
@@ -50,11 +69,20 @@ def test_parallel_jacobians_equal_serial(pools, method):
     xs = dyn.rollout(x0, us)
     serial = make_differentiator(method)
     A, B = serial.jacobians(dyn, xs, us)
-    for workers, pool in pools.items():
-        parallel = ParallelDifferentiator(serial, pool)
+    for (workers, pool), split in itertools.product(pools.items(), ("guided", "balanced")):
+        parallel = ParallelDifferentiator(serial, pool, split=split)
         for call in range(2):  # the second call splits by the cost measured in the first
             Ap, Bp = parallel.jacobians(dyn, xs, us)
             assert np.array_equal(A, Ap) and np.array_equal(B, Bp), (workers, call)
+        assert parallel._cost.shape == (12,) and np.all(parallel._cost > 0)  # every knot timed
+        split_by = guided_chunks if split == "guided" else balanced_chunks
+        parallel._cost = np.arange(1.0, 13.0)  # as if these had been measured
+        assert parallel.chunks(np.arange(12), workers) == split_by(parallel._cost, workers)
+        # Knots already timed (a receding horizon's next window covers some) split by them ...
+        assert parallel.chunks(np.arange(6, 12), workers) == split_by(parallel._cost[6:],
+                                                                      workers)
+        # ... and a call with knots not timed yet into equal counts.
+        assert parallel.chunks(np.arange(10, 14), workers) == contiguous_chunks(4, 2 * workers)
     Ak, Bk = ParallelDifferentiator(serial, pools[2]).jacobians(dyn, xs, us, knots=[3, 4, 9])
     assert np.array_equal(Ak, A[[3, 4, 9]]) and np.array_equal(Bk, B[[3, 4, 9]])
 

@@ -1,7 +1,7 @@
 """The worker pool alone: local processes started by forkserver that die with their owner, the
 main-script guard, and contiguous chunks of knots; any ``concurrent.futures.Executor`` works."""
 
-from hydroilqr.parallel.chunks import balanced_chunks, contiguous_chunks
+from hydroilqr.parallel.chunks import balanced_chunks, contiguous_chunks, guided_chunks
 from hydroilqr.parallel.guard import check_main_guard
 from hydroilqr.parallel.pool import (
     SAFE_START_METHODS,
@@ -17,5 +17,6 @@ __all__ = [
     "check_main_guard",
     "contiguous_chunks",
     "default_start_method",
+    "guided_chunks",
     "process_executor",
 ]

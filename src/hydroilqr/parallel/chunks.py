@@ -23,3 +23,28 @@ def balanced_chunks(costs: np.ndarray, parts: int) -> list[tuple[int, int]]:
     inner = np.searchsorted(cumulative, targets)
     edges = np.unique(np.concatenate([[0], np.clip(inner, 1, n - 1), [n]]))
     return [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
+
+
+def guided_chunks(costs: np.ndarray, parts: int) -> list[tuple[int, int]]:
+    """Contiguous (start, stop) pieces of range(len(costs)) of decreasing total cost, for a pool
+    that hands them out as its ``parts`` workers free up.
+
+    Each piece takes half of the remaining cost's fair share, remaining / (2 parts), but no
+    less than an eighth of the whole's, total / (8 parts), and at least one item: a worker that
+    a mispredicted cost or a busy core holds back is made up for by the small pieces at the
+    end, where one piece per worker would leave the others idle until it finishes; the floor
+    keeps the round trips few (about 4 to 8 pieces per worker).
+    """
+    n = len(costs)
+    parts = max(1, parts)
+    costs = np.maximum(np.asarray(costs, dtype=float), 1e-12)
+    cumulative = np.concatenate([[0.0], np.cumsum(costs)])
+    out, start = [], 0
+    while start < n:
+        remaining = cumulative[-1] - cumulative[start]
+        share = max(remaining / (2 * parts), cumulative[-1] / (8 * parts))
+        target = cumulative[start] + share
+        stop = max(start + 1, int(np.searchsorted(cumulative, target, side="right")) - 1)
+        out.append((start, min(stop, n)))
+        start = min(stop, n)
+    return out

@@ -33,6 +33,9 @@ class MiniCheetahExample(Example):
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--v-des", type=float, default=1.0, help="target speed, m/s (1.0)")
         parser.add_argument("--window", type=int, default=40, help="steps per window (40)")
+        parser.add_argument("--time-step", type=float, default=0.005, metavar="DT",
+                            help="planning step, s (0.005; e.g. 0.01 with --window 20 and "
+                                 "--shift 2 plans the same 0.2 s windows on half the knots)")
         parser.add_argument("--ground", choices=GROUND_SHAPES, default="halfspace",
                             help="compliant ground: halfspace (default, ~2x faster) or the "
                                  "paper's 25 x 25 x 1 m box (same pressure field)")
@@ -59,12 +62,14 @@ class MiniCheetahExample(Example):
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
-            v_des=args.v_des, contact_approximation=args.contact_approximation,
+            v_des=args.v_des, time_step=args.time_step,
+            contact_approximation=args.contact_approximation,
             builder=_builder(args), ramp_time=args.ramp, **_prior_args(args)))
         return task.window_problem(0, task.x0), task.initial_guess()
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         params = MiniCheetahParams(v_des=args.v_des, window=args.window,
+                                   time_step=args.time_step,
                                    contact_approximation=args.contact_approximation,
                                    builder=_builder(args), ramp_time=args.ramp,
                                    **_prior_args(args))
