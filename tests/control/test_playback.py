@@ -45,3 +45,16 @@ def test_full_speed_reference_is_the_plan():
     run = play(plan, planning, PlaybackConfig("ilqr", 1.0))
     assert np.array_equal(run.reference, plan.xs)
     assert np.allclose(run.xs, plan.xs, atol=1e-12)
+
+
+def test_mpc_settings_are_checked_and_its_real_time_factor_reported():
+    from hydroilqr import InputError
+
+    with pytest.raises(InputError, match="mpc feedback"):
+        PlaybackConfig("mpc", mpc_feedback="fast")
+    with pytest.raises(InputError, match="replan_every"):
+        PlaybackConfig("mpc", replan_every=0)
+    assert PlaybackConfig("mpc").mpc_feedback == "step"
+    planning = DrakeDynamics(DoubleIntegrator(2.0), DynamicsConfig(DT))
+    run = play(coasting_plan(planning), planning, PlaybackConfig("ilqr", 1.0))
+    assert run.real_time_factor == 0.0  # no solver in the loop

@@ -19,6 +19,8 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _workers,
 )
+from hydroilqr.control.playback import REPLAN_EVERY
+from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.ilqr.options import SolverOptions
 from hydroilqr.ilqr.solver import ILQR
 
@@ -41,10 +43,18 @@ def add_parser(subparsers) -> None:
                         help="run PD+ at half and full speed and the iLQR policy at full speed")
     play_p.add_argument("--mpc", action="store_true",
                         help="also run MPC in the loop (with --standard: a fourth run)")
-    play_p.add_argument("--replan-every", type=_positive_int, default=5,
-                        help="mpc: plan knots executed between replans (5)")
+    play_p.add_argument("--replan-every", type=_positive_int, default=REPLAN_EVERY,
+                        help=f"mpc: plan knots executed between replans ({REPLAN_EVERY}; the "
+                        "paper-era runs: 5)")
     play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
                         help="mpc: iteration cap of each replan (5)")
+    play_p.add_argument("--mpc-feedback", choices=FEEDBACK_RATES, default="step",
+                        help="mpc: the policy reads the state at every simulated step against "
+                        "the plan interpolated between knots (step, default) or at each knot, "
+                        "holding its command (knot; runs before issue 22)")
+    play_p.add_argument("--mpc-budget", type=_positive_float, default=None, metavar="S",
+                        help="mpc: solver seconds per replan; iterate while they last and "
+                        "execute the best so far (default: none)")
     play_p.add_argument("--workers", type=_workers, default=None,
                         help=f"mpc: solver worker processes (default {DEFAULT_WORKERS})")
     play_p.add_argument("--time-step", type=_positive_float, default=0.001,
@@ -81,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     def make_config(controller: str, speed: float) -> PlaybackConfig:
         return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
                               replan_every=args.replan_every,
-                              max_iterations=args.mpc_iterations)
+                              max_iterations=args.mpc_iterations,
+                              mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget)
 
     configs = ([("PD+ half speed", make_config("pd", 0.5)),
                 ("PD+ full speed", make_config("pd", 1.0)),
@@ -103,7 +114,10 @@ def run(args: argparse.Namespace) -> int:
         runs[label] = (run.times, points)
         entry = {"label": label, "controller": config.controller, "speed": config.speed,
                  "saturated_fraction": run.saturated_fraction,
-                 **({"solver_seconds": run.solver_seconds} if config.controller == "mpc" else {}),
+                 **({"solver_seconds": run.solver_seconds,
+                     "real_time_factor": run.real_time_factor,
+                     "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback}
+                    if config.controller == "mpc" else {}),
                  # Whole-state miss at the end (tangent norm, mixed units): every example has it;
                  # against the plan as executed at this speed (velocities scaled).
                  "final_state_discrepancy": float(np.linalg.norm(

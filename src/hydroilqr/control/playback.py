@@ -7,7 +7,9 @@ The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepp
     ilqr:  u = u_bar - K diff(x, x_ref),  x_ref = [q_bar; s v_bar]   (the plan's local policy)
     mpc:   the ilqr law, replanned every ``replan_every`` knots from the state reached
            (shrinking-horizon MPC towards the plan's final time, warm-started from the plan),
-           each knot's command held over its finer steps
+           read at every finer step against the plan interpolated between its knots
+           (``mpc_feedback="step"``) or each knot's command held over its finer steps
+           (``"knot"``)
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
@@ -26,7 +28,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from hydroilqr.control.receding import RecedingHorizon
-from hydroilqr.control.windows import RecedingHorizonConfig
+from hydroilqr.control.windows import FEEDBACK_RATES, RecedingHorizonConfig
 from hydroilqr.core.errors import InputError, check_choice, positive_int
 from hydroilqr.core.result import SolveResult
 from hydroilqr.model.dynamics import DrakeDynamics
@@ -37,6 +39,8 @@ if TYPE_CHECKING:
 
 Controller = Literal["pd", "ilqr", "mpc"]
 CONTROLLERS = ("pd", "ilqr", "mpc")
+#: Plan knots between replans of ``mpc`` playback (see docs/gait_study.md for the measurements).
+REPLAN_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,9 @@ class PlaybackConfig:
             always does).
         replan_every: ``mpc``: plan knots executed between replans (>= 1).
         max_iterations: ``mpc``: iteration cap of each replan (>= 1).
+        mpc_feedback: ``mpc``: ``step`` or ``knot`` (see the module docstring).
+        replan_budget: ``mpc``: solver seconds per replan (None: no budget; see
+            :attr:`~hydroilqr.control.windows.RecedingHorizonConfig.resolve_budget`).
     """
 
     controller: Controller = "pd"
@@ -63,11 +70,14 @@ class PlaybackConfig:
     kp: float = 500.0
     kd: float = 5.0
     clip_to_effort_limits: bool = True
-    replan_every: int = 5
+    replan_every: int = REPLAN_EVERY
     max_iterations: int = 5
+    mpc_feedback: str = "step"
+    replan_budget: float | None = None
 
     def __post_init__(self) -> None:
         check_choice("controller", self.controller, CONTROLLERS)
+        check_choice("mpc feedback", self.mpc_feedback, FEEDBACK_RATES)
         for name in ("replan_every", "max_iterations"):
             object.__setattr__(self, name, positive_int(name, getattr(self, name)))
         if self.controller == "mpc" and self.speed != 1.0:
@@ -92,7 +102,8 @@ class PlaybackResult:
         plan_times: (N+1,) plan knot times mapped to execution time (t_k / speed).
         saturated_fraction: Fraction of commands clipped at an effort limit.
         config: The playback settings.
-        solver_seconds: ``mpc``: time spent replanning.
+        solver_seconds: ``mpc``: time spent replanning (:attr:`real_time_factor`: per second
+            of motion).
         reference: (N+1, nx) the plan's states as this execution should follow them (velocities
             scaled by the speed); compare ``xs[-1]`` with ``reference[-1]``.
 
@@ -107,6 +118,11 @@ class PlaybackResult:
     config: PlaybackConfig
     solver_seconds: float = 0.0
     reference: np.ndarray | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        """Solver seconds per second of executed motion (``mpc``; 0 for the others)."""
+        return self.solver_seconds / float(self.times[-1] - self.times[0])
 
 
 def actuated_indices(dynamics: DrakeDynamics) -> tuple[np.ndarray, np.ndarray]:
@@ -204,17 +220,15 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         raise InputError("mpc playback needs the plan's problem with a knot-independent cost")
     mpc_config = RecedingHorizonConfig(window=n, shift=min(config.replan_every, n),
                                        resolves=math.ceil(n / config.replan_every),
-                                       max_iterations=config.max_iterations, shrinking=True)
+                                       max_iterations=config.max_iterations, shrinking=True,
+                                       resolve_budget=config.replan_budget)
 
     def window_problem(k0: int, x_start: np.ndarray) -> Problem:
         return replace(problem, x0=x_start, horizon=n - k0)
 
     start = plan.xs[0] if x0 is None else x0
-    # Between replans each knot's command is held over its 1 ms steps: reading the state at
-    # every step instead missed the Kinova left target by 2.0 cm, holding by 0.8 cm (measured,
-    # 10 ms plan); the quadruped's ``mpc`` loop is the other way round, so it defaults to step.
     result = RecedingHorizon(solver, window_problem, mpc_config, system,
-                             feedback="knot").run(start, plan.us)
+                             feedback=config.mpc_feedback).run(start, plan.us)
     saturated = np.any((result.us >= system.u_upper) | (result.us <= system.u_lower), axis=1)
     return PlaybackResult(
         times=np.arange(n + 1) * plan.time_step,
