@@ -42,7 +42,9 @@ from hydroilqr.tasks.mini_cheetah.task import (
     params_from_dict,
 )
 
-#: name -> (what changes, params changes, config changes, option changes)
+#: name -> (what changes, params changes, config changes, option changes); config changes are
+#: RecedingHorizonConfig fields (max_iterations 5 unless given), option changes SolverOptions
+#: fields.
 ROWS: dict[str, tuple[str, dict, dict, dict]] = {
     "baseline": ("defaults: dt 5 ms, window 40, shift 4, 5 iterations, lagged, mu 0.5/0.6, "
                  "halfspace, ramp 0.4 s", {}, {}, {}),
@@ -62,8 +64,8 @@ ROWS: dict[str, tuple[str, dict, dict, dict]] = {
                        {"builder": MiniCheetahBuilder(foot_resolution_hint=0.01)}, {}, {}),
     "body-modulus-1e5": ("body box modulus 1e5 Pa",
                          {"builder": MiniCheetahBuilder(body_modulus=1e5)}, {}, {}),
-    "iterations-rule": ("up to 20 iterations per resolve (the stopping rule ends them)", {}, {},
-                        {"max_iterations": 20}),
+    "iterations-rule": ("up to 20 iterations per resolve (the stopping rule ends them)", {},
+                        {"max_iterations": 20}, {}),
     "window-0.3s": ("window 60 steps (0.3 s)", {"window": 60}, {}, {}),
     "shift-2": ("shift 2 (twice the resolves)", {}, {"shift": 2}, {}),
     "similar": ("contact approximation similar", {"contact_approximation": "similar"}, {}, {}),
@@ -72,6 +74,24 @@ ROWS: dict[str, tuple[str, dict, dict, dict]] = {
         ground="box")}, {}, {}),
     "ramp-0": ("the paper's step target (no ramp)", {"ramp_time": 0.0}, {}, {}),
     "prior-1000": ("optional trot prior W = 1000", {"trot_prior": 1000.0}, {}, {}),
+    # Issue 22: iterations per resolve, a time budget, derivative interpolation, planning step.
+    "k-1": ("1 iteration per resolve (real-time iteration)", {}, {"max_iterations": 1}, {}),
+    "k-2": ("2 iterations per resolve", {}, {"max_iterations": 2}, {}),
+    "k-3": ("3 iterations per resolve", {}, {"max_iterations": 3}, {}),
+    "budget-1.5s": ("at most 5 iterations within 1.5 s of solver time per resolve", {},
+                    {"resolve_budget": 1.5}, {}),
+    "keypoints-2": ("Jacobians every 2nd knot, interpolated (K 5)", {}, {},
+                    {"keypoints": "interval", "keypoint_interval": 2}),
+    "keypoints-4": ("Jacobians every 4th knot, interpolated (K 5)", {}, {},
+                    {"keypoints": "interval", "keypoint_interval": 4}),
+    "adaptive-4": ("adaptive keypoints from every 4th knot, tolerance 0.1 (K 5)", {}, {},
+                   {"keypoints": "adaptive", "keypoint_interval": 4}),
+    "k-2-keypoints-2": ("2 iterations per resolve, Jacobians every 2nd knot", {},
+                        {"max_iterations": 2}, {"keypoints": "interval", "keypoint_interval": 2}),
+    "dt-10ms": ("plan at dt 10 ms, window 20, shift 2 (the same 0.2 s windows, K 5)",
+                {"time_step": 0.01, "window": 20}, {"shift": 2}, {}),
+    "dt-10ms-k-2": ("plan at dt 10 ms, window 20, shift 2, 2 iterations per resolve",
+                    {"time_step": 0.01, "window": 20}, {"shift": 2, "max_iterations": 2}, {}),
 }
 
 
@@ -83,16 +103,18 @@ def run_row(name: str, resolves: int, v_des: float, workers: int,
     shift = config_changes.get("shift", 4)
     # The same simulated time as the baseline's resolves x 4 steps x 5 ms.
     resolves = round(resolves * 4 * 0.005 / (shift * params.time_step))
-    config = RecedingHorizonConfig(window=params.window, shift=shift, resolves=resolves,
-                                   max_iterations=option_changes.get("max_iterations", 5))
+    config = RecedingHorizonConfig(**{"max_iterations": 5, **config_changes,
+                                      "window": params.window, "resolves": resolves})
     start = time.perf_counter()
-    with ILQR(SolverOptions(workers=workers)) as solver:
+    with ILQR(SolverOptions(workers=workers, **option_changes)) as solver:
         result = RecedingHorizon(solver, task.window_problem, config).run(
             task.x0, task.initial_guess(), checkpoint_dir=checkpoint,
             identity={"params": asdict(params)})
     elapsed = time.perf_counter() - start
     iterations = [s.iterations for s in result.stats]
-    return row_metrics(name, task, result.xs, result.us, resolves, iterations, elapsed)
+    jacobians = sum(s.jacobians for s in result.stats)
+    return row_metrics(name, task, result.xs, result.us, resolves, iterations, elapsed,
+                       jacobians=jacobians)
 
 
 def from_result(name: str, directory: Path, resolves: int) -> dict:
@@ -103,12 +125,15 @@ def from_result(name: str, directory: Path, resolves: int) -> dict:
         params, stats = meta["params"], meta["stats"]
         iterations = [s["iterations"] for s in stats]
         seconds = [s["solve_time"] for s in stats]
+        jacobians = [s.get("jacobians", 0) for s in stats]
     else:
         meta = json.loads((directory / CHECKPOINT_JSON).read_text())
         data = np.load(directory / CHECKPOINT_NPZ)
         params, stats = meta["identity"]["params"], data["stats"]  # CLI or this script
         iterations = [int(row[STATS_FIELDS.index("iterations")]) for row in stats]
         seconds = [float(row[STATS_FIELDS.index("solve_time") - 1]) for row in stats]
+        column = STATS_FIELDS.index("jacobians") - 1
+        jacobians = [int(row[column]) if len(row) > column else 0 for row in stats]
         meta["execute_time_step"] = meta["identity"].get("execute_time_step")
     if meta.get("execute_time_step") is not None or meta.get("push") is not None:
         raise SystemExit(f"{directory} was executed on another plant or pushed")
@@ -117,11 +142,15 @@ def from_result(name: str, directory: Path, resolves: int) -> dict:
     task = MiniCheetahTask(params_from_dict(params))
     steps = resolves * meta["config"]["shift"]
     return row_metrics(name, task, data["xs"][: steps + 1], data["us"][:steps], resolves,
-                       iterations[:resolves], sum(seconds[:resolves]), source=str(directory))
+                       iterations[:resolves], sum(seconds[:resolves]), source=str(directory),
+                       jacobians=sum(jacobians[:resolves]))
 
 
 def row_metrics(name: str, task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray,
-                resolves: int, iterations: list[int], elapsed: float, source: str = "") -> dict:
+                resolves: int, iterations: list[int], elapsed: float, source: str = "",
+                jacobians: int = 0) -> dict:
+    """The row's JSON: gait metrics, iterations, knots linearized (``jacobians``, reused ones
+    not counted; 0 for runs before issue 22) and solver seconds."""
     s = gait_summary(task, xs, us)
     loaded = list(s["foot_slip_speed"].values())
     return {
@@ -135,7 +164,8 @@ def row_metrics(name: str, task: MiniCheetahTask, xs: np.ndarray, us: np.ndarray
         "v_mean_last_s": s["mean_forward_velocity_last_s"],
         "v_error_last_s": s["velocity_error_last_s"], "upright": s["upright"],
         "trot_like": s["trot_like"], "iterations_mean": float(np.mean(iterations)),
-        "iterations_total": int(np.sum(iterations)), "solver_s": round(elapsed, 1),
+        "iterations_total": int(np.sum(iterations)), "jacobians": int(jacobians),
+        "solver_s": round(elapsed, 1),
         **({"from": source} if source else {}),
     }
 
