@@ -46,8 +46,22 @@ def add_parser(subparsers) -> None:
         _add_run_arguments(ex_p)
         _add_solver_arguments(ex_p)
         add_scale_out_arguments(ex_p)
+        _example_defaults(ex_p, example)
         ex_p.add_argument("--output", "-o", type=Path, default=None,
                           help=f"output directory (default results/{example.name}-mpc)")
+
+
+def _example_defaults(ex_p: argparse.ArgumentParser, example: Example) -> None:
+    """The example's own defaults (:attr:`Example.mpc_defaults`), named in each flag's help."""
+    if not example.mpc_defaults:
+        return
+    # The iterations' default is the fallback of three flags (see _iterations), not a value.
+    ex_p.set_defaults(**{dest: value for dest, value in example.mpc_defaults.items()
+                         if dest != "iterations_per_resolve"})
+    for action in ex_p._actions:  # argparse keeps no public list of a parser's options
+        if action.dest in example.mpc_defaults:
+            value = example.mpc_defaults[action.dest]
+            action.help = f"{action.help} [mpc {example.name}: {value}]"
 
 
 def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
@@ -58,8 +72,8 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       help="steps executed per resolve (4)")
     ex_p.add_argument("--iterations-per-resolve", type=_positive_int, default=None,
                       metavar="K", help=f"iteration cap of each resolve (default "
-                      f"{ITERATIONS_PER_RESOLVE}; --max-iterations and --option "
-                      "max_iterations=K say the same)")
+                      f"{ITERATIONS_PER_RESOLVE} unless the example says otherwise; "
+                      "--max-iterations and --option max_iterations=K say the same)")
     ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
                       help="iteration cap of the first window, solved from the initial "
                       "guess (default: --iterations-per-resolve)")
@@ -99,9 +113,9 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
 ITERATIONS_PER_RESOLVE = 5
 
 
-def _iterations(args: argparse.Namespace) -> int:
+def _iterations(args: argparse.Namespace, example: Example) -> int:
     """The per-resolve cap: ``--iterations-per-resolve``, ``--max-iterations`` or ``--option
-    max_iterations`` (which must agree when several are given), else the default."""
+    max_iterations`` (which must agree when several are given), else the example's default."""
     given = {"--iterations-per-resolve": args.iterations_per_resolve,
              "--max-iterations": args.max_iterations,
              "--option max_iterations": _option_overrides(args.option).get("max_iterations")}
@@ -109,7 +123,8 @@ def _iterations(args: argparse.Namespace) -> int:
     if len(set(values.values())) > 1:
         said = ", ".join(f"{flag} {value}" for flag, value in values.items())
         raise InputError(f"the iterations per resolve are given twice ({said}): give one")
-    return next(iter(values.values()), ITERATIONS_PER_RESOLVE)
+    return next(iter(values.values()),
+                example.mpc_defaults.get("iterations_per_resolve", ITERATIONS_PER_RESOLVE))
 
 
 def _push_of(args: argparse.Namespace, example, setup, config):
@@ -145,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     options = _options(args)
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=_iterations(args),
+                                   max_iterations=_iterations(args, example),
                                    first_max_iterations=args.first_iterations,
                                    resolve_budget=args.resolve_budget)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.

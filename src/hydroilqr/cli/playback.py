@@ -21,8 +21,11 @@ from hydroilqr.cli.parser import (
 )
 from hydroilqr.control.playback import REPLAN_EVERY
 from hydroilqr.control.windows import FEEDBACK_RATES
-from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.ilqr.options import KEYPOINT_MODES, SolverOptions
 from hydroilqr.ilqr.solver import ILQR
+
+#: The replans' keypoints by default (measured on the Kinova targets: docs/gait_study.md).
+MPC_KEYPOINTS, MPC_KEYPOINT_INTERVAL = "interval", 2
 
 
 def add_parser(subparsers) -> None:
@@ -44,14 +47,19 @@ def add_parser(subparsers) -> None:
     play_p.add_argument("--mpc", action="store_true",
                         help="also run MPC in the loop (with --standard: a fourth run)")
     play_p.add_argument("--replan-every", type=_positive_int, default=REPLAN_EVERY,
-                        help=f"mpc: plan knots executed between replans ({REPLAN_EVERY}; the "
-                        "paper-era runs: 5)")
+                        help=f"mpc: plan knots executed between replans ({REPLAN_EVERY})")
     play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
                         help="mpc: iteration cap of each replan (5)")
     play_p.add_argument("--mpc-feedback", choices=FEEDBACK_RATES, default="step",
                         help="mpc: the policy reads the state at every simulated step against "
                         "the plan interpolated between knots (step, default) or at each knot, "
                         "holding its command (knot; runs before issue 22)")
+    play_p.add_argument("--mpc-keypoints", choices=KEYPOINT_MODES, default=MPC_KEYPOINTS,
+                        help=f"mpc: Jacobians of the replans only at keypoints "
+                        f"({MPC_KEYPOINTS}; off: at every knot, as runs before issue 22)")
+    play_p.add_argument("--mpc-keypoint-interval", type=_positive_int,
+                        default=MPC_KEYPOINT_INTERVAL,
+                        help=f"mpc: knots between keypoints ({MPC_KEYPOINT_INTERVAL})")
     play_p.add_argument("--mpc-budget", type=_positive_float, default=None, metavar="S",
                         help="mpc: solver seconds per replan; iterate while they last and "
                         "execute the best so far (default: none)")
@@ -105,8 +113,10 @@ def run(args: argparse.Namespace) -> int:
     space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
     replans = any(c.controller == "mpc" for _, c in configs)
-    with (ILQR(SolverOptions(workers=args.workers or DEFAULT_WORKERS)) if replans
-          else contextlib.nullcontext()) as solver:
+    replan_options = SolverOptions(workers=args.workers or DEFAULT_WORKERS,
+                                   keypoints=args.mpc_keypoints,
+                                   keypoint_interval=args.mpc_keypoint_interval)
+    with (ILQR(replan_options) if replans else contextlib.nullcontext()) as solver:
         played = [(label, c, play(plan, system, c, problem=problem, solver=solver))
                   for label, c in configs]
     for i, (label, config, run) in enumerate(played):
@@ -116,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
                  "saturated_fraction": run.saturated_fraction,
                  **({"solver_seconds": run.solver_seconds,
                      "real_time_factor": run.real_time_factor,
-                     "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback}
+                     "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback,
+                     "mpc_keypoints": args.mpc_keypoints,
+                     "mpc_keypoint_interval": args.mpc_keypoint_interval}
                     if config.controller == "mpc" else {}),
                  # Whole-state miss at the end (tangent norm, mixed units): every example has it;
                  # against the plan as executed at this speed (velocities scaled).

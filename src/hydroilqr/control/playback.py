@@ -39,8 +39,9 @@ if TYPE_CHECKING:
 
 Controller = Literal["pd", "ilqr", "mpc"]
 CONTROLLERS = ("pd", "ilqr", "mpc")
-#: Plan knots between replans of ``mpc`` playback (see docs/gait_study.md for the measurements).
-REPLAN_EVERY = 10
+#: Plan knots between replans of ``mpc`` playback (10 replanned less often and missed the Kinova
+#: lift target by more: docs/gait_study.md).
+REPLAN_EVERY = 5
 
 
 @dataclass(frozen=True)

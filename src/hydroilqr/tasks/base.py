@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -57,6 +58,10 @@ class Example(ABC):
     view_camera: str = "iso"
     #: Whether a filmstrip's camera travels with the robot (for a robot that walks away).
     filmstrip_follow: bool = False
+    #: Defaults of ``hydroilqr mpc NAME`` that differ from the commands' own, by the flag's
+    #: destination (e.g. ``iterations_per_resolve``, ``keypoints``, ``keypoint_interval``);
+    #: measured for the task, so its documentation says which flags give other settings.
+    mpc_defaults: Mapping[str, object] = MappingProxyType({})
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         """Adds the example's own CLI options (the common ones are added by the CLI)."""
