@@ -58,3 +58,31 @@ def test_mpc_settings_are_checked_and_its_real_time_factor_reported():
     planning = DrakeDynamics(DoubleIntegrator(2.0), DynamicsConfig(DT))
     run = play(coasting_plan(planning), planning, PlaybackConfig("ilqr", 1.0))
     assert run.real_time_factor == 0.0  # no solver in the loop
+
+
+def test_cli_mpc_playback_reports_its_replans(tmp_path, capsys):
+    """``playback --controller mpc`` on a short cart-pole plan: the replans' settings and
+    real-time factor in playback.json; the keypoints flags reach the replanning solver."""
+    import json
+
+    from hydroilqr.cli.app import main
+
+    plan = tmp_path / "plan"
+    assert main(["solve", "cart-pole-wall", "--horizon", "30", "--max-iterations", "3",
+                 "--workers", "1", "--strategy", "single", "-o", str(plan)]) == 0
+    runs = {}
+    for name, flags in (("kp", []), ("exact", ["--mpc-keypoints", "off"])):
+        out = tmp_path / name
+        assert main(["playback", str(plan), "--controller", "mpc", "--mpc-iterations", "1",
+                     "--time-step", "0.005", "--workers", "1", "--replan-every", "10", *flags,
+                     "-o", str(out)]) == 0
+        (runs[name],) = json.loads((out / "playback.json").read_text())["runs"]
+    capsys.readouterr()
+    kp = runs["kp"]
+    assert (kp["mpc_keypoints"], kp["mpc_keypoint_interval"], kp["mpc_feedback"]) == (
+        "interval", 2, "step")
+    assert kp["replan_every"] == 10 and runs["exact"]["mpc_keypoints"] == "off"
+    duration = 30 * 0.01  # the cart-pole's horizon at its 10 ms step
+    assert kp["real_time_factor"] == pytest.approx(kp["solver_seconds"] / duration)
+    # Interpolated Jacobians change the replans, hence where the cart goes.
+    assert kp["final_state_discrepancy"] != runs["exact"]["final_state_discrepancy"]
