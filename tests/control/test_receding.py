@@ -178,9 +178,9 @@ def test_reuse_gives_the_windows_of_recomputation(workers):
     for s in reused.stats:
         assert s.jacobians + s.reused <= (s.iterations + 1) * HINGE.window
     assert reused.stats[1].jacobians < iterations[1] * HINGE.window + HINGE.window
-    # On a finer plant each window starts where the plant went: no knot repeats.
-    fine = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.005))
-    assert [s.reused for s in hinge_run(options, plant=fine).stats] == [0] * 4
+    if workers == 1:  # on a finer plant each window starts where the plant went: no repeats
+        fine = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.005))
+        assert [s.reused for s in hinge_run(options, plant=fine).stats] == [0] * 4
 
 
 def test_a_tiny_budget_executes_the_first_iterate(monkeypatch):

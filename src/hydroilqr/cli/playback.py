@@ -84,7 +84,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Play the plan under each asked controller: playback.npz, playback.json, the figure."""
-    from hydroilqr.control.playback import PlaybackConfig, play
+    from hydroilqr.control.playback import play
     from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
     from hydroilqr.storage.bundles import json_bytes, npz_bytes
     from hydroilqr.tasks.saved import load_plan
@@ -96,19 +96,7 @@ def run(args: argparse.Namespace) -> int:
     _check_divides("--time-step", args.time_step, plan.time_step)
     system = example.playback_system(problem, args.time_step, args.mismatch)
 
-    def make_config(controller: str, speed: float) -> PlaybackConfig:
-        return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
-                              replan_every=args.replan_every,
-                              max_iterations=args.mpc_iterations,
-                              mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget)
-
-    configs = ([("PD+ half speed", make_config("pd", 0.5)),
-                ("PD+ full speed", make_config("pd", 1.0)),
-                ("iLQR policy", make_config("ilqr", 1.0))] if args.standard
-               else [(f"{args.controller} x{args.speed:g}",
-                      make_config(args.controller, args.speed))])
-    if args.mpc and all(c.controller != "mpc" for _, c in configs):
-        configs.append(("MPC in the loop", make_config("mpc", 1.0)))
+    configs = _configs(args)
     plan_points = example.tracked_point(problem, plan.xs)
     space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
@@ -122,18 +110,7 @@ def run(args: argparse.Namespace) -> int:
     for i, (label, config, run) in enumerate(played):
         points = example.tracked_point(problem, run.xs)
         runs[label] = (run.times, points)
-        entry = {"label": label, "controller": config.controller, "speed": config.speed,
-                 "saturated_fraction": run.saturated_fraction,
-                 **({"solver_seconds": run.solver_seconds,
-                     "real_time_factor": run.real_time_factor,
-                     "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback,
-                     "mpc_keypoints": args.mpc_keypoints,
-                     "mpc_keypoint_interval": args.mpc_keypoint_interval}
-                    if config.controller == "mpc" else {}),
-                 # Whole-state miss at the end (tangent norm, mixed units): every example has it;
-                 # against the plan as executed at this speed (velocities scaled).
-                 "final_state_discrepancy": float(np.linalg.norm(
-                     space.diff(run.xs[-1], run.reference[-1])))}
+        entry = _entry(args, label, config, run, space)
         if points is not None:
             entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
             entry["final_position"] = points[-1].tolist()
@@ -163,3 +140,38 @@ def run(args: argparse.Namespace) -> int:
     write_files_atomically(files)
     print(json.dumps({"output": str(out), "files": [str(path) for path in files]}))
     return 0
+
+
+def _configs(args: argparse.Namespace) -> list:
+    """(label, PlaybackConfig) of each run the flags ask for."""
+    from hydroilqr.control.playback import PlaybackConfig
+
+    def make_config(controller: str, speed: float) -> PlaybackConfig:
+        return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
+                              replan_every=args.replan_every,
+                              max_iterations=args.mpc_iterations,
+                              mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget)
+
+    configs = ([("PD+ half speed", make_config("pd", 0.5)),
+                ("PD+ full speed", make_config("pd", 1.0)),
+                ("iLQR policy", make_config("ilqr", 1.0))] if args.standard
+               else [(f"{args.controller} x{args.speed:g}",
+                      make_config(args.controller, args.speed))])
+    if args.mpc and all(c.controller != "mpc" for _, c in configs):
+        configs.append(("MPC in the loop", make_config("mpc", 1.0)))
+    return configs
+
+
+def _entry(args: argparse.Namespace, label: str, config, run, space) -> dict:
+    """A run's line of playback.json before its tracked point and task metrics."""
+    return {"label": label, "controller": config.controller, "speed": config.speed,
+            "saturated_fraction": run.saturated_fraction,
+            **({"solver_seconds": run.solver_seconds, "real_time_factor": run.real_time_factor,
+                "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback,
+                "mpc_keypoints": args.mpc_keypoints,
+                "mpc_keypoint_interval": args.mpc_keypoint_interval}
+               if config.controller == "mpc" else {}),
+            # Whole-state miss at the end (tangent norm, mixed units): every example has it;
+            # against the plan as executed at this speed (velocities scaled).
+            "final_state_discrepancy": float(np.linalg.norm(
+                space.diff(run.xs[-1], run.reference[-1])))}
