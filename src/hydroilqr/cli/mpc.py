@@ -20,7 +20,7 @@ from hydroilqr.cli.parser import (
     _push,
 )
 from hydroilqr.cli.scale_out import add_scale_out_arguments, open_pool
-from hydroilqr.cli.view import _check_renderer, _even_knots, _filmstrip
+from hydroilqr.cli.view import _check_filmstrip, _check_renderer, _even_knots, _filmstrip
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
 from hydroilqr.ilqr.options import SolverOptions
@@ -66,14 +66,15 @@ def _example_defaults(ex_p: argparse.ArgumentParser, example: Example) -> None:
 
 def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
     """The flags of the run itself, between the example's and the solver's."""
-    ex_p.add_argument("--resolves", type=_positive_int, default=100,
-                      help="number of windows solved (100)")
-    ex_p.add_argument("--shift", type=_positive_int, default=4,
-                      help="steps executed per resolve (4)")
+    ex_p.add_argument("--resolves", type=_positive_int, default=None,
+                      help="number of windows solved (100, or the spec's [mpc] resolves)")
+    ex_p.add_argument("--shift", type=_positive_int, default=None,
+                      help="steps executed per resolve (4, or the spec's [mpc] shift)")
     ex_p.add_argument("--iterations-per-resolve", type=_positive_int, default=None,
                       metavar="K", help=f"iteration cap of each resolve (default "
-                      f"{ITERATIONS_PER_RESOLVE} unless the example says otherwise; "
-                      "--max-iterations and --option max_iterations=K say the same)")
+                      f"{ITERATIONS_PER_RESOLVE} unless the example or the spec's [mpc] "
+                      "iterations says otherwise; --max-iterations and --option "
+                      "max_iterations=K say the same)")
     ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
                       help="iteration cap of the first window, solved from the initial "
                       "guess (default: --iterations-per-resolve)")
@@ -113,9 +114,10 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
 ITERATIONS_PER_RESOLVE = 5
 
 
-def _iterations(args: argparse.Namespace, example: Example) -> int:
+def _iterations(args: argparse.Namespace, example: Example, setup) -> int:
     """The per-resolve cap: ``--iterations-per-resolve``, ``--max-iterations`` or ``--option
-    max_iterations`` (which must agree when several are given), else the example's default."""
+    max_iterations`` (which must agree when several are given), else the example's default
+    (:attr:`Example.mpc_defaults`, then the setup's, e.g. a spec's ``[mpc] iterations``)."""
     given = {"--iterations-per-resolve": args.iterations_per_resolve,
              "--max-iterations": args.max_iterations,
              "--option max_iterations": _option_overrides(args.option).get("max_iterations")}
@@ -124,7 +126,7 @@ def _iterations(args: argparse.Namespace, example: Example) -> int:
         said = ", ".join(f"{flag} {value}" for flag, value in values.items())
         raise InputError(f"the iterations per resolve are given twice ({said}): give one")
     return next(iter(values.values()),
-                example.mpc_defaults.get("iterations_per_resolve", ITERATIONS_PER_RESOLVE))
+                example.mpc_defaults.get("iterations_per_resolve", setup.iterations))
 
 
 def _push_of(args: argparse.Namespace, example, setup, config):
@@ -159,8 +161,9 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
     options = _options(args)
     setup = example.receding_horizon(args)
-    config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=_iterations(args, example),
+    config = RecedingHorizonConfig(window=setup.window, shift=args.shift or setup.shift,
+                                   resolves=args.resolves or setup.resolves,
+                                   max_iterations=_iterations(args, example, setup),
                                    first_max_iterations=args.first_iterations,
                                    resolve_budget=args.resolve_budget)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
@@ -178,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     if args.filmstrip:
         _check_renderer()
+        _check_filmstrip("--filmstrip", args.filmstrip, config.resolves * config.shift + 1)
     with open_pool(args) as pool, ILQR(options, pool=pool) as solver:
         driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback,
                                  reuse=not args.no_reuse)
@@ -239,17 +243,19 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
     arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
               "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
               "contacts": contacts}
-    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta)
+    figures = {}  # in mpc.json's list of files, as the npz is
     nq = setup.dynamics.state_space.nq
     if setup.dynamics.state_space.quaternion_starts:
         v_des = setup.identity.get("v_des", 0.0)
-        files[out / "velocity.png"] = base_velocity_png(
+        figures["velocity.png"] = base_velocity_png(
             {f"v_des {v_des:g}": (times, result.xs[:, nq + 3], v_des)},
             title=f"{example.name}: forward base velocity")
     if contacts.size:
-        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
-                                                   title=f"{example.name}: foot contact")
-    if args.filmstrip:
+        feet = tuple(summary.pop("foot_names", ("FL", "FR", "HL", "HR")))
+        figures["gait.png"] = gait_diagram_png(times[:-1], contacts, feet,
+                                               title=f"{example.name}: foot contact")
+    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta, figures)
+    if args.filmstrip:  # not listed: 'view --filmstrip' may write another one in its place
         files[out / "filmstrip.png"] = _filmstrip(
             example, setup.dynamics, result.xs, result.time_step, _even_knots(len(result.xs),
                                                                             args.filmstrip),

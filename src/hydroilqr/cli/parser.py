@@ -40,6 +40,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
 # More processes than this only thrash: each holds its own Drake system (~160 MB).
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
 
@@ -47,10 +57,13 @@ MAX_WORKERS = 4 * (os.cpu_count() or 1)
 def _workers(text: str) -> int:
     value = _positive_int(text)
     if value > MAX_WORKERS:
-        raise argparse.ArgumentTypeError(
-            f"{value} processes on {os.cpu_count() or 1} cores: at most {MAX_WORKERS} "
-            "(4 per core) are allowed")
+        raise argparse.ArgumentTypeError(_too_many_workers(value))
     return value
+
+
+def _too_many_workers(value: int) -> str:
+    return (f"{value} processes on {os.cpu_count() or 1} cores: at most {MAX_WORKERS} "
+            "(4 per core) are allowed")
 
 
 def _positive_float(text: str) -> float:
@@ -63,14 +76,19 @@ def _positive_float(text: str) -> float:
     return value
 
 
+#: Largest --push velocity change, m/s (a shove, not a launch: the recovery is what is measured).
+MAX_PUSH = 100.0
+
+
 def _push(text: str) -> tuple[float, float]:
     try:
         values = [float(t) for t in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 2 or not all(np.isfinite(values)) or values[0] < 0:
-        raise argparse.ArgumentTypeError(f"expected T,VY (time >= 0 s, velocity m/s), got "
-                                         f"{text!r}")
+    if (len(values) != 2 or not all(np.isfinite(values)) or values[0] < 0
+            or abs(values[1]) > MAX_PUSH):
+        raise argparse.ArgumentTypeError(f"expected T,VY (time >= 0 s, velocity within "
+                                         f"+-{MAX_PUSH:g} m/s), got {text!r}")
     return values[0], values[1]
 
 
@@ -211,5 +229,7 @@ def _option_overrides(items: list[str]) -> dict:
                 value = text
         except ValueError:
             raise InputError(f"--option {name}: {text!r} is not a valid {kind.__name__}") from None
+        if name == "workers" and value > MAX_WORKERS:  # the cap --workers has
+            raise InputError(f"--option workers={value}: {_too_many_workers(value)}")
         out[name] = value
     return out

@@ -31,14 +31,16 @@ from hydroilqr.core.errors import (
     check_choice,
     one_line,
 )
-from hydroilqr.core.state import StateSpace
-from hydroilqr.model.contact import check_hydroelastic
+from hydroilqr.core.state import TANGENT_IS_V, StateSpace
+from hydroilqr.model.contact import check_hydroelastic, drake_failure
 from hydroilqr.model.recipes import register_system, system_from_recipe
 
 ContactApproximation = Literal["lagged", "sap", "similar"]
 ContactModel = Literal["hydroelastic", "hydroelastic_with_fallback", "point"]
 CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
 CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
+#: Longest discrete step, s: contact needs many steps per second (the examples take 5-10 ms).
+MAX_TIME_STEP = 1.0
 
 
 def _first_bad(values: np.ndarray) -> str:
@@ -89,7 +91,7 @@ class DynamicsConfig:
     """How the plant is discretized.
 
     Attributes:
-        time_step: Discrete step dt in seconds (> 0).
+        time_step: Discrete step dt in seconds (> 0, at most 1).
         contact_approximation: Drake's discrete contact solver: ``lagged`` (default; convex,
             smooth in the state), ``sap`` or ``similar``.
         contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
@@ -116,6 +118,9 @@ class DynamicsConfig:
             raise InputError(
                 f"time_step must be a positive number of seconds, got {self.time_step}"
             )
+        if self.time_step > MAX_TIME_STEP:  # else its errors surface as a Q times dt too large
+            raise InputError(f"time_step must be at most {MAX_TIME_STEP:g} s, got "
+                             f"{self.time_step:g}")
         check_choice("contact approximation", self.contact_approximation, CONTACT_APPROXIMATIONS)
         check_choice("contact model", self.contact_model, CONTACT_MODELS)
 
@@ -331,7 +336,7 @@ class DrakeDynamics:
         try:
             x_next = self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value()
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
         return x_next.copy()
@@ -387,7 +392,7 @@ class DrakeDynamics:
         try:
             out = plant_ad.EvalUniquePeriodicDiscreteUpdate(plant_context_ad).value()
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         value = ExtractValue(out)[:, 0]
         if not np.isfinite(value).all():
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
@@ -403,7 +408,7 @@ class DrakeDynamics:
         try:
             return self.plant.get_contact_results_output_port().Eval(self._plant_context)
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
 
     def contact_pairs(self, x: np.ndarray, u: np.ndarray) -> list[tuple[str, str, int]]:
         """(body, body, number of contact-surface faces) for each hydroelastic contact of a step."""
@@ -438,11 +443,16 @@ class DrakeDynamics:
 
         Pairs whose distance Drake cannot compute (e.g. half space vs box) are left out.
         ``gradients`` adds d distance / d dx from the closest points' translational Jacobians
-        along the contact normal (tangent coordinates: world-frame rotations, as Drake's v).
+        along the contact normal, in the tangent coordinates of :mod:`hydroilqr.core.state`:
+        Drake's v where v is the tangent dq (:data:`TANGENT_IS_V`), else q-dot times the
+        tangent basis (roll-pitch-yaw floating and ball joints, whose v is an angular velocity).
         """
         from pydrake.multibody.tree import JacobianWrtVariable
 
         x = as_vector("x", x, self.nx)
+        simple = all(self.plant.get_joint(i).type_name() in TANGENT_IS_V
+                     for i in self.plant.GetJointIndices())
+        wrt = JacobianWrtVariable.kV if simple else JacobianWrtVariable.kQDot
         self._set_state(x)
         sg_context = self.scene_graph.GetMyContextFromRoot(self._context)
         query = self.scene_graph.get_query_output_port().Eval(sg_context)
@@ -461,11 +471,12 @@ class DrakeDynamics:
                     frame = self.plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).body_frame()
                     p_FC = inspector.GetPoseInFrame(gid) @ p_GC
                     jacobians.append(self.plant.CalcJacobianTranslationalVelocity(
-                        self._plant_context, JacobianWrtVariable.kV, frame, p_FC, world, world))
+                        self._plant_context, wrt, frame, p_FC, world, world))
                 # nhat_BA_W points from B to A: moving A's point along it grows the distance.
+                row = pair.nhat_BA_W @ (jacobians[0] - jacobians[1])
+                nq, nv = self.state_space.nq, self.state_space.nv
                 gradient = np.zeros(self.ndx)
-                gradient[: self.plant.num_velocities()] = pair.nhat_BA_W @ (
-                    jacobians[0] - jacobians[1])
+                gradient[:nv] = row if simple else row @ self.state_space.tangent_basis(x)[:nq, :nv]
             out.append(PairDistance(self._geometry_body_name(inspector, a),
                                     self._geometry_body_name(inspector, b),
                                     float(pair.distance), gradient))

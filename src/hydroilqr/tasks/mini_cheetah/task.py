@@ -19,10 +19,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, check_choice
+from hydroilqr.core.errors import MAX_WEIGHT, InputError, check_choice, positive_int
 from hydroilqr.costs.base import CostSum
 from hydroilqr.costs.frame import FramePositionTerm
+from hydroilqr.costs.gait import GAIT_PATTERNS, GaitClock, foot_height_terms
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost
+from hydroilqr.model.contact import ContactProperties
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
 from hydroilqr.model.statics import holding_torques
 from hydroilqr.models.ground import GROUND_SHAPES, add_ground
@@ -40,8 +42,11 @@ from hydroilqr.models.mini_cheetah import (
     set_contact_properties,
     standing_state,
 )
-from hydroilqr.problem import Problem
+from hydroilqr.problem import Problem, check_horizon_fits
 
+#: Bounds of the run's numbers, far past the robot (3.7 m/s at most, legs 0.4 m long) and far
+#: below where the targets or the prior's cost overflow. The prior's weight has Q's cap.
+MAX_SPEED, MAX_DURATION, MAX_SWING = 100.0, 1e4, 10.0
 Q_GROUPS = (2.0, 1.0, 0.0, 0.01, 0.01, 0.01)
 QF_GROUPS = (10.0, 5.0, 0.1, 1.0, 1.0, 0.01)
 
@@ -75,6 +80,11 @@ class MiniCheetahBuilder:
         check_choice("ground shape", self.ground, GROUND_SHAPES)
         check_contact_properties(self.body_modulus, self.foot_resolution_hint,
                                  self.robot_friction)
+        try:  # the ground's numbers now, not while the plant is built
+            ContactProperties("compliant", self.ground_modulus, None, self.ground_dissipation,
+                              self.mu_static, self.mu_dynamic)
+        except InputError as exc:
+            raise InputError(f"ground {exc}") from exc
         # From JSON a pair comes back as a list; a tuple keeps the builder hashable.
         object.__setattr__(self, "robot_friction", tuple(self.robot_friction))
 
@@ -121,16 +131,20 @@ class MiniCheetahParams:
     swing_height: float = 0.05
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.v_des):
-            raise InputError(f"v_des must be a finite speed in m/s, got {self.v_des!r}")
-        if not (np.isfinite(self.ramp_time) and self.ramp_time >= 0):
-            raise InputError(f"ramp_time must be a finite duration >= 0 s, got "
+        positive_int("window", self.window)
+        if not (np.isfinite(self.v_des) and abs(self.v_des) <= MAX_SPEED):
+            raise InputError(f"v_des must be a speed within +-{MAX_SPEED:g} m/s, got "
+                             f"{self.v_des!r}")
+        if not (np.isfinite(self.ramp_time) and 0 <= self.ramp_time <= MAX_DURATION):
+            raise InputError(f"ramp_time must be a duration in [0, {MAX_DURATION:g}] s, got "
                              f"{self.ramp_time!r}")
-        for name in ("trot_prior", "trot_period", "swing_height"):
+        for name, most in (("trot_prior", MAX_WEIGHT), ("trot_period", MAX_DURATION),
+                           ("swing_height", MAX_SWING)):
             value = getattr(self, name)
             bound = "> 0" if name == "trot_period" else ">= 0"
-            if not (np.isfinite(value) and value >= 0) or (name == "trot_period" and value == 0):
-                raise InputError(f"{name} must be finite and {bound}, got {value!r}")
+            if (not (np.isfinite(value) and 0 <= value <= most)
+                    or (name == "trot_period" and value == 0)):
+                raise InputError(f"{name} must be {bound} and at most {most:g}, got {value!r}")
 
     def target_velocity(self, k: int) -> float:
         """Target forward speed (m/s) at absolute knot k."""
@@ -156,7 +170,13 @@ def params_from_dict(data: dict) -> MiniCheetahParams:
 
 
 #: Trot phase of each foot (fl, fr, hl, hr) on the prior's clock: diagonal pairs together.
-TROT_PHASES = (0.0, 0.5, 0.5, 0.0)
+TROT_PHASES = GAIT_PATTERNS["trot"]
+
+
+def trot_clock(params: MiniCheetahParams) -> GaitClock:
+    """The trot prior's clock: period ``params.trot_period``, swing height
+    ``params.swing_height``, phases :data:`TROT_PHASES`, half of each cycle in swing."""
+    return GaitClock(params.trot_period, TROT_PHASES, params.swing_height, 0.5)
 
 
 def trot_foot_heights(params: MiniCheetahParams, knots: np.ndarray) -> np.ndarray:
@@ -165,14 +185,11 @@ def trot_foot_heights(params: MiniCheetahParams, knots: np.ndarray) -> np.ndarra
     Each foot swings during the first half of its cycle (period ``params.trot_period``,
     phase offsets :data:`TROT_PHASES`: fl and hr together, fr and hl half a period later) along
     z = r + h sin(pi s), s in [0, 1) the swing's progress, h = ``params.swing_height``, and
-    stands (z = r, the sphere resting on the ground) during the second half: a contact-timing
-    and swing-clearance prior of the kind contact-implicit MPC for quadrupeds adds.
+    stands (z = r, the sphere resting on the ground) during the second half: the gait-clock
+    prior of :mod:`hydroilqr.costs.gait`.
     """
-    t = np.asarray(knots, dtype=float)[:, None] * params.time_step
-    cycle = (t / params.trot_period - np.array(TROT_PHASES)[None, :]) % 1.0
-    swing = cycle < 0.5
-    lift = params.swing_height * np.sin(np.pi * np.where(swing, 2.0 * cycle, 0.0))
-    return FOOT_RADIUS + lift
+    t = np.asarray(knots, dtype=float) * params.time_step
+    return FOOT_RADIUS + trot_clock(params).lift(t)
 
 
 def group_weights(space, groups) -> np.ndarray:
@@ -190,6 +207,8 @@ class MiniCheetahTask:
         self.params = params
         self.dynamics = DrakeDynamics(params.builder, DynamicsConfig(
             params.time_step, contact_approximation=params.contact_approximation))
+        space = self.dynamics.state_space
+        check_horizon_fits(params.window, space.nx, space.ndx, self.dynamics.nu, "window")
         plant = self.dynamics.plant
         self.x0 = standing_state(plant, params.base_height, STANDING_LEG_ANGLES)
         context = plant.CreateDefaultContext()
@@ -226,13 +245,10 @@ class MiniCheetahTask:
     def trot_prior_terms(self, k0: int) -> list[FramePositionTerm]:
         """The gait-shaping terms of the window at knot ``k0`` (one per foot, z only)."""
         n = self.params.window
-        heights = trot_foot_heights(self.params, np.arange(k0, k0 + n))
-        weight = self.params.time_step * self.params.trot_prior * np.array([0.0, 0.0, 1.0])
-        zeros = np.zeros(n)
-        return [FramePositionTerm(self.dynamics, frame,
-                                  np.column_stack([zeros, zeros, heights[:, j]]), weight,
-                                  name=f"{leg}_trot_prior")
-                for j, (leg, frame) in enumerate(zip(LEGS, FOOT_FRAMES, strict=True))]
+        return foot_height_terms(self.dynamics, FOOT_FRAMES, [FOOT_RADIUS] * len(FOOT_FRAMES),
+                                 trot_clock(self.params), self.params.trot_prior,
+                                 np.arange(k0, k0 + n),
+                                 [f"{leg}_trot_prior" for leg in LEGS])
 
     def initial_guess(self) -> np.ndarray:
         """Holding torques for every step of the first window."""
