@@ -26,7 +26,7 @@ from hydroilqr import (
 )
 from hydroilqr.control.checkpoint import CHECKPOINT_JSON
 from hydroilqr.control.receding import RecedingHorizon, execute
-from hydroilqr.control.windows import RecedingHorizonConfig
+from hydroilqr.control.windows import Push, RecedingHorizonConfig
 from hydroilqr.core.errors import HydroIlqrWarning
 from hydroilqr.core.result import SolveResult, SolveStatus
 
@@ -221,3 +221,29 @@ def test_the_budget_stops_iterating_when_the_next_iteration_would_not_fit(monkey
     assert 1 < min(counts[12.0]) and max(counts[12.0]) < min(counts[30.0]) < 20, counts
     with pytest.raises(InputError, match="resolve_budget"):
         replace(HINGE, resolve_budget=0.0)
+
+
+def test_a_resolve_that_starts_off_its_plan_iterates_up_to_the_recovery_cap():
+    """A push during resolve 1's steps leaves its end off the plan (every other resolve ends
+    exactly on it, deviation 0): resolve 2 alone iterates up to ``recovery_iterations``, the
+    resolves before it are those of a run without the rule, and a threshold above the push's
+    deviation (here the default) changes nothing."""
+    endless = replace(FORWARD, rel_cost_tolerance=0.0, expected_reduction_tolerance=0.0)
+    push = Push(0.02, (0.0,) * 6 + (3.0,))  # the arm's velocity, at knot 2: resolve 1's first
+    config = replace(HINGE, max_iterations=1)
+    plain = hinge_run(endless, replace(config, recovery_iterations=3), push=push)
+    deviations = [s.deviation for s in plain.stats]
+    assert deviations[0] == deviations[2] == deviations[3] == 0.0 < deviations[1]
+    assert [s.iterations for s in plain.stats] == [1, 1, 1, 1]
+    assert deviations[1] < RecedingHorizonConfig().recovery_threshold  # a small push
+    recovering = hinge_run(endless, replace(config, recovery_iterations=3,
+                                            recovery_threshold=0.5 * deviations[1]), push=push)
+    assert [s.iterations for s in recovering.stats] == [1, 1, 3, 1]
+    steps = 2 * HINGE.shift
+    np.testing.assert_array_equal(recovering.xs[: steps + 1], plain.xs[: steps + 1])
+    assert not np.array_equal(recovering.xs, plain.xs)
+    assert recovering.stats[2].cost < plain.stats[2].cost
+    without = hinge_run(endless, config, push=push)
+    np.testing.assert_array_equal(without.xs, plain.xs)
+    with pytest.raises(InputError, match="recovery_threshold"):
+        replace(HINGE, recovery_threshold=0.0)

@@ -82,6 +82,13 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       help="solver seconds per resolve: iterate while they last (at least "
                       "once, at most K times) and execute the best iterate so far; results "
                       "then depend on the machine (default: none)")
+    ex_p.add_argument("--recovery-iterations", type=_positive_int, default=None, metavar="K2",
+                      help="iteration cap of a resolve that starts off the previous plan by "
+                      "more than --recovery-threshold (after a push or on a plant unlike the "
+                      "model; default: --iterations-per-resolve)")
+    ex_p.add_argument("--recovery-threshold", type=_positive_float, default=0.5, metavar="D",
+                      help="that distance: the norm of the tangent-space difference of the "
+                      "executed and planned states (0.5)")
     ex_p.add_argument("--no-reuse", action="store_true",
                       help="linearize every knot of every resolve instead of passing the "
                       "previous resolve's exact Jacobians on (same results, slower; for "
@@ -165,7 +172,9 @@ def run(args: argparse.Namespace) -> int:
                                    resolves=args.resolves or setup.resolves,
                                    max_iterations=_iterations(args, example, setup),
                                    first_max_iterations=args.first_iterations,
-                                   resolve_budget=args.resolve_budget)
+                                   resolve_budget=args.resolve_budget,
+                                   recovery_iterations=args.recovery_iterations,
+                                   recovery_threshold=args.recovery_threshold)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},

@@ -177,8 +177,9 @@ class RecedingHorizon:
         budget = None if cfg.resolve_budget is None else _Budget(cfg.resolve_budget,
                                                                  *self._longest)
         before = (0, 0) if self.reuse is None else (self.reuse.computed, self.reuse.reused)
+        deviation = state.stats[-1].deviation if state.stats else 0.0
         result = self.solver.solve(problem, state.guess, budget, mu0=mu0,
-                                   max_iterations=cfg.iterations(r))
+                                   max_iterations=cfg.iterations(r, deviation))
         counts = (0, 0) if self.reuse is None else (self.reuse.computed - before[0],
                                                     self.reuse.reused - before[1])
         self._longest = (max([self._longest[0], *result.iteration_times().tolist()]),
@@ -230,6 +231,9 @@ def _advance(state: RunState, r: int, result: SolveResult, cfg: RecedingHorizonC
     state.us.extend(us)
     state.gains.extend(result.gains[:s])
     state.x = xs[-1].copy()
+    # Exactly 0 when the planning model executed the plan: the next resolve starts on it.
+    deviation = 0.0 if executed is None else float(np.linalg.norm(
+        result.state_space.diff(state.x, result.xs[s])))
     state.guess = (result.us[s:] if cfg.shrinking else
                    np.concatenate([result.us[s:], np.repeat(result.us[-1:], s, axis=0)]))
     phases = result.phase_times()
@@ -237,7 +241,7 @@ def _advance(state: RunState, r: int, result: SolveResult, cfg: RecedingHorizonC
                                     result.status.value, result.solve_time,
                                     phases["derivatives"], phases["backward"],
                                     phases["forward"], result.policy_time,
-                                    s * result.time_step, *jacobians))
+                                    s * result.time_step, *jacobians, deviation))
     state.iteration_times.extend(result.iteration_times().tolist())
     state.method = _method_of(differentiator)
     state.time_step = result.time_step

@@ -37,6 +37,15 @@ class RecedingHorizonConfig:
             longest linearization) stay within it, and then executes its best iterate (iLQR
             accepts only decreases, so the latest). At least one iteration always runs, and
             ``max_iterations`` still caps them. Results then depend on the machine's speed.
+        recovery_iterations: Iteration cap of a resolve that starts off its plan: when the
+            previous resolve's executed steps ended further than ``recovery_threshold`` from
+            the state it planned there (a push, a slip, a plant unlike the model), the warm
+            start is far from the new optimum and one or two iterations do not reach it.
+            None: ``max_iterations`` always. A run on its planning model without a push never
+            starts off its plan, so this changes nothing there.
+        recovery_threshold: That distance (> 0): the norm of the tangent-space difference of
+            the two states (:meth:`~hydroilqr.core.state.StateSpace.diff`, velocities and
+            angles alike).
     """
 
     window: int = 40
@@ -47,11 +56,14 @@ class RecedingHorizonConfig:
     shrinking: bool = False
     first_max_iterations: int | None = None
     resolve_budget: float | None = None
+    recovery_iterations: int | None = None
+    recovery_threshold: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("window", "shift", "resolves", "max_iterations", "first_max_iterations"):
+        for name in ("window", "shift", "resolves", "max_iterations", "first_max_iterations",
+                     "recovery_iterations"):
             value = getattr(self, name)
-            if name == "first_max_iterations" and value is None:
+            if name in ("first_max_iterations", "recovery_iterations") and value is None:
                 continue
             object.__setattr__(self, name, positive_int(name, value))
         if self.regularization is not None and not (
@@ -64,16 +76,23 @@ class RecedingHorizonConfig:
                 np.isfinite(budget) and budget > 0)):
             raise InputError(f"resolve_budget must be a positive number of seconds, got "
                              f"{budget!r}")
+        threshold = self.recovery_threshold
+        if isinstance(threshold, bool) or not isinstance(
+                threshold, int | float | np.integer | np.floating) or not (
+                np.isfinite(threshold) and threshold > 0):
+            raise InputError(f"recovery_threshold must be a positive number, got {threshold!r}")
         if self.shift > self.window:
             raise InputError(f"shift ({self.shift}) must not exceed the window ({self.window})")
         if self.shrinking and (self.resolves - 1) * self.shift >= self.window:
             raise InputError(f"{self.resolves} shrinking windows shifted by {self.shift} do not "
                              f"fit in {self.window} steps")
 
-    def iterations(self, resolve: int) -> int:
-        """Iteration cap of ``resolve``."""
+    def iterations(self, resolve: int, deviation: float = 0.0) -> int:
+        """Iteration cap of ``resolve``, whose start is ``deviation`` off the previous plan."""
         if resolve == 0 and self.first_max_iterations is not None:
             return self.first_max_iterations
+        if self.recovery_iterations is not None and deviation > self.recovery_threshold:
+            return self.recovery_iterations
         return self.max_iterations
 
     def horizon(self, resolve: int) -> int:
@@ -98,8 +117,12 @@ class ResolveStats:
         executed_time: Seconds of motion this resolve executed (its steps times dt).
         jacobians: Knots linearized by the Jacobian method. reused: Knots whose Jacobians were
             reused from the previous resolve (:mod:`~hydroilqr.derivatives.reuse`).
+        deviation: How far the state after the executed steps is from the state this resolve
+            planned there (norm of their tangent-space difference; 0 on the planning model
+            without a push). The next resolve compares it with
+            :attr:`RecedingHorizonConfig.recovery_threshold`.
 
-    A checkpoint from before the last four fields existed loads them as 0.
+    A checkpoint from before the last five fields existed loads them as 0.
     """
 
     resolve: int
@@ -115,6 +138,7 @@ class ResolveStats:
     executed_time: float = 0.0
     jacobians: int = 0
     reused: int = 0
+    deviation: float = 0.0
 
     @property
     def real_time_factor(self) -> float:

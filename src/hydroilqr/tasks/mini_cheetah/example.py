@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict
+from types import MappingProxyType
 
 import numpy as np
 
@@ -31,6 +32,11 @@ class MiniCheetahExample(Example):
                    "mpc' for gaits)")
     mpc_description = ("Mini Cheetah gait discovery: windows (0.2 s by default) solved one "
                        "after another, each shifted and warm-started (--resolves of them)")
+    # Two iterations per resolve (with the exact Jacobian reuse) track 1.0 m/s at about a
+    # third of the five iterations' time; a resolve that starts off its plan (a push, the 1 ms
+    # loop's impacts) takes up to five: two did not recover from the sideways push
+    # (docs/gait_study.md, "Receding-horizon speed"). --iterations-per-resolve 5 is the paper's.
+    mpc_defaults = MappingProxyType({"iterations_per_resolve": 2, "recovery_iterations": 5})
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--v-des", type=float, default=1.0, help="target speed, m/s (1.0)")
