@@ -46,6 +46,8 @@ from hydroilqr.tasks.mini_cheetah.task import (
 #: RecedingHorizonConfig fields (max_iterations 5 unless given), option changes SolverOptions
 #: fields.
 ROWS: dict[str, tuple[str, dict, dict, dict]] = {
+    # The CLI's defaults before issue 22 (today's 2 iterations per resolve are row k-2; the
+    # recovery cap never fires on the planning model), kept so the rows stay comparable.
     "baseline": ("defaults: dt 5 ms, window 40, shift 4, 5 iterations, lagged, mu 0.5/0.6, "
                  "halfspace, ramp 0.4 s", {}, {}, {}),
     "dt-4ms": ("dt 4 ms (authors' code), window 50, shift 5", {"time_step": 0.004, "window": 50},
