@@ -85,24 +85,27 @@ def test_execution_on_another_plant(task):
         run(task, 1, plant=task.dynamics.with_config(time_step=0.003))
 
 
-def test_feedback_at_every_plant_step_reads_the_state_between_knots(task):
-    """``step`` feedback: the same first command per knot, a different executed path, and each
-    plant step's command is the knot's policy at the state the plant reached."""
+def test_feedback_at_every_plant_step_follows_the_plan_more_closely(task):
+    """``step`` feedback: the same first command per knot as ``knot`` feedback, a different
+    executed path on the 1 ms plant, closer to the plan (the semantics on exact systems are
+    in tests/control/test_receding.py)."""
     from hydroilqr.control.receding import execute
 
     plan = ILQR(OPTIONS).solve(task.window_problem(0, task.x0), task.initial_guess(),
                                max_iterations=1)
     fine = task.dynamics.with_config(time_step=0.001)
-    held_xs, held_us = execute(fine, plan, 2, feedback="knot")
-    step_xs, step_us = execute(fine, plan, 2, feedback="step")
+    held_xs, held_us = execute(fine, plan, WINDOW, feedback="knot")
+    step_xs, step_us = execute(fine, plan, WINDOW, feedback="step")
     np.testing.assert_array_equal(step_us[0], held_us[0])  # both read the plan's x_0
-    assert not np.array_equal(step_xs, held_xs)
-    policy = plan.policy()
-    x = plan.xs[0]
-    for _ in range(5):  # the first knot's five 1 ms steps, by hand
-        x = fine.step(x, np.clip(policy(0, x), fine.u_lower, fine.u_upper))
-    np.testing.assert_array_equal(x, step_xs[0])
-    same = execute(task.dynamics, plan, 2)  # one plant step per knot
+    space = task.dynamics.state_space
+
+    def error(xs):
+        return np.abs(space.diff(xs, plan.xs[1:])).max(axis=1)
+
+    assert error(step_xs).max() < error(held_xs).max()
+    assert error(step_xs).mean() < error(held_xs).mean()
+    same = execute(task.dynamics, plan, 2)  # one plant step per knot: the plan itself
+    np.testing.assert_array_equal(same[0], plan.xs[1:3])
     np.testing.assert_array_equal(same[0], execute(task.dynamics, plan, 2, feedback="knot")[0])
     with pytest.raises(InputError, match="feedback"):
         execute(fine, plan, 2, feedback="fast")
@@ -346,3 +349,33 @@ def test_cli_contact_flags_reach_the_model_and_bad_ones_are_one_line(tmp_path, c
     with pytest.raises(SystemExit) as exc:
         main([*common, "--friction", "0.5", "-o", str(tmp_path / "bad")])
     assert exc.value.code == 2 and "MU_D,MU_S" in capsys.readouterr().err
+
+
+def test_cli_iteration_caps_reach_every_resolve(tmp_path, capsys):
+    """``--option max_iterations=K`` caps each resolve as ``--iterations-per-resolve K`` does
+    (it was recorded in mpc.json and ignored: 5 per resolve); two different caps are refused;
+    mpc.json gives the real-time factor per resolve and overall."""
+    import json
+
+    from hydroilqr.cli.app import main
+
+    common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
+              "--derivatives", "forward", "--no-progress")
+    for flags in (("--option", "max_iterations=1"), ("--iterations-per-resolve", "1")):
+        out = tmp_path / flags[0].strip("-")
+        assert main([*common, *flags, "-o", str(out)]) == 0
+        line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        meta = json.loads((out / "mpc.json").read_text())
+        assert meta["config"]["max_iterations"] == 1
+        assert [s["iterations"] for s in meta["stats"]] == [1, 1]
+        rtf = [s["solve_time"] / (2 * 0.005) for s in meta["stats"]]
+        assert [s["real_time_factor"] for s in meta["stats"]] == pytest.approx(rtf)
+        assert meta["real_time_factor"] == pytest.approx(meta["wall_time"] / (4 * 0.005))
+        assert line["real_time_factor"] == round(meta["real_time_factor"], 2)
+        assert meta["jacobians"]["reused"] == 4  # resolve 1: all but the 2 new knots
+    bad = tmp_path / "bad"
+    code = main([*common, "--iterations-per-resolve", "2", "--max-iterations", "3", "-o",
+                 str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2 and "given twice" in err and len(err.strip().splitlines()) == 1
+    assert not bad.exists()

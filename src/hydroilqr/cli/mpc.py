@@ -12,12 +12,14 @@ import numpy as np
 from hydroilqr.cli.common import _check_divides, _json_line
 from hydroilqr.cli.parser import (
     _add_solver_arguments,
+    _option_overrides,
     _options,
     _Parser,
     _positive_float,
     _positive_int,
     _push,
 )
+from hydroilqr.cli.scale_out import add_scale_out_arguments, open_pool
 from hydroilqr.cli.view import _check_filmstrip, _check_renderer, _even_knots, _filmstrip
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
@@ -43,8 +45,23 @@ def add_parser(subparsers) -> None:
         example.add_arguments(ex_p)
         _add_run_arguments(ex_p)
         _add_solver_arguments(ex_p)
+        add_scale_out_arguments(ex_p)
+        _example_defaults(ex_p, example)
         ex_p.add_argument("--output", "-o", type=Path, default=None,
                           help=f"output directory (default results/{example.name}-mpc)")
+
+
+def _example_defaults(ex_p: argparse.ArgumentParser, example: Example) -> None:
+    """The example's own defaults (:attr:`Example.mpc_defaults`), named in each flag's help."""
+    if not example.mpc_defaults:
+        return
+    # The iterations' default is the fallback of three flags (see _iterations), not a value.
+    ex_p.set_defaults(**{dest: value for dest, value in example.mpc_defaults.items()
+                         if dest != "iterations_per_resolve"})
+    for action in ex_p._actions:  # argparse keeps no public list of a parser's options
+        if action.dest in example.mpc_defaults:
+            value = example.mpc_defaults[action.dest]
+            action.help = f"{action.help} [mpc {example.name}: {value}]"
 
 
 def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
@@ -53,9 +70,29 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       help="number of windows solved (100, or the spec's [mpc] resolves)")
     ex_p.add_argument("--shift", type=_positive_int, default=None,
                       help="steps executed per resolve (4, or the spec's [mpc] shift)")
+    ex_p.add_argument("--iterations-per-resolve", type=_positive_int, default=None,
+                      metavar="K", help=f"iteration cap of each resolve (default "
+                      f"{ITERATIONS_PER_RESOLVE} unless the example or the spec's [mpc] "
+                      "iterations says otherwise; --max-iterations and --option "
+                      "max_iterations=K say the same)")
     ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
                       help="iteration cap of the first window, solved from the initial "
-                      "guess (default: --max-iterations)")
+                      "guess (default: --iterations-per-resolve)")
+    ex_p.add_argument("--resolve-budget", type=_positive_float, default=None, metavar="S",
+                      help="solver seconds per resolve: iterate while they last (at least "
+                      "once, at most K times) and execute the best iterate so far; results "
+                      "then depend on the machine (default: none)")
+    ex_p.add_argument("--recovery-iterations", type=_positive_int, default=None, metavar="K2",
+                      help="iteration cap of a resolve that starts off the previous plan by "
+                      "more than --recovery-threshold (after a push or on a plant unlike the "
+                      "model; default: --iterations-per-resolve)")
+    ex_p.add_argument("--recovery-threshold", type=_positive_float, default=0.5, metavar="D",
+                      help="that distance: the norm of the tangent-space difference of the "
+                      "executed and planned states (0.5)")
+    ex_p.add_argument("--no-reuse", action="store_true",
+                      help="linearize every knot of every resolve instead of passing the "
+                      "previous resolve's exact Jacobians on (same results, slower; for "
+                      "measurements)")
     ex_p.add_argument("--resume", action="store_true",
                       help="continue an interrupted run from its checkpoint in --output")
     ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -80,6 +117,25 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       "the recovery (default: no push)")
 
 
+#: Iterations per resolve unless a flag says otherwise.
+ITERATIONS_PER_RESOLVE = 5
+
+
+def _iterations(args: argparse.Namespace, example: Example, setup) -> int:
+    """The per-resolve cap: ``--iterations-per-resolve``, ``--max-iterations`` or ``--option
+    max_iterations`` (which must agree when several are given), else the example's default
+    (:attr:`Example.mpc_defaults`, then the setup's, e.g. a spec's ``[mpc] iterations``)."""
+    given = {"--iterations-per-resolve": args.iterations_per_resolve,
+             "--max-iterations": args.max_iterations,
+             "--option max_iterations": _option_overrides(args.option).get("max_iterations")}
+    values = {flag: value for flag, value in given.items() if value is not None}
+    if len(set(values.values())) > 1:
+        said = ", ".join(f"{flag} {value}" for flag, value in values.items())
+        raise InputError(f"the iterations per resolve are given twice ({said}): give one")
+    return next(iter(values.values()),
+                example.mpc_defaults.get("iterations_per_resolve", setup.iterations))
+
+
 def _push_of(args: argparse.Namespace, example, setup, config):
     """The ``--push`` as a receding.Push (None without one), refused when the run leaves too
     little time to recover in."""
@@ -102,7 +158,7 @@ def _push_of(args: argparse.Namespace, example, setup, config):
 
 def run(args: argparse.Namespace) -> int:
     """Run (or resume) the receding horizon, write its files and print its JSON line."""
-    from hydroilqr.control.checkpoint import clear_checkpoint, resolves_done
+    from hydroilqr.control.checkpoint import clear_checkpoint
     from hydroilqr.control.receding import RecedingHorizon
     from hydroilqr.control.windows import RecedingHorizonConfig
     from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
@@ -114,8 +170,11 @@ def run(args: argparse.Namespace) -> int:
     setup = example.receding_horizon(args)
     config = RecedingHorizonConfig(window=setup.window, shift=args.shift or setup.shift,
                                    resolves=args.resolves or setup.resolves,
-                                   max_iterations=args.max_iterations or setup.iterations,
-                                   first_max_iterations=args.first_iterations)
+                                   max_iterations=_iterations(args, example, setup),
+                                   first_max_iterations=args.first_iterations,
+                                   resolve_budget=args.resolve_budget,
+                                   recovery_iterations=args.recovery_iterations,
+                                   recovery_threshold=args.recovery_threshold)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
                 "options": {k: v for k, v in options.to_dict().items() if k != "workers"},
@@ -132,20 +191,26 @@ def run(args: argparse.Namespace) -> int:
     if args.filmstrip:
         _check_renderer()
         _check_filmstrip("--filmstrip", args.filmstrip, config.resolves * config.shift + 1)
-    # Everything that can be refused is checked before the progress bar starts.
-    done = resolves_done(out, config, identity, identity_defaults, push) if args.resume else 0
-    with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
-        task = bar.add_task(f"{example.name} resolves", total=config.resolves)
-        bar.update(task, completed=done)
-        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback)
-        result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
-                            identity=identity, identity_defaults=identity_defaults,
-                            on_resolve=lambda st: bar.advance(task))
+    with open_pool(args) as pool, ILQR(options, pool=pool) as solver:
+        driver = RecedingHorizon(solver, setup.make_problem, config, plant, push, args.feedback,
+                                 reuse=not args.no_reuse)
+        # The identity pins the options, feedback and plant, so a checkpoint from before the
+        # driver recorded them was written with this run's.
+        resume = {"identity": identity, "identity_defaults": identity_defaults,
+                  "run_defaults": driver.run_record}
+        # Everything that can be refused is checked before the progress bar starts.
+        done = driver.resolves_done(out, **resume) if args.resume else 0
+        with progress_bar(disable=args.no_progress) as bar:
+            task = bar.add_task(f"{example.name} resolves", total=config.resolves)
+            bar.update(task, completed=done)
+            result = driver.run(setup.x0, setup.us0, checkpoint_dir=out, resume=args.resume,
+                                on_resolve=lambda st: bar.advance(task), **resume)
     files, meta, summary = _run_files(args, example, setup, config, options, push, result, out)
     write_files_atomically(files)
     clear_checkpoint(out)
     print(_json_line({"example": example.name, "resolves": config.resolves,
                       "wall_time_s": round(result.wall_time, 2),
+                      "real_time_factor": round(result.real_time_factor, 2),
                       "iterations_per_resolve": round(meta["iterations_per_resolve_mean"], 2),
                       "seconds_per_iteration": round(meta["seconds_per_iteration_mean"], 4),
                       "output": str(out), **summary}))
@@ -166,15 +231,20 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
         summary.update(setup.summarize_push(result.xs, result.us, push))
     contacts = np.array(summary.pop("contacts", []), dtype=bool)
     times = np.arange(len(result.xs)) * result.time_step
-    stats = [dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True))
-             for s in result.stats]
+    stats = [{**dict(zip(STATS_FIELDS, (getattr(s, f) for f in STATS_FIELDS), strict=True)),
+              "real_time_factor": s.real_time_factor} for s in result.stats]
     iterations = [s["iterations"] for s in stats]
     meta = {
         "format": MPC_FORMAT, "example": example.name, "params": setup.identity,
         "config": asdict(config), "options": options.to_dict(), "summary": summary,
         "execute_time_step": args.execute_time_step, "feedback": args.feedback,
+        "executor": args.executor,
         "push": None if push is None else {"time": push.time, "lateral_velocity": args.push[1]},
         "derivative_method": result.derivative_method, "wall_time": result.wall_time,
+        # Solver seconds per executed second, over the run (per resolve in stats).
+        "real_time_factor": result.real_time_factor,
+        "jacobians": {"computed": sum(s["jacobians"] for s in stats),
+                      "reused": sum(s["reused"] for s in stats)},
         "iterations_per_resolve_mean": float(np.mean(iterations)),
         "seconds_per_iteration_mean": float(np.mean(result.iteration_times)),
         "stats": stats, "versions": versions(),

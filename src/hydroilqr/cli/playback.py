@@ -19,8 +19,13 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _workers,
 )
-from hydroilqr.ilqr.options import SolverOptions
+from hydroilqr.control.playback import REPLAN_EVERY
+from hydroilqr.control.windows import FEEDBACK_RATES
+from hydroilqr.ilqr.options import KEYPOINT_MODES, SolverOptions
 from hydroilqr.ilqr.solver import ILQR
+
+#: The replans' keypoints by default (measured on the Kinova targets: docs/gait_study.md).
+MPC_KEYPOINTS, MPC_KEYPOINT_INTERVAL = "interval", 2
 
 
 def add_parser(subparsers) -> None:
@@ -41,10 +46,23 @@ def add_parser(subparsers) -> None:
                         help="run PD+ at half and full speed and the iLQR policy at full speed")
     play_p.add_argument("--mpc", action="store_true",
                         help="also run MPC in the loop (with --standard: a fourth run)")
-    play_p.add_argument("--replan-every", type=_positive_int, default=5,
-                        help="mpc: plan knots executed between replans (5)")
+    play_p.add_argument("--replan-every", type=_positive_int, default=REPLAN_EVERY,
+                        help=f"mpc: plan knots executed between replans ({REPLAN_EVERY})")
     play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
                         help="mpc: iteration cap of each replan (5)")
+    play_p.add_argument("--mpc-feedback", choices=FEEDBACK_RATES, default="step",
+                        help="mpc: the policy reads the state at every simulated step against "
+                        "the plan interpolated between knots (step, default) or at each knot, "
+                        "holding its command (knot; runs before issue 22)")
+    play_p.add_argument("--mpc-keypoints", choices=KEYPOINT_MODES, default=MPC_KEYPOINTS,
+                        help=f"mpc: Jacobians of the replans only at keypoints "
+                        f"({MPC_KEYPOINTS}; off: at every knot, as runs before issue 22)")
+    play_p.add_argument("--mpc-keypoint-interval", type=_positive_int,
+                        default=MPC_KEYPOINT_INTERVAL,
+                        help=f"mpc: knots between keypoints ({MPC_KEYPOINT_INTERVAL})")
+    play_p.add_argument("--mpc-budget", type=_positive_float, default=None, metavar="S",
+                        help="mpc: solver seconds per replan; iterate while they last and "
+                        "execute the best so far (default: none)")
     play_p.add_argument("--workers", type=_workers, default=None,
                         help=f"mpc: solver worker processes (default {DEFAULT_WORKERS})")
     play_p.add_argument("--time-step", type=_positive_float, default=0.001,
@@ -66,7 +84,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Play the plan under each asked controller: playback.npz, playback.json, the figure."""
-    from hydroilqr.control.playback import PlaybackConfig, play
+    from hydroilqr.control.playback import play
     from hydroilqr.storage.atomic import check_output_dir, write_files_atomically
     from hydroilqr.storage.bundles import json_bytes, npz_bytes
     from hydroilqr.tasks.saved import load_plan
@@ -78,36 +96,21 @@ def run(args: argparse.Namespace) -> int:
     _check_divides("--time-step", args.time_step, plan.time_step)
     system = example.playback_system(problem, args.time_step, args.mismatch)
 
-    def make_config(controller: str, speed: float) -> PlaybackConfig:
-        return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
-                              replan_every=args.replan_every,
-                              max_iterations=args.mpc_iterations)
-
-    configs = ([("PD+ half speed", make_config("pd", 0.5)),
-                ("PD+ full speed", make_config("pd", 1.0)),
-                ("iLQR policy", make_config("ilqr", 1.0))] if args.standard
-               else [(f"{args.controller} x{args.speed:g}",
-                      make_config(args.controller, args.speed))])
-    if args.mpc and all(c.controller != "mpc" for _, c in configs):
-        configs.append(("MPC in the loop", make_config("mpc", 1.0)))
+    configs = _configs(args)
     plan_points = example.tracked_point(problem, plan.xs)
     space = problem.dynamics.state_space
     runs, report, arrays = {}, [], {}
     replans = any(c.controller == "mpc" for _, c in configs)
-    with (ILQR(SolverOptions(workers=args.workers or DEFAULT_WORKERS)) if replans
-          else contextlib.nullcontext()) as solver:
+    replan_options = SolverOptions(workers=args.workers or DEFAULT_WORKERS,
+                                   keypoints=args.mpc_keypoints,
+                                   keypoint_interval=args.mpc_keypoint_interval)
+    with (ILQR(replan_options) if replans else contextlib.nullcontext()) as solver:
         played = [(label, c, play(plan, system, c, problem=problem, solver=solver))
                   for label, c in configs]
     for i, (label, config, run) in enumerate(played):
         points = example.tracked_point(problem, run.xs)
         runs[label] = (run.times, points)
-        entry = {"label": label, "controller": config.controller, "speed": config.speed,
-                 "saturated_fraction": run.saturated_fraction,
-                 **({"solver_seconds": run.solver_seconds} if config.controller == "mpc" else {}),
-                 # Whole-state miss at the end (tangent norm, mixed units): every example has it;
-                 # against the plan as executed at this speed (velocities scaled).
-                 "final_state_discrepancy": float(np.linalg.norm(
-                     space.diff(run.xs[-1], run.reference[-1])))}
+        entry = _entry(args, label, config, run, space)
         if points is not None:
             entry["final_discrepancy"] = float(np.linalg.norm(points[-1] - plan_points[-1]))
             entry["final_position"] = points[-1].tolist()
@@ -137,3 +140,38 @@ def run(args: argparse.Namespace) -> int:
     write_files_atomically(files)
     print(json.dumps({"output": str(out), "files": [str(path) for path in files]}))
     return 0
+
+
+def _configs(args: argparse.Namespace) -> list:
+    """(label, PlaybackConfig) of each run the flags ask for."""
+    from hydroilqr.control.playback import PlaybackConfig
+
+    def make_config(controller: str, speed: float) -> PlaybackConfig:
+        return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
+                              replan_every=args.replan_every,
+                              max_iterations=args.mpc_iterations,
+                              mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget)
+
+    configs = ([("PD+ half speed", make_config("pd", 0.5)),
+                ("PD+ full speed", make_config("pd", 1.0)),
+                ("iLQR policy", make_config("ilqr", 1.0))] if args.standard
+               else [(f"{args.controller} x{args.speed:g}",
+                      make_config(args.controller, args.speed))])
+    if args.mpc and all(c.controller != "mpc" for _, c in configs):
+        configs.append(("MPC in the loop", make_config("mpc", 1.0)))
+    return configs
+
+
+def _entry(args: argparse.Namespace, label: str, config, run, space) -> dict:
+    """A run's line of playback.json before its tracked point and task metrics."""
+    return {"label": label, "controller": config.controller, "speed": config.speed,
+            "saturated_fraction": run.saturated_fraction,
+            **({"solver_seconds": run.solver_seconds, "real_time_factor": run.real_time_factor,
+                "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback,
+                "mpc_keypoints": args.mpc_keypoints,
+                "mpc_keypoint_interval": args.mpc_keypoint_interval}
+               if config.controller == "mpc" else {}),
+            # Whole-state miss at the end (tangent norm, mixed units): every example has it;
+            # against the plan as executed at this speed (velocities scaled).
+            "final_state_discrepancy": float(np.linalg.norm(
+                space.diff(run.xs[-1], run.reference[-1])))}

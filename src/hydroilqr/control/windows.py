@@ -31,6 +31,21 @@ class RecedingHorizonConfig:
             :mod:`~hydroilqr.control.receding`); needs ``(resolves - 1) * shift < window``.
         first_max_iterations: Iteration cap of resolve 0, which starts from the initial guess
             rather than a warm start (None: ``max_iterations``).
+        resolve_budget: Seconds of solver time per resolve (> 0), or None for no budget. A
+            resolve starts another iteration only while the seconds spent plus those of its
+            longest iteration so far and of the final policy pass (estimated from the run's
+            longest linearization) stay within it, and then executes its best iterate (iLQR
+            accepts only decreases, so the latest). At least one iteration always runs, and
+            ``max_iterations`` still caps them. Results then depend on the machine's speed.
+        recovery_iterations: Iteration cap of a resolve that starts off its plan: when the
+            previous resolve's executed steps ended further than ``recovery_threshold`` from
+            the state it planned there (a push, a slip, a plant unlike the model), the warm
+            start is far from the new optimum and one or two iterations do not reach it.
+            None: ``max_iterations`` always. A run on its planning model without a push never
+            starts off its plan, so this changes nothing there.
+        recovery_threshold: That distance (> 0): the norm of the tangent-space difference of
+            the two states (:meth:`~hydroilqr.core.state.StateSpace.diff`, velocities and
+            angles alike).
     """
 
     window: int = 40
@@ -40,27 +55,44 @@ class RecedingHorizonConfig:
     regularization: float | None = 0.0
     shrinking: bool = False
     first_max_iterations: int | None = None
+    resolve_budget: float | None = None
+    recovery_iterations: int | None = None
+    recovery_threshold: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("window", "shift", "resolves", "max_iterations", "first_max_iterations"):
+        for name in ("window", "shift", "resolves", "max_iterations", "first_max_iterations",
+                     "recovery_iterations"):
             value = getattr(self, name)
-            if name == "first_max_iterations" and value is None:
+            if name in ("first_max_iterations", "recovery_iterations") and value is None:
                 continue
             object.__setattr__(self, name, positive_int(name, value))
         if self.regularization is not None and not (
             np.isfinite(self.regularization) and self.regularization >= 0
         ):
             raise InputError(f"regularization must be >= 0, got {self.regularization!r}")
+        budget = self.resolve_budget
+        if budget is not None and (isinstance(budget, bool) or not isinstance(
+                budget, int | float | np.integer | np.floating) or not (
+                np.isfinite(budget) and budget > 0)):
+            raise InputError(f"resolve_budget must be a positive number of seconds, got "
+                             f"{budget!r}")
+        threshold = self.recovery_threshold
+        if isinstance(threshold, bool) or not isinstance(
+                threshold, int | float | np.integer | np.floating) or not (
+                np.isfinite(threshold) and threshold > 0):
+            raise InputError(f"recovery_threshold must be a positive number, got {threshold!r}")
         if self.shift > self.window:
             raise InputError(f"shift ({self.shift}) must not exceed the window ({self.window})")
         if self.shrinking and (self.resolves - 1) * self.shift >= self.window:
             raise InputError(f"{self.resolves} shrinking windows shifted by {self.shift} do not "
                              f"fit in {self.window} steps")
 
-    def iterations(self, resolve: int) -> int:
-        """Iteration cap of ``resolve``."""
+    def iterations(self, resolve: int, deviation: float = 0.0) -> int:
+        """Iteration cap of ``resolve``, whose start is ``deviation`` off the previous plan."""
         if resolve == 0 and self.first_max_iterations is not None:
             return self.first_max_iterations
+        if self.recovery_iterations is not None and deviation > self.recovery_threshold:
+            return self.recovery_iterations
         return self.max_iterations
 
     def horizon(self, resolve: int) -> int:
@@ -75,7 +107,23 @@ class RecedingHorizonConfig:
 
 @dataclass(frozen=True)
 class ResolveStats:
-    """One resolve: its iterations, final cost, status and timings."""
+    """One resolve: its iterations, final cost, status and timings.
+
+    Attributes:
+        resolve: Index. iterations: Iterations run. cost, initial_cost: Final and warm-start
+            cost of the window. status: Why the solve stopped.
+        solve_time: Solver seconds. time_derivatives, time_backward, time_forward: Seconds of
+            each phase over the iterations. time_policy: Seconds of the final policy pass.
+        executed_time: Seconds of motion this resolve executed (its steps times dt).
+        jacobians: Knots linearized by the Jacobian method. reused: Knots whose Jacobians were
+            reused from the previous resolve (:mod:`~hydroilqr.derivatives.reuse`).
+        deviation: How far the state after the executed steps is from the state this resolve
+            planned there (norm of their tangent-space difference; 0 on the planning model
+            without a push). The next resolve compares it with
+            :attr:`RecedingHorizonConfig.recovery_threshold`.
+
+    A checkpoint from before the last five fields existed loads them as 0.
+    """
 
     resolve: int
     iterations: int
@@ -86,9 +134,21 @@ class ResolveStats:
     time_derivatives: float
     time_backward: float
     time_forward: float
+    time_policy: float = 0.0
+    executed_time: float = 0.0
+    jacobians: int = 0
+    reused: int = 0
+    deviation: float = 0.0
+
+    @property
+    def real_time_factor(self) -> float:
+        """Solver seconds per second of executed motion (< 1: faster than real time)."""
+        return self.solve_time / self.executed_time if self.executed_time > 0 else float("nan")
 
 
 STATS_FIELDS = tuple(f.name for f in fields(ResolveStats))
+#: Integer-valued stats (a checkpoint stores the numeric ones as one float array).
+INT_STATS = ("resolve", "iterations", "jacobians", "reused")
 
 
 @dataclass(frozen=True)
@@ -142,3 +202,8 @@ class RecedingHorizonResult:
     def wall_time(self) -> float:
         """Total solver seconds over all resolves."""
         return float(sum(s.solve_time for s in self.stats))
+
+    @property
+    def real_time_factor(self) -> float:
+        """Solver seconds per second of executed motion over the whole run."""
+        return self.wall_time / ((len(self.xs) - 1) * self.time_step)

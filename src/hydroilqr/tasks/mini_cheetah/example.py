@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict
+from types import MappingProxyType
 
 import numpy as np
 
@@ -31,10 +32,18 @@ class MiniCheetahExample(Example):
                    "mpc' for gaits)")
     mpc_description = ("Mini Cheetah gait discovery: windows (0.2 s by default) solved one "
                        "after another, each shifted and warm-started (--resolves of them)")
+    # Two iterations per resolve (with the exact Jacobian reuse) track 1.0 m/s at about a
+    # third of the five iterations' time; a resolve that starts off its plan (a push, the 1 ms
+    # loop's impacts) takes up to five: two did not recover from the sideways push
+    # (docs/gait_study.md, "Receding-horizon speed"). --iterations-per-resolve 5 is the paper's.
+    mpc_defaults = MappingProxyType({"iterations_per_resolve": 2, "recovery_iterations": 5})
 
     def add_arguments(self, parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--v-des", type=float, default=1.0, help="target speed, m/s (1.0)")
         parser.add_argument("--window", type=int, default=40, help="steps per window (40)")
+        parser.add_argument("--time-step", type=float, default=0.005, metavar="DT",
+                            help="planning step, s (0.005; e.g. 0.01 with --window 20 and "
+                                 "--shift 2 plans the same 0.2 s windows on half the knots)")
         parser.add_argument("--ground", choices=GROUND_SHAPES, default="halfspace",
                             help="compliant ground: halfspace (default, ~2x faster) or the "
                                  "paper's 25 x 25 x 1 m box (same pressure field)")
@@ -61,12 +70,14 @@ class MiniCheetahExample(Example):
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
-            v_des=args.v_des, window=args.window, contact_approximation=args.contact_approximation,
+            v_des=args.v_des, time_step=args.time_step, window=args.window,
+            contact_approximation=args.contact_approximation,
             builder=_builder(args), ramp_time=args.ramp, **_prior_args(args)))
         return task.window_problem(0, task.x0), task.initial_guess()
 
     def receding_horizon(self, args: argparse.Namespace) -> RecedingHorizonSetup:
         params = MiniCheetahParams(v_des=args.v_des, window=args.window,
+                                   time_step=args.time_step,
                                    contact_approximation=args.contact_approximation,
                                    builder=_builder(args), ramp_time=args.ramp,
                                    **_prior_args(args))
