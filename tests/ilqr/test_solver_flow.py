@@ -87,6 +87,21 @@ def test_full_step_with_negligible_relative_progress_converges():
         assert r.actual_reduction / (r.cost + r.actual_reduction) >= options.rel_cost_tolerance
 
 
+@pytest.mark.parametrize("regularization", ["control", "state"])
+def test_a_heavily_damped_full_step_is_not_convergence(regularization):
+    # Issue 24, bug 2: from mu_init = 1e6 the first full step lowers the cost by < 1e-4 of it
+    # because it is damped; the relative-progress tests, like the expected-reduction one, only
+    # count while mu < 1 (it used to stop "converged" after one iteration at 1034.9).
+    damped, _ = solve(fake_problem(NONLINEAR), Single(mu_init=1e6, regularization=regularization))
+    usual, _ = solve(fake_problem(NONLINEAR), Single(regularization=regularization))
+    first = damped.history[0]
+    assert first.step_size == 1.0 and first.regularization == 1e6
+    assert first.actual_reduction / (first.cost + first.actual_reduction) < 1e-4
+    assert damped.converged and damped.iterations > 3
+    assert damped.cost == pytest.approx(usual.cost, rel=1e-6)
+    assert damped.history[-1].regularization < 1.0
+
+
 def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
     result, _ = solve(fake_problem(FAILS_ABOVE_2), Single(regularization="none",
                                                                   max_iterations=3))

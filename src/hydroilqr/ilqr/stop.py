@@ -20,7 +20,8 @@ class StopRule:
       once mu exceeds ``mu_max``;
     - ``ACCEPTED``: ``converged`` when the step lowered the cost by less than
       ``abs_cost_tolerance``, or was a full step lowering it by less than
-      ``rel_cost_tolerance`` of it, or the last ``stall_iterations`` accepted steps together did;
+      ``rel_cost_tolerance`` of it, or the last ``stall_iterations`` accepted steps together did
+      (the relative tests, like ``MODEL_CONVERGED``, only count steps taken while mu < 1);
     - otherwise ``max_iterations`` at the cap, else None (go on).
     """
 
@@ -38,6 +39,26 @@ class StopRule:
             and state.mu < 1.0
         )
 
+    def _negligible_progress(self, state: SolverState) -> bool:
+        """Whether the latest full step, or the last ``stall_iterations`` accepted steps
+        together, lowered the cost by less than ``rel_cost_tolerance`` of it, counting only
+        steps taken while mu < 1 (with regularization): a heavily damped step is small because
+        it is damped, as in :meth:`model_converged` (from ``mu_init=1e6`` a cart-pole solve
+        otherwise "converged" after one step at 1000x the optimum's cost)."""
+        opts = self.options
+        adaptive = opts.regularization != "none"
+        record, recent = state.history[-1], state.recent
+        undamped = not adaptive or record.regularization < 1.0
+        if record.step_size == 1.0 and undamped and recent[-1] < opts.rel_cost_tolerance:
+            return True
+        window = opts.stall_iterations
+        if len(recent) < window or sum(recent[-window:]) >= opts.rel_cost_tolerance:
+            return False
+        if not adaptive:
+            return True
+        steps = [r for r in reversed(state.history) if r.accepted][:window]
+        return all(r.regularization < 1.0 for r in steps)
+
     def __call__(self, state: SolverState) -> SolveStatus | None:
         opts = self.options
         adaptive = opts.regularization != "none"
@@ -54,14 +75,8 @@ class StopRule:
             if state.mu > opts.mu_max:
                 return SolveStatus.REGULARIZATION_LIMIT
         elif outcome is StepOutcome.ACCEPTED:
-            record, recent = state.history[-1], state.recent
-            # Relative progress counts after a full step (the model's own answer) or when
-            # several accepted steps in a row all make negligible progress.
-            stalled = len(recent) >= opts.stall_iterations and sum(
-                recent[-opts.stall_iterations :]
-            ) < opts.rel_cost_tolerance
-            if record.actual_reduction < opts.abs_cost_tolerance or (
-                (record.step_size == 1.0 and recent[-1] < opts.rel_cost_tolerance) or stalled
+            if state.history[-1].actual_reduction < opts.abs_cost_tolerance or (
+                self._negligible_progress(state)
             ):
                 return SolveStatus.CONVERGED
         if state.iteration >= state.max_iterations:
