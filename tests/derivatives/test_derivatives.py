@@ -249,3 +249,33 @@ def test_auto_chooses_by_system_size_not_by_timing(cart_pole, floating, monkeypa
     assert AutoSelect(autodiff_from=floating.ndx + floating.nu).choose(floating).name == "autodiff"
     assert AutoSelect(autodiff_from=floating.ndx + floating.nu + 1).choose(
         floating).name == "forward"
+
+
+
+def _small_problem(builder, x0):
+    from hydroilqr import Problem, QuadraticRunningCost, QuadraticTerminalCost
+
+    dyn = DrakeDynamics(builder, DynamicsConfig(0.01))
+    space, x0 = dyn.state_space, np.asarray(x0, dtype=float)
+    return Problem(dyn, x0, 4, QuadraticRunningCost(space, dyn.nu, np.eye(dyn.ndx), 0.01, x0),
+                   QuadraticTerminalCost(space, 10 * np.eye(dyn.ndx), x0), u_lower=-np.inf,
+                   u_upper=np.inf)
+
+
+def test_auto_chooses_again_when_one_solver_is_reused_on_another_system():
+    # Issue 24, bug 9: the choice was made on the first system and kept for every later one.
+    from systems import DoubleIntegrator
+
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.derivatives.methods import AUTODIFF_FROM_PARTIALS
+
+    small = _small_problem(DoubleIntegrator(), [0.1, 0.0])  # 3 partials
+    box = [1, 0, 0, 0, 0, 0, 0.06, 0, 0, 0, 0, 0, 0, 0, 0]  # resting on the ground
+    large = _small_problem(FloatingBodyOnGround(), box)  # 12 + 1 partials
+    assert small.dynamics.ndx + small.nu < AUTODIFF_FROM_PARTIALS <= large.dynamics.ndx + large.nu
+    solver = ILQR(SolverOptions(strategy="single", max_iterations=2))
+    methods = [solver.solve(p).derivative_method for p in (small, large, small)]
+    assert methods == ["forward (auto)", "autodiff (auto)", "forward (auto)"]
+    fresh = ILQR(SolverOptions(strategy="single", max_iterations=2)).solve(large)
+    reused = solver.solve(large)
+    assert np.array_equal(fresh.us, reused.us) and fresh.cost == reused.cost

@@ -174,27 +174,42 @@ class AutoSelect(Differentiator):
 
     A rule on the system's size rather than a timing: an earlier version timed both methods on
     the first trajectory and, on a loaded machine, chose (and so ended) differently from run to
-    run where the two cost about the same. The choice is made once, by the first call, and
-    kept, so every later call (and every worker it is shipped to) uses the same method.
+    run where the two cost about the same. The rule is applied to each system it is handed, so
+    one solver reused on another system chooses for that system (issue 24, bug 9); the same
+    size always gets the same method object, which is what workers are shipped.
 
     Attributes:
-        chosen: The chosen differentiator (None until the first call).
+        chosen: The differentiator chosen for the latest system (None before the first call).
+            Setting it pins that method for every later system (a resumed receding-horizon
+            run keeps the method its checkpoint names).
     """
 
     name = "auto"
 
     def __init__(self, autodiff_from: int = AUTODIFF_FROM_PARTIALS) -> None:
         self.autodiff_from = positive_int("autodiff_from", autodiff_from)
-        self.chosen: Differentiator | None = None
+        self._latest: Differentiator | None = None
+        self._pinned: Differentiator | None = None
+        self._methods: dict[bool, Differentiator] = {}
+
+    @property
+    def chosen(self) -> Differentiator | None:
+        return self._latest
+
+    @chosen.setter
+    def chosen(self, method: Differentiator | None) -> None:
+        self._pinned = self._latest = method
 
     def choose(self, dynamics, xs=None, us=None) -> Differentiator:
-        """The method for ``dynamics`` (decided on the first call; the trajectory is unused)."""
+        """The method for ``dynamics``, by its size (the trajectory is unused)."""
         del xs, us
-        if self.chosen is None:
-            partials = dynamics.state_space.ndx + dynamics.nu
-            self.chosen = (AutodiffJacobian() if partials >= self.autodiff_from
-                           else ForwardDifference())
-        return self.chosen
+        if self._pinned is not None:
+            return self._pinned
+        autodiff = dynamics.state_space.ndx + dynamics.nu >= self.autodiff_from
+        if autodiff not in self._methods:
+            self._methods[autodiff] = AutodiffJacobian() if autodiff else ForwardDifference()
+        self._latest = self._methods[autodiff]
+        return self._latest
 
     def knot(self, dynamics, x, u, x_next):
         return self.choose(dynamics).knot(dynamics, x, u, x_next)
