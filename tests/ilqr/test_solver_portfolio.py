@@ -193,6 +193,36 @@ def test_side_by_side_rounds_equal_taking_turns(members):
     assert _untimed(both[0]) == _untimed(both[1])
 
 
+@pytest.mark.parametrize("stop_at", [1, 3, 4])
+def test_a_callback_stop_side_by_side_equals_taking_turns(stop_at):
+    # Issue 24, bug 3: side by side, a round's later members had stepped (their records never
+    # reaching the callback) when an earlier member's record stopped the solve.
+    problem = fake_problem(NONLINEAR)
+    members = (Member("damped"), FAST, SLOW)
+    outcomes = []
+    with ILQR(Single(workers=2, derivative_method="autodiff")) as s:
+        s.differentiator.inner = FakeJacobian()
+        for flag in (True, False):
+            seen = []
+
+            def stop(record, seen=seen):
+                seen.append((stop.member, record.iteration, record.cost))
+                return len(seen) == stop_at
+
+            stop.member = ""
+            result = Portfolio(s, members, side_by_side=flag).solve(problem, callback=stop)
+            outcomes.append((result, seen))
+    (both, seen_both), (turns, seen_turns) = outcomes
+    assert seen_both == seen_turns and len(seen_turns) == stop_at
+    assert both.status is turns.status is SolveStatus.STOPPED_BY_CALLBACK
+    assert _untimed(both) == _untimed(turns)
+    for name in ("xs", "us", "gains"):
+        assert np.array_equal(getattr(both, name), getattr(turns, name))
+    # Every member's iterations are those the callback saw.
+    counts = {m["name"]: m["iterations"] for m in both.members}
+    assert counts == {m.name: sum(1 for s in seen_both if s[0] == m.name) for m in members}
+
+
 def test_side_by_side_on_drake_equals_taking_turns():
     from hydroilqr.tasks import cart_pole_wall
 

@@ -132,6 +132,12 @@ def _iterate_remote(solver_class, options, differentiator, state):
     return state
 
 
+def _snapshot(state):
+    """A copy of a solver state that a later step leaves as it is (steps replace its arrays
+    and append to its lists)."""
+    return replace(state, history=list(state.history), recent=list(state.recent))
+
+
 def _tell(callback, run: _Running) -> bool:
     """Hands the run's latest record to ``callback`` (naming the member first if the callback
     has a ``member`` attribute, as :class:`~hydroilqr.viz.progress.IterationTable` does); True if
@@ -216,8 +222,15 @@ class Portfolio:
         while not stopped and any(r.running for r in runs):
             running = [r for r in runs if r.running]
             if self.side_by_side and len(running) > 1:
-                self._round_side_by_side(problem, running)
-                stopped = any(_tell(callback, run) for run in running)
+                before = self._round_side_by_side(problem, running)
+                for i, run in enumerate(running):
+                    if _tell(callback, run):
+                        # Taking turns, the later members would not have run this round: their
+                        # records never reach the callback, so their steps are undone.
+                        for later, state in zip(running[i + 1 :], before[i + 1 :], strict=True):
+                            later.state = state
+                        stopped = True
+                        break
             else:
                 for run in running:
                     run.solver.iterate(run.state, None)
@@ -247,8 +260,9 @@ class Portfolio:
         return replace(result, solve_time=time.perf_counter() - started, members=summary,
                        member=best.member.name)
 
-    def _round_side_by_side(self, problem: Problem, running: list[_Running]) -> None:
-        """One iteration of every running member at once, each serially in its own worker.
+    def _round_side_by_side(self, problem: Problem, running: list[_Running]) -> list:
+        """One iteration of every running member at once, each serially in its own worker;
+        returns the members' states from before the round (the workers stepped copies).
 
         Each member's trajectory does not depend on where its steps run (the parallel paths
         are bit-identical to the serial ones), so this gives the outcome of the round-robin
@@ -256,11 +270,14 @@ class Portfolio:
         the first line-search trial.
         """
         executor = self.solver.pool.executor
+        # Copies, in case the executor runs in this process and steps the states in place.
+        before = [_snapshot(run.state) for run in running]
         futures = [executor.submit(_iterate_remote, *run.remote(), run.state) for run in running]
         for run, future in zip(running, futures, strict=True):
             state = future.result()
             state.problem = problem
             run.state = state
+        return before
 
     def _prune(self, runs: list[_Running]) -> None:
         done = [r.state.cost for r in runs if r.state.status is not None and not r.cancelled]
