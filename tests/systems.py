@@ -174,3 +174,54 @@ class FakeJacobian(Differentiator):
     def jacobians(self, dynamics, xs, us, knots=None):
         self.calls += 1
         return super().jacobians(dynamics, xs, us, knots)
+
+
+class SlowInWorkers(FakeDynamics):
+    """A :class:`FakeDynamics` whose steps in any process but its creator's take ``delay``
+    seconds and are logged, one line each, to ``log`` (to count the work a pool did); in the
+    creator's they take ``owner_delay``."""
+
+    def __init__(self, log: str, delay: float = 0.02, owner_delay: float = 0.0,
+                 owner: int | None = None, **fields) -> None:
+        import os
+
+        super().__init__(**fields)
+        self.log, self.delay, self.owner_delay = log, delay, owner_delay
+        self.owner = os.getpid() if owner is None else owner
+        self.recipe = pickle.dumps(
+            (_rebuild_slow, (log, delay, owner_delay, self.owner, fields), None))
+
+    def step(self, x, u) -> np.ndarray:
+        import os
+        import time
+
+        if os.getpid() != self.owner:
+            with open(self.log, "a") as f:
+                f.write(f"{os.getpid()}\n")
+            time.sleep(self.delay)
+        elif self.owner_delay:
+            time.sleep(self.owner_delay)
+        return super().step(x, u)
+
+
+def _rebuild_slow(args: tuple, config: None) -> SlowInWorkers:
+    del config
+    log, delay, owner_delay, owner, fields = args
+    return SlowInWorkers(log, delay, owner_delay, owner, **fields)
+
+
+def wait_for_cancel(batch: int, started: str, timeout: float = 20.0) -> bool:
+    """A pool task: says it runs (creates ``started``), then polls until ``batch`` is cancelled
+    (True) or ``timeout`` seconds pass (False)."""
+    import time
+    from pathlib import Path
+
+    from hydroilqr.parallel.pool import batch_cancelled
+
+    Path(started).touch()
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if batch_cancelled(batch):
+            return True
+        time.sleep(0.001)
+    return False

@@ -111,6 +111,33 @@ def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
     assert result.status is SolveStatus.MAX_ITERATIONS and result.iterations == 3
 
 
+def test_trials_still_running_after_an_accepted_step_are_cancelled(tmp_path):
+    # Issue 24, bug 8: after the line search took the full step (tried here), the workers'
+    # smaller trials kept rolling out to the horizon, and the next iteration queued behind them.
+    from systems import SlowInWorkers
+
+    from hydroilqr.ilqr.line_search import _line_search
+
+    log = tmp_path / "steps.log"
+    # The full step here takes 0.1 s, the workers have started the smaller one by then.
+    problem = fake_problem(SlowInWorkers(str(log), delay=0.02, owner_delay=0.005))
+    solver = ILQR(Single(regularization="none"), differentiator=FakeJacobian())
+    state = solver.start(problem)
+    state.A, state.B = FakeJacobian().jacobians(problem.dynamics, state.xs, state.us)
+    bp, _, _ = solver._direction(problem, state, 0.0, 1.0)
+    with WorkerPool(2) as pool:
+        pool.warm_up(problem.dynamics)
+        log.write_text("")
+        accepted, eps, _, trials = _line_search(solver.options, problem, state.xs, state.us,
+                                                state.cost, bp, pool, speculate=True)
+        assert accepted is not None and eps == 1.0 and trials == 1  # the full step, here
+        # The other trial (eps = 1/2) was in a worker; let the pool go idle, then count.
+        for f in [pool.executor.submit(int) for _ in range(4)]:
+            f.result()
+    steps = len(log.read_text().split())
+    assert steps < N // 2, f"the cancelled trial still took {steps} of {N} steps"
+
+
 def test_trial_returns_infinite_cost_when_the_rollout_fails():
     problem = fake_problem(FAILS_ABOVE_2)
     state = ILQR(Single(), differentiator=FakeJacobian()).start(problem)

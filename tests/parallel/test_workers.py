@@ -217,3 +217,20 @@ def test_guarded_script_solves_with_workers(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("solved "), proc.stdout
     assert _wait_gone(_marked_processes(marker)) == set()
+
+
+def test_a_running_batch_sees_its_cancel_and_no_other(tmp_path):
+    from systems import wait_for_cancel
+
+    with WorkerPool(2) as pool:
+        first, second = pool.batch(), pool.batch()
+        assert 0 < first < second
+        started = [tmp_path / "a", tmp_path / "b"]
+        futures = [pool.executor.submit(wait_for_cancel, b, str(p), t)
+                   for b, p, t in ((first, started[0], 20.0), (second, started[1], 1.0))]
+        deadline = time.monotonic() + 30
+        while not all(p.exists() for p in started) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        pool.cancel(first)
+        assert futures[0].result(timeout=30) is True  # stopped early, while running
+        assert futures[1].result(timeout=30) is False  # another batch runs on

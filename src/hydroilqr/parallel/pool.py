@@ -23,10 +23,12 @@ rather than letting every worker die and the pool break.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import os
 import sys
-from concurrent.futures import Executor, ProcessPoolExecutor
+from collections.abc import Iterable
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import TYPE_CHECKING
 
 from hydroilqr.core.errors import InputError, positive_int
@@ -43,6 +45,27 @@ def _warm(recipe: bytes) -> int:
     return os.getpid()
 
 
+#: Slots of a pool's table of cancelled batches (a batch's slot is its id modulo this): more
+#: than any number of batches in flight at once.
+CANCEL_SLOTS = 64
+
+#: In a worker of a local pool: that pool's table of cancelled batch ids (shared memory).
+_cancelled_batches = None
+
+
+def _init_pool_worker(owner: int, start_method: str, cancelled) -> None:
+    global _cancelled_batches
+    _cancelled_batches = cancelled
+    _init_worker(owner, start_method)
+
+
+def batch_cancelled(batch: int) -> bool:
+    """In a worker: whether the owner cancelled ``batch`` (:meth:`WorkerPool.cancel`); always
+    False in the owner's process and on executors without a cancel table (e.g. Dask)."""
+    table = _cancelled_batches
+    return batch > 0 and table is not None and table[batch % CANCEL_SLOTS] == batch
+
+
 #: Start methods a local pool may use, safest first; ``fork`` only when asked for by name.
 SAFE_START_METHODS = ("forkserver", "spawn")
 
@@ -53,12 +76,15 @@ def default_start_method() -> str:
     return next(m for m in SAFE_START_METHODS if m in available)
 
 
-def process_executor(workers: int, start_method: str | None = None) -> ProcessPoolExecutor:
+def process_executor(workers: int, start_method: str | None = None,
+                     cancelled=None) -> ProcessPoolExecutor:
     """A local process pool whose workers never fork this process and die with it.
 
     Args:
         workers: Number of processes (>= 1).
         start_method: ``forkserver`` (default where available), ``spawn`` or ``fork``.
+        cancelled: A shared array of :data:`CANCEL_SLOTS` int64 made by the same start
+            method's context, the workers' table for :func:`batch_cancelled` (None: none).
 
     Raises:
         InputError: Unknown start method, or called from a script's unguarded top-level code
@@ -76,8 +102,8 @@ def process_executor(workers: int, start_method: str | None = None) -> ProcessPo
         # exit when its owner dies. Preloading nothing keeps it a bare, single-threaded Python.
         # (Only takes effect if this process has not started its fork server yet.)
         context.set_forkserver_preload([])
-    return ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                               initargs=(os.getpid(), method))
+    return ProcessPoolExecutor(workers, mp_context=context, initializer=_init_pool_worker,
+                               initargs=(os.getpid(), method, cancelled))
 
 
 def _stop_now(executor: ProcessPoolExecutor) -> None:
@@ -109,6 +135,10 @@ class WorkerPool:
     Workers die with this process whatever ends it. Closing the pool while a
     ``KeyboardInterrupt`` or ``SystemExit`` propagates (Ctrl-C, or SIGTERM turned into one by
     the CLI) terminates the workers at once instead of waiting for their running tasks.
+
+    Work whose result may turn out unneeded (line-search trials after one is accepted) is
+    submitted as a *batch* (:meth:`batch`); :meth:`cancel` drops its queued tasks and tells a
+    local pool's running ones to stop early through shared memory (:func:`batch_cancelled`).
     """
 
     def __init__(
@@ -120,9 +150,27 @@ class WorkerPool:
         count = positive_int("workers", workers if workers is not None else (os.cpu_count() or 1))
         self.size = count
         self._owned = executor is None
+        self._cancelled = None
+        self._batches = itertools.count(1)
         if executor is None:
-            executor = process_executor(count, start_method)
+            method = start_method or default_start_method()
+            if method in multiprocessing.get_all_start_methods():
+                self._cancelled = multiprocessing.get_context(method).RawArray(
+                    "q", CANCEL_SLOTS)
+            executor = process_executor(count, method, self._cancelled)
         self.executor = executor
+
+    def batch(self) -> int:
+        """A new batch id (> 0) for tasks :meth:`cancel` may stop together."""
+        return next(self._batches)
+
+    def cancel(self, batch: int, futures: Iterable[Future] = ()) -> None:
+        """Cancels ``futures`` not yet started and asks the running tasks of ``batch`` to stop
+        (they poll :func:`batch_cancelled`); their results must not be used."""
+        for future in futures:
+            future.cancel()
+        if self._cancelled is not None:
+            self._cancelled[batch % CANCEL_SLOTS] = batch
 
     def warm_up(self, dynamics: DrakeDynamics) -> None:
         """Builds ``dynamics`` in the workers now rather than inside the first timed task."""
