@@ -160,6 +160,22 @@ def test_cli_solve_writes_result_files(tmp_path, capsys):
     assert (out_dir / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_cli_time_limit_writes_the_best_so_far(tmp_path, capsys):
+    out_dir = tmp_path / "limited"
+    code, out, _ = run_cli(capsys, "solve", "cart-pole-wall", "--horizon", "30", "--workers",
+                           "1", "--time-limit", "1e-6", "-o", str(out_dir))
+    assert code == 0
+    line = json.loads(out.strip().splitlines()[-1])
+    assert line["status"] == "time_limit" and line["iterations"] == 1  # one round
+    loaded = load_result(out_dir)
+    assert loaded.result.status.value == "time_limit"
+    assert [m["iterations"] for m in loaded.result.members] == [1, 1]
+    assert loaded.result.cost < loaded.result.initial_cost
+    code, _, err = run_cli(capsys, "solve", "cart-pole-wall", "--time-limit", "0",
+                           "-o", str(tmp_path / "bad"))
+    assert code == 2 and "--time-limit" in err and not (tmp_path / "bad").exists()
+
+
 def test_cli_solve_warm_starts_from_a_result(tmp_path, capsys):
     first, second = tmp_path / "first", tmp_path / "second"
     common = ("--horizon", "30", "--derivatives", "central")

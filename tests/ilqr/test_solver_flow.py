@@ -409,3 +409,29 @@ def test_options_accept_numpy_numbers():
     options = Single(workers=np.int64(2), mu_init=np.float32(1.0), final_policy=np.True_)
     assert type(options.workers) is int and options.workers == 2
     assert options.final_policy is True
+
+
+def test_time_limit_stops_with_the_best_so_far_and_its_policy():
+    problem = fake_problem(NONLINEAR)
+    full, _ = solve(problem, Single())
+    limited, _ = solve(problem, Single(time_limit=1e-9))  # spent after the first iteration
+    assert limited.status is SolveStatus.TIME_LIMIT and limited.iterations == 1
+    assert limited.cost == full.history[0].cost < limited.initial_cost
+    gains, _ = fresh_gains(problem, limited.xs, limited.us,
+                           limited.final_regularization)
+    np.testing.assert_allclose(limited.gains, gains, rtol=1e-12, atol=1e-12)
+    # The per-solve override, and a limit never reached changes nothing.
+    override, _ = solve(problem, Single(), time_limit=1e-9)
+    assert override.status is SolveStatus.TIME_LIMIT and override.iterations == 1
+    roomy, _ = solve(problem, Single(time_limit=3600.0))
+    assert roomy.status is full.status and np.array_equal(roomy.us, full.us)
+    with pytest.raises(InputError, match="time_limit"):
+        Single(time_limit=-1.0)
+    with pytest.raises(InputError, match="time_limit"):
+        solve(problem, Single(), time_limit=float("nan"))
+
+
+def test_a_callback_answering_a_status_stops_with_it():
+    result, _ = solve(fake_problem(NONLINEAR), Single(),
+                      callback=lambda r: SolveStatus.INTERRUPTED if r.iteration == 2 else None)
+    assert result.status is SolveStatus.INTERRUPTED and result.iterations == 2

@@ -251,3 +251,20 @@ def test_cli_strategy_flag_and_member_rows(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "member" not in json.loads(captured.out.strip().splitlines()[-1])
     assert "member" not in captured.err
+
+
+@pytest.mark.parametrize("side_by_side", [True, False])
+def test_a_portfolio_time_limit_stops_every_member_after_the_round(side_by_side):
+    problem = fake_problem(NONLINEAR)
+    members = (Member("damped"), FAST, SLOW)
+    with ILQR(Single(workers=2, derivative_method="autodiff", time_limit=1e-9)) as s:
+        s.differentiator.inner = FakeJacobian()
+        result = Portfolio(s, members, side_by_side=side_by_side).solve(problem)
+    first = {m.name: solve_single(problem, Single(**{**m.changes, "max_iterations": 1}))
+             for m in members}
+    assert result.status is SolveStatus.TIME_LIMIT
+    assert [m["iterations"] for m in result.members] == [1, 1, 1]
+    assert {m["status"] for m in result.members} == {"time_limit"}
+    best = min(first, key=lambda name: first[name].cost)
+    assert result.member == best and result.cost == first[best].cost
+    assert np.array_equal(result.gains, first[best].gains)  # the policy of its trajectory

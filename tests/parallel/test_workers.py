@@ -10,6 +10,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hydroilqr.core.errors import InputError
@@ -100,7 +101,12 @@ def test_workers_die_with_a_killed_solver(tmp_path, sig):
         proc.wait()
 
 
-def test_cli_sigterm_shuts_the_pool_down_and_writes_nothing(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_cli_signal_writes_the_best_so_far_and_shuts_the_pool_down(tmp_path, sig):
+    # Issue 21, item 4: a real solve stopped by SIGTERM (or Ctrl-C) leaves a loadable result,
+    # status interrupted, with the policy of its trajectory; then exits 143 (130).
+    from hydroilqr.storage.results import load_result
+
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall", "--workers", "2",
@@ -110,8 +116,39 @@ def test_cli_sigterm_shuts_the_pool_down_and_writes_nothing(tmp_path):
         helpers = _processes_of(proc, 2)
         assert len(helpers) >= 2, proc.poll()
         time.sleep(1.0)
+        proc.send_signal(sig)
+        stdout, err = proc.communicate(timeout=60)
+        assert proc.returncode == 128 + sig, err
+        assert "Traceback" not in err, err
+        assert "interrupted" in err
+        assert _wait_gone(helpers) == set()
+        loaded = load_result(out)
+        result = loaded.result
+        assert result.status.value == "interrupted" and '"interrupted"' in stdout
+        assert 0 < result.iterations < 500 * 2 and result.cost < result.initial_cost
+        assert {m["status"] for m in result.members} <= {"interrupted", "converged",
+                                                          "cancelled", "stalled"}
+        gains = loaded.policy().gains
+        assert gains.shape == (result.us.shape[0], 1, 4) and np.any(gains != 0.0)
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_cli_second_signal_exits_at_once_writing_nothing(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hydroilqr.cli", "solve", "kinova-ball", "--workers", "2",
+         "--option", "max_iterations=500", "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        helpers = _processes_of(proc, 2)
+        assert len(helpers) >= 2, proc.poll()
+        time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=30)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
         assert proc.returncode == 128 + signal.SIGTERM, err
         assert "Traceback" not in err, err
         assert _wait_gone(helpers) == set()

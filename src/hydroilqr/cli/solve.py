@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from hydroilqr.cli.common import _json_line, _task_title
-from hydroilqr.cli.parser import _add_solver_arguments, _options, _Parser
+from hydroilqr.cli.parser import _add_solver_arguments, _options, _Parser, _positive_float
+from hydroilqr.cli.signals import stop_on_signal
 from hydroilqr.core.errors import InputError
+from hydroilqr.core.result import SolveStatus
 from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.tasks import EXAMPLES, get_example
 
@@ -44,6 +47,11 @@ def add_parser(subparsers) -> None:
             "touch (repeatable; 'world' for geometry welded to the world)",
         )
         ex_p.add_argument(
+            "--time-limit", type=_positive_float, default=None, metavar="S",
+            help="stop after S seconds of solving (warm-start stages included) with the best "
+            "trajectory so far and its policy (status time_limit)",
+        )
+        ex_p.add_argument(
             "--output",
             "-o",
             type=Path,
@@ -70,11 +78,38 @@ def _body_pairs(items: list[str]) -> list[tuple[str, str]]:
     return pairs
 
 
+def _solve_all(solver, problem, us0, stages, callback, time_limit: float | None):
+    """The warm-start stages, then the problem, within ``time_limit`` seconds in all (None: no
+    limit); (result, the stages' records). A stage that stops on the callback (a signal)
+    or the limit ends the stages; the problem is then only evaluated at its inputs so far."""
+    deadline = None if time_limit is None else time.perf_counter() + time_limit
+
+    def remaining() -> float | None:
+        # A spent budget still allows one iteration (0 would mean no limit).
+        return None if deadline is None else max(deadline - time.perf_counter(), 1e-9)
+
+    stage_records = []
+    for stage in stages:
+        warm = solver.solve(stage, stage.inputs_from(us0, problem.dynamics.time_step),
+                            callback=callback, final_policy=False, time_limit=remaining())
+        us0 = problem.inputs_from(warm.us, stage.dynamics.time_step)
+        stage_records.append({"cost": warm.cost, "iterations": warm.iterations,
+                              "solve_time": warm.solve_time, "status": warm.status.value,
+                              "params": stage.metadata.get("params")})
+        if warm.status in (SolveStatus.INTERRUPTED, SolveStatus.TIME_LIMIT):
+            state = solver.start(problem, us0)
+            state.status = warm.status
+            return solver.finish(state), stage_records
+    return solver.solve(problem, us0, callback=callback, time_limit=remaining()), stage_records
+
+
 def run(args: argparse.Namespace) -> int:
-    """Solve (after any warm-start stages), save the result and print its JSON line."""
+    """Solve (after any warm-start stages), save the result and print its JSON line.
+
+    A first SIGTERM or Ctrl-C during the solve stops it after the running iteration: the best
+    trajectory so far is written (status ``interrupted``) and the exit status is 143 / 130.
+    """
     from hydroilqr.storage.atomic import check_output_dir
-    from hydroilqr.storage.results import save_result
-    from hydroilqr.viz.plots import convergence_png
     from hydroilqr.viz.progress import IterationTable
 
     example = get_example(args.example)
@@ -88,17 +123,22 @@ def run(args: argparse.Namespace) -> int:
         from hydroilqr.ilqr.diagnosis import contact_seeking_problem
 
         stages.append(contact_seeking_problem(problem, _body_pairs(args.seek_contact)))
-    callback = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
-    stage_records = []
-    with ILQR(options) as solver:
-        for stage in stages:
-            warm = solver.solve(stage, stage.inputs_from(us0, problem.dynamics.time_step),
-                                callback=callback, final_policy=False)
-            us0 = problem.inputs_from(warm.us, stage.dynamics.time_step)
-            stage_records.append({"cost": warm.cost, "iterations": warm.iterations,
-                                  "solve_time": warm.solve_time, "status": warm.status.value,
-                                  "params": stage.metadata.get("params")})
-        result = solver.solve(problem, us0, callback=callback)
+    table = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
+    with stop_on_signal(table) as callback, ILQR(options) as solver:
+        result, stage_records = _solve_all(solver, problem, us0, stages, callback,
+                                           args.time_limit or options.time_limit or None)
+        _save(args, example, out, problem, options, result, stage_records)
+    if callback.signum is not None:
+        print(f"hydroilqr: interrupted: the best trajectory so far is in {out}",
+              file=sys.stderr)
+    return callback.exit_status
+
+
+def _save(args, example, out: Path, problem, options, result, stage_records) -> None:
+    """Writes the result directory and prints the solve's JSON line (and its hint)."""
+    from hydroilqr.storage.results import save_result
+    from hydroilqr.viz.plots import convergence_png
+
     summary = example.summarize(problem, result.xs, result.us)
     if stage_records:
         summary["warm_start_stages"] = stage_records
@@ -132,4 +172,3 @@ def run(args: argparse.Namespace) -> int:
     )
     if result.hint:
         print(f"hydroilqr: {result.status.value}: {result.hint}", file=sys.stderr)
-    return 0

@@ -30,6 +30,8 @@ class SolveStatus(StrEnum):
     REGULARIZATION_LIMIT = "regularization_limit"  # mu grew past its maximum
     BACKWARD_PASS_FAILED = "backward_pass_failed"  # Quu not positive definite, no regularization
     STOPPED_BY_CALLBACK = "stopped_by_callback"  # the iteration callback returned True
+    TIME_LIMIT = "time_limit"  # SolverOptions.time_limit ran out: the best trajectory so far
+    INTERRUPTED = "interrupted"  # a signal (SIGTERM, Ctrl-C) stopped the CLI's solve
     # Cost unchanged, the model predicted no decrease, and some geometry pair never touched:
     # hydroelastic contact gives no gradient before contact (SolveResult.hint names the pairs).
     NO_CONTACT_GRADIENT = "no_contact_gradient"

@@ -52,6 +52,8 @@ def no_contact_hint(problem: Problem, result: SolveResult) -> str | None:
     pairs may, e.g. an object resting on the ground the arm has yet to reach); the hint names
     the closest of the pairs that never touch.
     """
+    if result.status in (SolveStatus.INTERRUPTED, SolveStatus.TIME_LIMIT):
+        return None  # stopped from outside, not on a plateau
     scale = max(abs(result.initial_cost), 1e-12)
     if not np.isfinite(result.initial_cost) or not hasattr(problem.dynamics, "signed_distances"):
         return None  # (a system without geometry queries, e.g. a test double)

@@ -67,6 +67,10 @@ class SolverOptions:
             side by side on the same pool, the lower final cost wins (see ``portfolio.py``);
             ``single``: these options alone. A warm-started solve (``mu0`` given) runs
             ``single``.
+        time_limit: Seconds (>= 0; 0: none) after which a solve stops with status
+            ``time_limit`` and returns the best trajectory so far with its policy. Checked
+            after each iteration (a portfolio: after each round), so the running iteration and
+            the final policy's linearization come on top.
     """
 
     max_iterations: int = 100
@@ -94,6 +98,7 @@ class SolverOptions:
     # On untuned problems neither the damped nor the undamped first steps win (issue 10):
     # both run, side by side; see portfolio.py.
     strategy: Strategy = "portfolio"
+    time_limit: float = 0.0
 
     def __post_init__(self) -> None:
         # Types first, so that every later comparison is between numbers (bool is an int in
@@ -131,6 +136,7 @@ class SolverOptions:
             "rel_cost_tolerance",
             "abs_cost_tolerance",
             "expected_reduction_tolerance",
+            "time_limit",
         ):
             _nonnegative(name, getattr(self, name))
         if self.stall_iterations < 1:
@@ -179,6 +185,7 @@ _FLOAT_FIELDS = (
     "abs_cost_tolerance",
     "expected_reduction_tolerance",
     "keypoint_tolerance",
+    "time_limit",
 )
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field, replace
 
 from hydroilqr.core.errors import InputError, positive_int
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
+from hydroilqr.ilqr.stop import callback_status
 from hydroilqr.problem import Problem
 
 #: The paper's algorithm as a member, exactly ``SolverOptions.vanilla()`` (autodiff, plain
@@ -138,15 +139,15 @@ def _snapshot(state):
     return replace(state, history=list(state.history), recent=list(state.recent))
 
 
-def _tell(callback, run: _Running) -> bool:
+def _tell(callback, run: _Running) -> SolveStatus | None:
     """Hands the run's latest record to ``callback`` (naming the member first if the callback
-    has a ``member`` attribute, as :class:`~hydroilqr.viz.progress.IterationTable` does); True if
-    it asks to stop."""
+    has a ``member`` attribute, as :class:`~hydroilqr.viz.progress.IterationTable` does); the
+    status its answer asks for (:func:`~hydroilqr.ilqr.stop.callback_status`), or None."""
     if callback is None:
-        return False
+        return None
     if hasattr(callback, "member"):
         callback.member = run.member.name
-    return callback(run.state.history[-1]) is True
+    return callback_status(callback(run.state.history[-1]))
 
 
 def _member_solver(solver, member: Member):
@@ -203,45 +204,35 @@ class Portfolio:
         *,
         max_iterations: int | None = None,
         final_policy: bool | None = None,
+        time_limit: float | None = None,
     ) -> SolveResult:
         """Solves ``problem`` with every member from ``us0``; returns the best member's result.
 
         ``callback`` sees every member's records as they complete (after each round, in member
         order, when side by side; a ``member`` attribute is set to the member's name first);
-        returning ``True`` stops all members (status ``stopped_by_callback``).
-        ``max_iterations`` caps each member.
+        returning ``True`` (or a :class:`SolveStatus`) stops all members (status
+        ``stopped_by_callback``, or that one). ``max_iterations`` caps each member;
+        ``time_limit`` (default ``options.time_limit``) is the whole portfolio's, checked
+        after each round.
         ``SolveResult.members`` lists each member's outcome (its status, ``cancelled`` or
         ``stalled``); ``solve_time`` is the whole portfolio's.
         """
         started = time.perf_counter()
+        limit = self.solver.options.time_limit if time_limit is None else time_limit
         runs = [
-            _Running(m, s, s.start(problem, us0, max_iterations=max_iterations))
+            _Running(m, s, s.start(problem, us0, max_iterations=max_iterations, time_limit=0.0))
             for m, s in zip(self.members, self._solvers, strict=True)
         ]
-        stopped = False
-        while not stopped and any(r.running for r in runs):
-            running = [r for r in runs if r.running]
-            if self.side_by_side and len(running) > 1:
-                before = self._round_side_by_side(problem, running)
-                for i, run in enumerate(running):
-                    if _tell(callback, run):
-                        # Taking turns, the later members would not have run this round: their
-                        # records never reach the callback, so their steps are undone.
-                        for later, state in zip(running[i + 1 :], before[i + 1 :], strict=True):
-                            later.state = state
-                        stopped = True
-                        break
-            else:
-                for run in running:
-                    run.solver.iterate(run.state, None)
-                    if _tell(callback, run):
-                        stopped = True
-                        break
+        stopped: SolveStatus | None = None
+        while stopped is None and any(r.running for r in runs):
+            stopped = self._round(problem, [r for r in runs if r.running], callback)
             self._prune(runs)
-        if stopped:
+            if stopped is None and limit > 0.0 and time.perf_counter() - started >= limit:
+                stopped = SolveStatus.TIME_LIMIT
+        if stopped is not None:
             for run in runs:
                 if run.running:
-                    run.state.status = SolveStatus.STOPPED_BY_CALLBACK
+                    run.state.status = stopped
         # The lowest cost wins; ties go to the earlier member.
         best = min(runs, key=lambda r: r.state.cost)
         result = best.solver.finish(best.state, final_policy)
@@ -259,6 +250,27 @@ class Portfolio:
         )
         return replace(result, solve_time=time.perf_counter() - started, members=summary,
                        member=best.member.name)
+
+    def _round(self, problem: Problem, running: list[_Running], callback):
+        """One iteration of each running member (side by side or taking turns), each record
+        handed to ``callback``; the status a callback's answer asks for, or None."""
+        if self.side_by_side and len(running) > 1:
+            before = self._round_side_by_side(problem, running)
+            for i, run in enumerate(running):
+                status = _tell(callback, run)
+                if status is not None:
+                    # Taking turns, the later members would not have run this round: their
+                    # records never reach the callback, so their steps are undone.
+                    for later, state in zip(running[i + 1 :], before[i + 1 :], strict=True):
+                        later.state = state
+                    return status
+            return None
+        for run in running:
+            run.solver.iterate(run.state, None)
+            status = _tell(callback, run)
+            if status is not None:
+                return status
+        return None
 
     def _round_side_by_side(self, problem: Problem, running: list[_Running]) -> list:
         """One iteration of every running member at once, each serially in its own worker;

@@ -33,7 +33,7 @@ from hydroilqr.ilqr.diagnosis import diagnose
 from hydroilqr.ilqr.line_search import _line_search
 from hydroilqr.ilqr.options import SolverOptions, _nonnegative, _positive_int
 from hydroilqr.ilqr.state import SolverState, StepOutcome
-from hydroilqr.ilqr.stop import StopRule
+from hydroilqr.ilqr.stop import StopRule, callback_status
 from hydroilqr.ilqr.strategy import choose_strategy
 from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.problem import Problem
@@ -110,6 +110,7 @@ class ILQR:
         mu0: float | None = None,
         max_iterations: int | None = None,
         workers: int | None = None,
+        time_limit: float | None = None,
     ) -> SolverState:
         """Rolls out the initial guess and returns the state :meth:`step` advances.
 
@@ -120,15 +121,17 @@ class ILQR:
             max_iterations: Iteration cap (>= 1) instead of ``options.max_iterations``.
             workers: Pool workers this solve may use at once (1 <= workers <= pool size);
                 all of the pool by default. Results do not depend on it.
+            time_limit: Seconds (>= 0, 0: none) instead of ``options.time_limit``.
 
         Raises:
-            InputError: Bad initial guess, mu0, max_iterations or workers. HydroIlqrError: the
-                initial guess cannot be simulated.
+            InputError: Bad initial guess, mu0, max_iterations, workers or time_limit.
+                HydroIlqrError: the initial guess cannot be simulated.
         """
         opts = self.options
         started = time.perf_counter()
         cap = opts.max_iterations if max_iterations is None else _positive_int(
             "max_iterations", max_iterations)
+        limit = opts.time_limit if time_limit is None else _nonnegative("time_limit", time_limit)
         if mu0 is not None:
             mu0 = _nonnegative("mu0", mu0)
         capacity = self.pool.size if self.pool is not None else 1
@@ -160,6 +163,7 @@ class ILQR:
             gains=np.zeros((N, nu, dyn.ndx)),
             feedforward=np.zeros((N, nu)),
             started=started,
+            time_limit=limit,
         )
 
     def step(self, state: SolverState, workers: int | None = None) -> IterationRecord:
@@ -254,16 +258,19 @@ class ILQR:
         callback: Callable[[IterationRecord], object] | None = None,
         workers: int | None = None,
     ) -> SolveStatus | None:
-        """:meth:`step`, the callback, then the stop rule; sets and returns ``state.status``.
+        """:meth:`step`, the callback, then the stop rule and the time limit; sets and returns
+        ``state.status``.
 
         A callback that returns ``True`` stops the solve with
-        :attr:`SolveStatus.STOPPED_BY_CALLBACK` (unless the stop rule stops it anyway).
+        :attr:`SolveStatus.STOPPED_BY_CALLBACK`, one that returns a :class:`SolveStatus` with
+        that status (the CLI's signal handler returns ``INTERRUPTED``), unless the stop rule
+        stops it anyway. Then ``state.time_limit`` gives :attr:`SolveStatus.TIME_LIMIT`.
         """
         record = self.step(state, workers)
         wants_stop = callback(record) if callback is not None else None
-        status = self.stop_rule(state)
-        if status is None and wants_stop is True:
-            status = SolveStatus.STOPPED_BY_CALLBACK
+        status = self.stop_rule(state) or callback_status(wants_stop)
+        if status is None and state.out_of_time():
+            status = SolveStatus.TIME_LIMIT
         state.status = status
         return status
 
@@ -318,6 +325,7 @@ class ILQR:
         mu0: float | None = None,
         max_iterations: int | None = None,
         final_policy: bool | None = None,
+        time_limit: float | None = None,
     ) -> SolveResult:
         """Optimizes the inputs of ``problem`` from the initial guess ``us0`` (N, nu; 0 if None).
 
@@ -330,19 +338,22 @@ class ILQR:
             problem: The problem.
             us0: Initial input trajectory, clipped to the bounds.
             callback: Called with each :class:`IterationRecord` as it completes; returning
-                ``True`` stops the solve (status ``stopped_by_callback``).
+                ``True`` stops the solve (status ``stopped_by_callback``), returning a
+                :class:`SolveStatus` stops it with that status.
             mu0: Start regularization instead of ``options.mu_init`` (a warm-started resolve
                 passes the previous solve's ``final_regularization``).
             max_iterations: Iteration cap instead of ``options.max_iterations``.
             final_policy: Overrides ``options.final_policy`` (False for a solve whose policy
                 nobody executes, e.g. a warm-start stage).
+            time_limit: Seconds instead of ``options.time_limit`` (0: none).
 
         Raises:
-            InputError: Bad initial guess, mu0 or max_iterations. HydroIlqrError: the initial
-                guess cannot be simulated.
+            InputError: Bad initial guess, mu0, max_iterations or time_limit. HydroIlqrError:
+                the initial guess cannot be simulated.
         """
         return choose_strategy(self, mu0).solve(
-            problem, us0, callback, max_iterations=max_iterations, final_policy=final_policy
+            problem, us0, callback, max_iterations=max_iterations, final_policy=final_policy,
+            time_limit=time_limit,
         )
 
     def _jacobians(self, problem: Problem, xs, us, workers: int):

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -41,6 +42,8 @@ class SolverState:
         A, B: Jacobians along ``xs``/``us``, None when they must be recomputed.
         outcome: What the latest step did. status: Why the solve stopped (None while running).
         policy_time: Seconds of the final policy's linearization and backward pass.
+        time_limit: Seconds after ``started`` at which :meth:`ILQR.iterate` stops the solve
+            (``time_limit`` status; 0: no limit).
     """
 
     problem: Problem
@@ -64,6 +67,11 @@ class SolverState:
     outcome: StepOutcome | None = None
     status: SolveStatus | None = None
     policy_time: float = 0.0
+    time_limit: float = 0.0
+
+    def out_of_time(self) -> bool:
+        """Whether the solve has used up its ``time_limit``."""
+        return self.time_limit > 0.0 and time.perf_counter() - self.started >= self.time_limit
 
     @property
     def iteration(self) -> int:

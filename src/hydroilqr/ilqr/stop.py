@@ -82,3 +82,11 @@ class StopRule:
         if state.iteration >= state.max_iterations:
             return SolveStatus.MAX_ITERATIONS
         return None
+
+
+def callback_status(answer) -> SolveStatus | None:
+    """The status a callback's answer asks for: a :class:`SolveStatus` as it is, ``True`` as
+    :attr:`SolveStatus.STOPPED_BY_CALLBACK`, anything else None (go on)."""
+    if isinstance(answer, SolveStatus):
+        return answer
+    return SolveStatus.STOPPED_BY_CALLBACK if answer is True else None

@@ -38,10 +38,12 @@ class Single:
         *,
         max_iterations: int | None = None,
         final_policy: bool | None = None,
+        time_limit: float | None = None,
     ) -> SolveResult:
         """Solves ``problem`` from ``us0``; the arguments are those of :meth:`ILQR.solve`."""
         solver = self.solver
-        state = solver.start(problem, us0, mu0=self.mu0, max_iterations=max_iterations)
+        state = solver.start(problem, us0, mu0=self.mu0, max_iterations=max_iterations,
+                             time_limit=time_limit)
         while solver.iterate(state, callback) is None:
             pass
         return solver.finish(state, final_policy)
