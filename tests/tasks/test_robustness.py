@@ -21,7 +21,7 @@ def test_the_grid_is_fixed_and_large_enough():
     cases = suite_cases()
     names = [c.name for c in cases]
     assert len(names) == len(set(names)) >= 30
-    assert {c.system for c in cases} == {"cart-pole", "kinova", "pusher"}
+    assert {c.system for c in cases} == {"cart-pole", "kinova", "pusher", "acrobot", "push-box"}
     assert sum(c.system == "kinova" for c in cases) >= 6
     # Same seed, same sample: the grid does not move between runs.
     assert [c.params for c in suite_cases()] == [c.params for c in cases]
@@ -141,3 +141,19 @@ def test_a_holdout_seed_draws_other_cases_from_the_same_ranges():
                 assert low <= case.params[name] <= high
         else:
             assert -0.06 <= case.params["pusher_offset"] <= 0.06
+
+
+def test_users_cases_run_with_their_users_options_unless_the_caller_set_them():
+    from hydroilqr import SolverOptions
+    from hydroilqr.tasks.robustness import USER_OPTIONS, with_case_changes
+
+    acrobot, push_box = select_cases(["acrobot-swingup"])[0], select_cases(["push-box-wall"])[0]
+    assert with_case_changes(SolverOptions(), acrobot) == SolverOptions(**USER_OPTIONS)
+    mine = SolverOptions(max_iterations=7)
+    assert with_case_changes(mine, acrobot).max_iterations == 7
+    assert with_case_changes(mine, acrobot).stall_iterations == USER_OPTIONS["stall_iterations"]
+    assert with_case_changes(mine, push_box) == mine
+    problem, us0 = acrobot.build(3)
+    assert problem.horizon == 3 and problem.nu == 1 and us0.shape == (3, 1)
+    xs = problem.dynamics.rollout(problem.x0, us0)
+    assert acrobot.metric(problem, xs, us0) == pytest.approx(np.pi)  # still hanging

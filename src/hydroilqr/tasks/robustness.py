@@ -13,6 +13,13 @@ The cases come from a grid fixed here, in code, before any result was seen (issu
   (``examples/data/pusher_box.urdf`` with its own hydroelastic properties and
   ``pusher_box.toml`` for ``solve model --spec``): 3 pusher start offsets on the box's face x 3
   box targets.
+- users' files (issue 21), each solved with the options its user ran it with
+  (:attr:`SuiteCase.changes`): ``acrobot-swingup``, Drake's ``Acrobot.urdf`` as shipped swung
+  up from hanging over a long horizon with small running weights (no contact); ``acrobot-wall``,
+  the same beside a wall its links can strike; ``push-box-*``, the worked example
+  ``examples/own_robot/push_box.toml`` (a welded two-link arm pushes a *free* box: a floating
+  base, quaternion and all) to its target against the wall and to one short of it (in a
+  source checkout; without ``examples/`` these two are left out).
 
 Per case, in one process and on the same worker pool: ``SolverOptions.vanilla()`` and the
 default (or given) options, alternating which goes first. Each solve gives a ``solve`` record
@@ -30,6 +37,7 @@ from collections.abc import Callable, Iterable, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
 from importlib.resources import files
+from pathlib import Path
 
 import numpy as np
 
@@ -74,6 +82,17 @@ PUSHER_TARGETS: dict[str, tuple[float, float]] = {  # box target (x, y), m
 }
 PUSHER_CONTACT_X = -0.139  # m: the sphere (r 0.04) 1 mm into the box's face at x = -0.1
 
+#: The acrobot cases: Drake's own file, a user's spec around it (dt 0.01 s; x = [shoulder,
+#: elbow, their rates], hanging at 0, upright at shoulder = pi) and the options they ran it with.
+ACROBOT_FILE = "drake/examples/acrobot/Acrobot.urdf"
+ACROBOT_PROBLEM = {"x0": [0.0, 0.0, 0.0, 0.0], "x_nom": [float(np.pi), 0.0, 0.0, 0.0],
+                   "Q": [0.01, 0.01, 0.001, 0.001], "R": 0.001, "Qf": [100.0, 100.0, 10.0, 10.0]}
+ACROBOT_HORIZONS = {"acrobot-swingup": 400, "acrobot-wall": 200}
+ACROBOT_WALL = {"name": "wall", "shape": "box", "size": [0.2, 1.0, 4.0], "xyz": [-1.6, 0.2, -0.5]}
+USER_OPTIONS = {"max_iterations": 300, "rel_cost_tolerance": 1e-7, "stall_iterations": 20}
+#: The worked example's box target x (m): against the wall (its own), and 8 cm short of it.
+PUSH_BOX_TARGETS = {"wall": 0.70, "short": 0.62}
+
 QUICK_CASES = ("cart-pole-00", "pusher-ahead-y+0.00")
 QUICK_HORIZON = 20
 
@@ -90,6 +109,8 @@ class SuiteCase:
         metric: ``metric(problem, xs, us)`` -> the task's own figure (smaller is better).
         metric_name: What ``metric`` measures.
         params: The grid point, JSON-able.
+        changes: ``SolverOptions`` fields the case's user ran the candidate with (fields the
+            suite's caller set are kept); the paper's algorithm runs as it is.
     """
 
     name: str
@@ -98,6 +119,7 @@ class SuiteCase:
     metric: Callable[[Problem, np.ndarray, np.ndarray], float]
     metric_name: str
     params: dict = field(default_factory=dict)
+    changes: dict = field(default_factory=dict)
 
 
 def latin_hypercube(count: int, dims: int, seed: int) -> np.ndarray:
@@ -211,18 +233,73 @@ def _pusher_cases(seed: int | None = None) -> list[SuiteCase]:
     return cases
 
 
+def acrobot_problem(wall: bool, horizon: int | None = None) -> tuple[Problem, np.ndarray]:
+    """Drake's acrobot file with the suite's user spec (and the wall)."""
+    from hydroilqr.model.resources import drake_resource
+
+    model = {"files": [drake_resource(ACROBOT_FILE)], "time_step": 0.01}
+    if wall:
+        model["bodies"] = [dict(ACROBOT_WALL)]
+    name = "acrobot-wall" if wall else "acrobot-swingup"
+    # The file has no contact properties; every link is compliant (a rigid pair cannot touch).
+    spec = {"model": model, "contact": {"compliance": "compliant", "modulus": 1e6},
+            "problem": {**ACROBOT_PROBLEM, "horizon": ACROBOT_HORIZONS[name]}}
+    return problem_from_spec(spec, horizon=horizon)
+
+
+def _angle_error(problem, xs, us) -> float:
+    """|final (shoulder, elbow) - upright|, each angle wrapped to (-pi, pi]."""
+    error = xs[-1, :2] - np.asarray(ACROBOT_PROBLEM["x_nom"][:2])
+    return float(np.linalg.norm(np.angle(np.exp(1j * error))))
+
+
+def _acrobot_cases() -> list[SuiteCase]:
+    return [SuiteCase(name, "acrobot", lambda h, wall=wall: acrobot_problem(wall, h),
+                      _angle_error, "final_angle_error", {"horizon": ACROBOT_HORIZONS[name]},
+                      dict(USER_OPTIONS))
+            for name, wall in (("acrobot-swingup", False), ("acrobot-wall", True))]
+
+
+def push_box_spec_path() -> Path:
+    """The worked example's spec in a source checkout (``examples/own_robot/push_box.toml``)."""
+    return Path(__file__).resolve().parents[3] / "examples" / "own_robot" / "push_box.toml"
+
+
+def push_box_problem(target_x: float, horizon: int | None = None) -> tuple[Problem, np.ndarray]:
+    """The worked example with the box's target at ``target_x`` (m)."""
+    spec = read_spec(push_box_spec_path())
+    prob = dict(spec["problem"])
+    x_nom = list(prob["x_nom"])
+    x_nom[6] = target_x
+    return problem_from_spec({**spec, "problem": {**prob, "x_nom": x_nom}}, horizon=horizon)
+
+
+def _push_box_cases() -> list[SuiteCase]:
+    if not push_box_spec_path().is_file():
+        return []
+
+    def box_error(problem, xs, us, x=0.0) -> float:
+        return float(np.linalg.norm(xs[-1, 6:8] - np.array([x, 0.0])))  # the box's xy
+
+    return [SuiteCase(f"push-box-{key}", "push-box", lambda h, x=x: push_box_problem(x, h),
+                      lambda p, xs, us, x=x: box_error(p, xs, us, x), "box_error",
+                      {"box_target_x": x})
+            for key, x in PUSH_BOX_TARGETS.items()]
+
+
 def suite_cases(holdout_seed: int | None = None) -> list[SuiteCase]:
     """Every case of the suite, in its fixed order.
 
     ``holdout_seed``: instead, a held-out set drawn from the same ranges with another seed (to
     check that a default chosen on the suite holds elsewhere): 18 cart-pole cases
     (``cart-pole-sSEED-NN``) and 9 pusher cases with uniform offsets and targets
-    (``pusher-sSEED-N-y...``); the Kinova cases are the suite's.
+    (``pusher-sSEED-N-y...``); the Kinova and users' cases are the suite's.
     """
+    users = [*_acrobot_cases(), *_push_box_cases()]
     if holdout_seed is not None:
         return [*_cart_pole_cases(holdout_seed, f"cart-pole-s{holdout_seed}"), *_kinova_cases(),
-                *_pusher_cases(holdout_seed)]
-    return [*_cart_pole_cases(), *_kinova_cases(), *_pusher_cases()]
+                *_pusher_cases(holdout_seed), *users]
+    return [*_cart_pole_cases(), *_kinova_cases(), *_pusher_cases(), *users]
 
 
 def select_cases(patterns: Sequence[str] | None = None, quick: bool = False,
@@ -237,7 +314,7 @@ def select_cases(patterns: Sequence[str] | None = None, quick: bool = False,
         cases = [c for c in cases if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
         if not cases:
             raise InputError(f"no robustness case matches {','.join(patterns)!r} "
-                             f"(names: cart-pole-NN, kinova-*, pusher-*)")
+                             f"(names: cart-pole-NN, kinova-*, pusher-*, acrobot-*, push-box-*)")
     return cases
 
 
@@ -259,6 +336,13 @@ def compare(default: dict, vanilla: dict) -> dict:
             "time_default_s": default["time_s"], "time_vanilla_s": vanilla["time_s"],
             "time_ratio": default["time_s"] / vanilla["time_s"], "metric": metric,
             f"{metric}_default": default[metric], f"{metric}_vanilla": vanilla[metric]}
+
+
+def with_case_changes(options: SolverOptions, case: SuiteCase) -> SolverOptions:
+    """``options`` with the case's user options where ``options`` keeps the default."""
+    default = SolverOptions()
+    return replace(options, **{k: v for k, v in case.changes.items()
+                               if getattr(options, k) == getattr(default, k)})
 
 
 def run_suite(cases: Iterable[SuiteCase], options: SolverOptions | None = None,
@@ -285,7 +369,7 @@ def run_suite(cases: Iterable[SuiteCase], options: SolverOptions | None = None,
             problem, us0 = case.build(horizon)
             if pool is not None:
                 pool.warm_up(problem.dynamics)
-            runs = [("vanilla", vanilla), ("default", options)]
+            runs = [("vanilla", vanilla), ("default", with_case_changes(options, case))]
             # Alternating who goes first keeps drifts of this machine's speed out of the ratio.
             solved = {}
             for label, opts in (runs if i % 2 == 0 else runs[::-1]):
