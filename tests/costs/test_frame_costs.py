@@ -260,7 +260,9 @@ def test_frame_costs_give_the_same_result_on_workers(reach):
     problem, us0 = reach
     options = SolverOptions(max_iterations=4, derivative_method="autodiff")
     serial = ILQR(options).solve(problem, us0)
-    with ILQR(SolverOptions(max_iterations=4, derivative_method="autodiff", workers=2)) as solver:
+    with ILQR(SolverOptions(max_iterations=4, derivative_method="autodiff", workers=2,
+                            pool_min_work=0)) as solver:
+        solver.pool.warm_up(problem.dynamics)
         parallel = solver.solve(problem, us0)
     np.testing.assert_array_equal(parallel.xs, serial.xs)
     assert parallel.cost == serial.cost

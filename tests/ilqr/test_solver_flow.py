@@ -5,7 +5,9 @@ branch must leave (statuses, mu schedule, counters, the returned policy).
 """
 
 import itertools
+import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -342,7 +344,7 @@ class _CountingExecutor(ThreadPoolExecutor):
 def test_a_solve_uses_only_the_workers_it_is_given(workers):
     problem = fake_problem(FAILS_ABOVE_2)
     register_system(problem.dynamics.recipe, problem.dynamics)
-    options = Single(mu_init=1e-3, max_iterations=6)
+    options = Single(mu_init=1e-3, max_iterations=6, pool_min_work=0)
     serial, _ = solve(problem, options)
     with _CountingExecutor(3) as executor:
         solver = ILQR(options, differentiator=FakeJacobian(), pool=WorkerPool(3, executor))
@@ -435,3 +437,50 @@ def test_a_callback_answering_a_status_stops_with_it():
     result, _ = solve(fake_problem(NONLINEAR), Single(),
                       callback=lambda r: SolveStatus.INTERRUPTED if r.iteration == 2 else None)
     assert result.status is SolveStatus.INTERRUPTED and result.iterations == 2
+
+
+def test_a_problem_below_pool_min_work_runs_serially_and_alike():
+    # Issue 21, item 3: a system so small that its Jacobians cost less than the workers' start
+    # (and the shipping) runs serially; the results are the same either way.
+    from hydroilqr.ilqr.solver import problem_work
+
+    problem = fake_problem(FAILS_ABOVE_2)
+    register_system(problem.dynamics.recipe, problem.dynamics)
+    work = problem_work(problem)
+    assert work == N * (2 + 1)
+    serial, _ = solve(problem, Single(mu_init=1e-3, max_iterations=6))
+    submitted = {}
+    for threshold in (work + 1, work, 0):
+        with _CountingExecutor(2) as executor:
+            options = Single(mu_init=1e-3, max_iterations=6, pool_min_work=threshold)
+            solver = ILQR(options, differentiator=FakeJacobian(), pool=WorkerPool(2, executor))
+            result = solver.solve(problem)
+        submitted[threshold] = executor.chunks + executor.trials
+        assert np.array_equal(result.xs, serial.xs) and result.cost == serial.cost
+        assert np.array_equal(result.gains, serial.gains)
+    assert submitted[work + 1] == 0 < submitted[work] == submitted[0]
+
+
+def test_the_solvers_own_pool_starts_in_the_background_and_is_used_once_warm():
+    from hydroilqr.tasks.cart_pole_wall import make_problem
+
+    problem = make_problem(horizon=30)  # 150 partial-knots
+    options = Single(max_iterations=4, derivative_method="forward")
+    serial = ILQR(options).solve(problem)
+    with ILQR(replace(options, workers=2)) as small:  # below the default pool_min_work
+        alike = small.solve(problem)
+        assert small.pool.executor._processes in (None, {})  # no worker was ever started
+    with ILQR(replace(options, workers=2, pool_min_work=0)) as solver:
+        state = solver.start(problem)
+        assert solver.pool_for(problem) is None  # starting: this step runs here
+        solver.iterate(state)
+        deadline = time.monotonic() + 120
+        while solver.pool_for(problem) is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert solver.pool_for(problem) is solver.pool  # warm: the next steps use it
+        while solver.iterate(state) is None:
+            pass
+        pooled = solver.finish(state)
+    for result in (alike, pooled):
+        assert np.array_equal(result.xs, serial.xs) and result.cost == serial.cost
+        assert np.array_equal(result.gains, serial.gains)

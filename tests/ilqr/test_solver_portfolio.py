@@ -117,7 +117,8 @@ def _alive(pid: int) -> bool:
 
 def test_members_on_a_pool_leave_no_processes_behind():
     problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
-    options = Single(strategy="portfolio", workers=2, derivative_method="autodiff")
+    options = Single(strategy="portfolio", workers=2, derivative_method="autodiff",
+                     pool_min_work=0)
     with ILQR(options) as s:
         s.differentiator.inner = FakeJacobian()  # workers rebuild the fake from its recipe
         result = s.solve(problem)
@@ -184,8 +185,9 @@ def _untimed(result):
 @pytest.mark.parametrize("members", [DEFAULT_MEMBERS, (SLOW, FAST, Member("damped"))])
 def test_side_by_side_rounds_equal_taking_turns(members):
     problem = fake_problem(NONLINEAR)
-    with ILQR(Single(workers=2, derivative_method="autodiff")) as s:
+    with ILQR(Single(workers=2, derivative_method="autodiff", pool_min_work=0)) as s:
         s.differentiator.inner = FakeJacobian()
+        s.pool.warm_up(problem.dynamics)
         both = [Portfolio(s, members, side_by_side=flag).solve(problem) for flag in (True, False)]
     assert both[0].member == both[1].member
     for name in ("xs", "us", "gains", "feedforward"):
@@ -200,8 +202,9 @@ def test_a_callback_stop_side_by_side_equals_taking_turns(stop_at):
     problem = fake_problem(NONLINEAR)
     members = (Member("damped"), FAST, SLOW)
     outcomes = []
-    with ILQR(Single(workers=2, derivative_method="autodiff")) as s:
+    with ILQR(Single(workers=2, derivative_method="autodiff", pool_min_work=0)) as s:
         s.differentiator.inner = FakeJacobian()
+        s.pool.warm_up(problem.dynamics)
         for flag in (True, False):
             seen = []
 
@@ -227,7 +230,8 @@ def test_side_by_side_on_drake_equals_taking_turns():
     from hydroilqr.tasks import cart_pole_wall
 
     problem = cart_pole_wall.make_problem(horizon=25)
-    with ILQR(SolverOptions(workers=2)) as s:  # the default: a portfolio
+    with ILQR(SolverOptions(workers=2, pool_min_work=0)) as s:  # the default: a portfolio
+        s.pool.warm_up(problem.dynamics)
         both = [Portfolio(s, side_by_side=flag).solve(problem) for flag in (True, False)]
     for name in ("xs", "us", "gains"):
         assert np.array_equal(getattr(both[0], name), getattr(both[1], name))
@@ -257,8 +261,10 @@ def test_cli_strategy_flag_and_member_rows(tmp_path, capsys):
 def test_a_portfolio_time_limit_stops_every_member_after_the_round(side_by_side):
     problem = fake_problem(NONLINEAR)
     members = (Member("damped"), FAST, SLOW)
-    with ILQR(Single(workers=2, derivative_method="autodiff", time_limit=1e-9)) as s:
+    with ILQR(Single(workers=2, derivative_method="autodiff", time_limit=1e-9,
+                     pool_min_work=0)) as s:
         s.differentiator.inner = FakeJacobian()
+        s.pool.warm_up(problem.dynamics)
         result = Portfolio(s, members, side_by_side=side_by_side).solve(problem)
     first = {m.name: solve_single(problem, Single(**{**m.changes, "max_iterations": 1}))
              for m in members}

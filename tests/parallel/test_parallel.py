@@ -61,7 +61,7 @@ def test_parallel_jacobians_equal_serial(pools, method):
 
 def test_parallel_solve_equals_serial(pools):
     problem = make_problem(horizon=60)
-    options = SolverOptions(max_iterations=15, derivative_method="forward")
+    options = SolverOptions(max_iterations=15, derivative_method="forward", pool_min_work=0)
     serial = ILQR(options).solve(problem)
     assert any(r.line_search_trials > 1 for r in serial.history)  # the parallel search is used
     for pool in pools.values():

@@ -25,7 +25,8 @@ SOLVER_SCRIPT = textwrap.dedent("""
 
     if __name__ == "__main__":
         problem = make_problem(horizon=60)
-        options = SolverOptions(workers=2, max_iterations=200, derivative_method="forward")
+        options = SolverOptions(workers=2, max_iterations=200, derivative_method="forward",
+                                pool_min_work=0)
         with ILQR(options) as solver:
             solver.pool.warm_up(problem.dynamics)
             print("ready", flush=True)
@@ -110,7 +111,8 @@ def test_cli_signal_writes_the_best_so_far_and_shuts_the_pool_down(tmp_path, sig
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall", "--workers", "2",
-         "--option", "max_iterations=500", "--option", "rel_cost_tolerance=0", "-o", str(out)],
+         "--option", "max_iterations=500", "--option", "rel_cost_tolerance=0", "--option",
+         "pool_min_work=0", "-o", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         helpers = _processes_of(proc, 2)
@@ -203,7 +205,8 @@ GUARDED_SCRIPT = textwrap.dedent("""
 
     def main():
         problem = make_problem(horizon=5)
-        with ILQR(SolverOptions(workers=2, max_iterations=2)) as solver:
+        with ILQR(SolverOptions(workers=2, max_iterations=2, pool_min_work=0)) as solver:
+            solver.pool.warm_up(problem.dynamics)
             result = solver.solve(problem)
         print("solved", result.cost)
 

@@ -19,6 +19,8 @@ Regularization = Literal["control", "state", "none"]
 Keypoints = Literal["off", "interval", "adaptive"]
 Strategy = Literal["single", "portfolio"]
 STRATEGIES: tuple[str, ...] = get_args(Strategy)
+#: Default ``pool_min_work``: see ``benchmarks/bench_pool_rule.py``.
+POOL_MIN_WORK = 1000
 KEYPOINT_MODES: tuple[str, ...] = get_args(Keypoints)
 REGULARIZATIONS: tuple[str, ...] = get_args(Regularization)
 
@@ -51,6 +53,10 @@ class SolverOptions:
             dominated by damping).
         workers: Worker processes for derivatives and line-search trials (>= 1; 1 = serial).
             Results are identical for every value; see ``parallel.py``.
+        pool_min_work: Problems smaller than this, in knots x partials N (ndx + nu), run
+            serially even with workers: their Jacobians cost less than starting the workers
+            (each imports Drake and builds the system) and shipping work to them. 0: always
+            use the pool. Results are identical either way.
         keypoints: ``off`` (every knot), ``interval`` (every ``keypoint_interval`` knots,
             linearly interpolated) or ``adaptive`` (those, bisected where the interpolation
             misses a segment's midpoint by more than ``keypoint_tolerance``); see
@@ -91,6 +97,7 @@ class SolverOptions:
     abs_cost_tolerance: float = 0.0
     expected_reduction_tolerance: float = 1e-7
     workers: int = 1
+    pool_min_work: int = POOL_MIN_WORK
     keypoints: Keypoints = "off"
     keypoint_interval: int = 5
     keypoint_tolerance: float = 0.1
@@ -144,6 +151,8 @@ class SolverOptions:
         _in_range("damping_step", self.damping_step, 0.0, 1.0, closed_low=True, closed_high=True)
         if self.workers < 1:
             raise InputError(f"workers must be a positive integer, got {brief(self.workers)}")
+        if self.pool_min_work < 0:
+            raise InputError(f"pool_min_work must be >= 0, got {brief(self.pool_min_work)}")
         if not (np.isfinite(self.mu_factor) and self.mu_factor > 1.0):
             raise InputError(f"mu_factor must be > 1, got {brief(self.mu_factor)}")
 
@@ -171,7 +180,8 @@ class SolverOptions:
 
 
 _BOOL_FIELDS = ("final_policy",)
-_INT_FIELDS = ("max_iterations", "stall_iterations", "workers", "keypoint_interval")
+_INT_FIELDS = ("max_iterations", "stall_iterations", "workers", "keypoint_interval",
+               "pool_min_work")
 _FLOAT_FIELDS = (
     "armijo",
     "step_decrease",

@@ -11,7 +11,8 @@ in :mod:`hydroilqr.ilqr.strategy`).
 
 With a pool of two or more workers the members of a round run *side by side*, each serially in
 its own worker (a lone solve leaves a core idle in its backward pass and first line-search
-trial); with one process they take turns. Either way the outcome is the same, bit for bit: a
+trial); with one process, below ``pool_min_work`` or while the solver's own pool is starting,
+they take turns. Either way the outcome is the same, bit for bit: a
 member's trajectory does not depend on where its steps run, and the pruning below is decided
 between rounds. When one member is left it continues on the whole pool.
 
@@ -158,7 +159,9 @@ def _member_solver(solver, member: Member):
     if solver.custom_differentiator:  # the caller's Jacobians serve every member
         options = replace(options, **{f: getattr(solver.options, f) for f in _DERIVATIVE_FIELDS})
     if any(getattr(options, f) != getattr(solver.options, f) for f in _DERIVATIVE_FIELDS):
-        return type(solver)(options, pool=solver.pool)
+        own = type(solver)(options, pool=solver.pool)
+        own._background_pool = solver._background_pool
+        return own
     return solver.with_options(options)
 
 
@@ -254,7 +257,7 @@ class Portfolio:
     def _round(self, problem: Problem, running: list[_Running], callback):
         """One iteration of each running member (side by side or taking turns), each record
         handed to ``callback``; the status a callback's answer asks for, or None."""
-        if self.side_by_side and len(running) > 1:
+        if self.side_by_side and len(running) > 1 and self.solver.pool_for(problem):
             before = self._round_side_by_side(problem, running)
             for i, run in enumerate(running):
                 status = _tell(callback, run)

@@ -27,7 +27,7 @@ from hydroilqr.core.errors import DynamicsError, HydroIlqrError, InputError
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import Differentiator, make_differentiator, method_name
-from hydroilqr.derivatives.parallel import parallelize
+from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize
 from hydroilqr.ilqr.backward import backward_pass
 from hydroilqr.ilqr.diagnosis import diagnose
 from hydroilqr.ilqr.line_search import _line_search
@@ -46,7 +46,9 @@ class ILQR:
     of knots by worker processes and line-search step sizes are tried speculatively in parallel,
     the first acceptable one in decreasing order winning exactly as in the serial search. The
     pool is started once and reused by every :meth:`solve`; call :meth:`close` (or use ``with``)
-    to stop it.
+    to stop it. A problem smaller than ``options.pool_min_work`` runs serially. A pool this
+    solver starts itself is started in the background by :meth:`start`: iterations run
+    serially until its workers have built the system (results are the same either way).
 
     Args:
         options: Solver settings.
@@ -66,6 +68,8 @@ class ILQR:
         inner = differentiator or make_differentiator(self.options.derivative_method)
         self._owns_pool = pool is None and self.options.workers > 1
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
+        # A pool of our own is used once warm; a caller's when asked (it may be warm already).
+        self._background_pool = self._owns_pool
         self._parallel = None
         if self.pool is not None:
             inner = parallelize(inner, self.pool)  # inside any keypoints the caller gave
@@ -85,10 +89,23 @@ class ILQR:
         other.custom_differentiator = self.custom_differentiator
         other._owns_pool = False
         other.pool = self.pool
+        other._background_pool = self._background_pool
         other._parallel = self._parallel
         other.differentiator = self.differentiator
         other.stop_rule = StopRule(options)
         return other
+
+    def pool_for(self, problem: Problem) -> WorkerPool | None:
+        """The pool a step of ``problem`` uses now: None without one, below
+        ``options.pool_min_work`` or, for a pool this solver started, until its workers have
+        built the system (asking them to, the first time)."""
+        pool = self.pool
+        if pool is None or problem_work(problem) < self.options.pool_min_work:
+            return None
+        if self._background_pool:
+            pool.prepare(problem.dynamics)
+            return pool if pool.ready(problem.dynamics) else None
+        return pool
 
     def close(self) -> None:
         """Stops the worker processes this solver started."""
@@ -134,6 +151,7 @@ class ILQR:
         limit = opts.time_limit if time_limit is None else _nonnegative("time_limit", time_limit)
         if mu0 is not None:
             mu0 = _nonnegative("mu0", mu0)
+        self.pool_for(problem)  # a pool of our own starts building the system now
         capacity = self.pool.size if self.pool is not None else 1
         if workers is not None:
             workers = _positive_int("workers", workers)
@@ -208,7 +226,7 @@ class ILQR:
                 )
             )
         accepted, eps, expected, trials = _line_search(
-            opts, problem, state.xs, state.us, cost, bp, self.pool,
+            opts, problem, state.xs, state.us, cost, bp, self.pool_for(problem),
             speculate=state.last_step < 1.0, workers=workers,
         )
         t3 = time.perf_counter()
@@ -357,6 +375,8 @@ class ILQR:
         )
 
     def _jacobians(self, problem: Problem, xs, us, workers: int):
+        if self.pool_for(problem) is None:
+            return without_pool(self.differentiator).jacobians(problem.dynamics, xs, us)
         if self._parallel is not None:
             self._parallel.workers = workers
         return self.differentiator.jacobians(problem.dynamics, xs, us)
@@ -403,6 +423,21 @@ def _decrease(mu: float, delta: float, opts: SolverOptions) -> tuple[float, floa
     delta = min(1.0 / opts.mu_factor, delta / opts.mu_factor)
     mu = mu * delta
     return (mu if mu >= opts.mu_min else 0.0), delta
+
+
+def without_pool(differentiator: Differentiator) -> Differentiator:
+    """``differentiator`` without its worker-pool layer (the same Jacobians, serially)."""
+    if isinstance(differentiator, ParallelDifferentiator):
+        return differentiator.inner
+    if isinstance(differentiator, KeypointDifferentiator) and isinstance(
+            differentiator.inner, ParallelDifferentiator):
+        return differentiator.with_inner(differentiator.inner.inner)
+    return differentiator
+
+
+def problem_work(problem: Problem) -> int:
+    """A problem's size for ``pool_min_work``: knots x partials, N (ndx + nu)."""
+    return problem.horizon * (problem.dynamics.ndx + problem.nu)
 
 
 def solve(

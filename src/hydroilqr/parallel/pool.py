@@ -152,6 +152,7 @@ class WorkerPool:
         self._owned = executor is None
         self._cancelled = None
         self._batches = itertools.count(1)
+        self._warming: dict[bytes, list[Future]] = {}
         if executor is None:
             method = start_method or default_start_method()
             if method in multiprocessing.get_all_start_methods():
@@ -172,11 +173,26 @@ class WorkerPool:
         if self._cancelled is not None:
             self._cancelled[batch % CANCEL_SLOTS] = batch
 
+    def prepare(self, dynamics: DrakeDynamics) -> None:
+        """Starts the workers building ``dynamics`` (starting the workers themselves if need
+        be) and returns at once; :meth:`ready` says when they are done. Does nothing if that
+        is under way or done."""
+        recipe = dynamics.recipe
+        if recipe not in self._warming:
+            # Twice the workers: a worker that answers first takes a second task, so every
+            # worker most likely gets one.
+            self._warming[recipe] = [self.executor.submit(_warm, recipe)
+                                     for _ in range(2 * self.size)]
+
+    def ready(self, dynamics: DrakeDynamics) -> bool:
+        """Whether the workers have built ``dynamics`` (after :meth:`prepare`)."""
+        futures = self._warming.get(dynamics.recipe)
+        return futures is not None and all(f.done() for f in futures)
+
     def warm_up(self, dynamics: DrakeDynamics) -> None:
         """Builds ``dynamics`` in the workers now rather than inside the first timed task."""
-        recipe = dynamics.recipe
-        futures = [self.executor.submit(_warm, recipe) for _ in range(2 * self.size)]
-        for f in futures:
+        self.prepare(dynamics)
+        for f in self._warming[dynamics.recipe]:
             f.result()
 
     def close(self) -> None:
