@@ -267,6 +267,7 @@ class ILQR:
         # shrink, instead of relaxing because the (tiny) step happened to pass.
         if state.outcome is StepOutcome.REJECTED or state.last_step < opts.damping_step:
             state.mu, state.delta = _increase(mu, state.delta, opts)
+            state.mu_raised = True
         else:
             state.mu, state.delta = _decrease(mu, state.delta, opts)
 
@@ -398,6 +399,7 @@ class ILQR:
         bp = backward_pass(state.A, state.B, running, terminal, mu, lo, hi, state_reg)
         while bp is None and adaptive and mu <= opts.mu_max:
             mu, delta = _increase(mu, delta, opts)
+            state.mu_raised = True
             bp = backward_pass(state.A, state.B, running, terminal, mu, lo, hi, state_reg)
         return bp, mu, delta
 

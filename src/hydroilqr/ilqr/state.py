@@ -44,6 +44,8 @@ class SolverState:
         policy_time: Seconds of the final policy's linearization and backward pass.
         time_limit: Seconds after ``started`` at which :meth:`ILQR.iterate` stops the solve
             (``time_limit`` status; 0: no limit).
+        mu_raised: Whether the mu schedule has raised mu in this solve (after a rejection, a
+            short step or a failed backward pass; see :class:`StopRule`).
     """
 
     problem: Problem
@@ -68,6 +70,7 @@ class SolverState:
     status: SolveStatus | None = None
     policy_time: float = 0.0
     time_limit: float = 0.0
+    mu_raised: bool = False
 
     def out_of_time(self) -> bool:
         """Whether the solve has used up its ``time_limit``."""

@@ -21,7 +21,7 @@ class StopRule:
     - ``ACCEPTED``: ``converged`` when the step lowered the cost by less than
       ``abs_cost_tolerance``, or was a full step lowering it by less than
       ``rel_cost_tolerance`` of it, or the last ``stall_iterations`` accepted steps together did
-      (the relative tests, like ``MODEL_CONVERGED``, only count steps taken while mu < 1);
+      (the relative tests count steps taken at mu >= 1 only once the schedule has raised mu);
     - otherwise ``max_iterations`` at the cap, else None (go on).
     """
 
@@ -41,23 +41,24 @@ class StopRule:
 
     def _negligible_progress(self, state: SolverState) -> bool:
         """Whether the latest full step, or the last ``stall_iterations`` accepted steps
-        together, lowered the cost by less than ``rel_cost_tolerance`` of it, counting only
-        steps taken while mu < 1 (with regularization): a heavily damped step is small because
-        it is damped, as in :meth:`model_converged` (from ``mu_init=1e6`` a cart-pole solve
-        otherwise "converged" after one step at 1000x the optimum's cost)."""
+        together, lowered the cost by less than ``rel_cost_tolerance`` of it.
+
+        With regularization, steps taken at mu >= 1 count only once the schedule has raised mu
+        (``state.mu_raised``: a rejection, a short step or a failed backward pass showed that
+        larger steps fail). Until then a small step is small because the solve *started*
+        damped, and mu is still coming down: from ``mu_init=1e6`` the fake system otherwise
+        "converged" after one step at 300x the optimum's cost (issue 24, bug 2)."""
         opts = self.options
-        adaptive = opts.regularization != "none"
+        trusted = opts.regularization == "none" or state.mu_raised
         record, recent = state.history[-1], state.recent
-        undamped = not adaptive or record.regularization < 1.0
-        if record.step_size == 1.0 and undamped and recent[-1] < opts.rel_cost_tolerance:
+        if (record.step_size == 1.0 and (trusted or record.regularization < 1.0)
+                and recent[-1] < opts.rel_cost_tolerance):
             return True
         window = opts.stall_iterations
         if len(recent) < window or sum(recent[-window:]) >= opts.rel_cost_tolerance:
             return False
-        if not adaptive:
-            return True
         steps = [r for r in reversed(state.history) if r.accepted][:window]
-        return all(r.regularization < 1.0 for r in steps)
+        return trusted or all(r.regularization < 1.0 for r in steps)
 
     def __call__(self, state: SolverState) -> SolveStatus | None:
         opts = self.options
