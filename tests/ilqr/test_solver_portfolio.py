@@ -12,6 +12,7 @@ from test_solver_flow import NONLINEAR, fake_problem
 
 from hydroilqr import ILQR, InputError, SolverOptions, SolveStatus
 from hydroilqr.ilqr.portfolio import DEFAULT_MEMBERS, PAPER_CHANGES, Member, Portfolio
+from hydroilqr.ilqr.schedule import CancelRule
 
 
 def Single(**fields):
@@ -31,7 +32,7 @@ def test_the_cheapest_member_is_returned_as_its_single_solve_would_be():
     options = Single(max_iterations=3)
     members = (Member("damped"), Member("undamped", {"mu_init": 0.0}), FAST)
     solver = ILQR(options, differentiator=FakeJacobian())
-    result = Portfolio(solver, members, prune_progress=0.0).solve(problem)
+    result = Portfolio(solver, members, rule=None).solve(problem)
     singles = {m.name: solve_single(problem, Single(max_iterations=3, **m.changes))
                for m in members}
     best = min(singles, key=lambda name: singles[name].cost)
@@ -58,12 +59,46 @@ def test_a_stalled_member_worse_than_a_finished_one_is_cancelled():
     summary = {m["name"]: m for m in result.members}
     assert result.member == "fast" and summary["fast"]["status"] == "converged"
     assert summary["slow"]["status"] == "cancelled"
+    assert "above the leader" in summary["slow"]["reason"]  # the result says why
+    assert "reason" not in summary["fast"]
     alone = solve_single(problem, Single(**SLOW.changes))
     assert summary["slow"]["iterations"] < alone.iterations
     assert summary["slow"]["cost"] > result.cost
     # Without pruning it runs to its own end.
-    full = Portfolio(solver, (SLOW, FAST), prune_progress=0.0).solve(problem)
+    full = Portfolio(solver, (SLOW, FAST), rule=None).solve(problem)
     assert {m["name"]: m["iterations"] for m in full.members}["slow"] == alone.iterations
+
+
+def test_a_plateau_with_a_large_expected_reduction_then_a_drop_is_not_cancelled():
+    # Issue 21: a member stuck for 7 iterations (its trials fail, like Drake's in contact)
+    # while its model expects a large reduction, which then drops below the leader.
+    problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    plateau = Member("plateau", {"mu_init": 0.0, "min_step": 0.5})
+    capped = Member("capped", {"max_iterations": 1, "mu_init": 1.0})  # stops at once, lower
+    alone = solve_single(problem, Single(**plateau.changes))
+    assert all(not r.accepted and r.expected_reduction > 500 for r in alone.history[:7])
+    result = Portfolio(solver, (capped, plateau)).solve(problem)
+    summary = {m["name"]: m for m in result.members}
+    assert summary["capped"]["cost"] < alone.initial_cost  # the leader through the plateau
+    assert result.member == "plateau" and summary["plateau"]["status"] != "cancelled"
+    # Then, leading, it stops polishing once it gains < 1 % in 3 iterations.
+    assert alone.cost <= result.cost < 1.01 * alone.cost < summary["capped"]["cost"]
+    # Judged by its pace alone (the expected reduction ignored), it would have been dropped.
+    blind = Portfolio(solver, (capped, plateau), rule=CancelRule(expected=0.0)).solve(problem)
+    assert {m["name"]: m["status"] for m in blind.members}["plateau"] == "cancelled"
+    assert blind.cost > result.cost
+
+
+def test_the_rule_is_checked():
+    with pytest.raises(InputError, match="factor"):
+        CancelRule(factor=0.0)
+    with pytest.raises(InputError, match="window"):
+        CancelRule(window=0)
+    with pytest.raises(InputError, match="expected"):
+        CancelRule(expected=-1.0)
+    with pytest.raises(InputError, match="rule"):
+        Portfolio(ILQR(Single(), differentiator=FakeJacobian()), rule="aggressive")
 
 
 def test_a_member_still_descending_is_not_cancelled():

@@ -32,8 +32,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
-from hydroilqr.core.errors import InputError, positive_int
+from hydroilqr.core.errors import InputError
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
+from hydroilqr.ilqr.schedule import CancelRule
 from hydroilqr.ilqr.stop import callback_status
 from hydroilqr.problem import Problem
 
@@ -85,6 +86,7 @@ class _Running:
     state: object  # SolverState
     cancelled: bool = False
     stalled: bool = False  # stopped by the portfolio while best: see the module docstring
+    reason: str = ""  # why the portfolio cut or stopped it
     _remote: tuple | None = None
 
     @property
@@ -134,6 +136,10 @@ def _iterate_remote(solver_class, options, differentiator, state):
     return state
 
 
+#: The rule of the default portfolio (chosen on full runs: see :mod:`hydroilqr.ilqr.schedule`).
+DEFAULT_RULE = CancelRule()
+
+
 def _snapshot(state):
     """A copy of a solver state that a later step leaves as it is (steps replace its arrays
     and append to its lists)."""
@@ -173,13 +179,14 @@ class Portfolio:
             members share (each member's options are the solver's with ``member.changes``).
         members: The configurations (default :data:`DEFAULT_MEMBERS`), at least one, with
             distinct names.
-        prune_progress: Relative cost reduction over the last ``prune_window`` iterations below
-            which a running member stops once another has (0: members run to their own end).
-        prune_window: Iterations (>= 1) that ``prune_progress`` is measured over.
+        rule: When a member is cut or a leader stops polishing (default :class:`CancelRule`;
+            None: every member runs to its own end).
+        side_by_side: Run a round's members in the pool's workers at once (default: with a
+            pool of two or more); False: they take turns.
     """
 
     def __init__(self, solver, members: Sequence[Member] | None = None,
-                 prune_progress: float = 1e-2, prune_window: int = 3,
+                 rule: CancelRule | None = DEFAULT_RULE,
                  side_by_side: bool | None = None) -> None:
         members = tuple(DEFAULT_MEMBERS if members is None else members)
         if not members:
@@ -187,13 +194,11 @@ class Portfolio:
         names = [m.name for m in members]
         if len(set(names)) != len(names):
             raise InputError(f"portfolio member names must be distinct, got {names}")
-        if not prune_progress >= 0.0:
-            raise InputError(f"prune_progress must be >= 0, got {prune_progress!r}")
-        prune_window = positive_int("prune_window", prune_window)
+        if rule is not None and not isinstance(rule, CancelRule):
+            raise InputError(f"rule must be a CancelRule or None, got {type(rule).__name__}")
         self.solver = solver
         self.members = members
-        self.prune_progress = prune_progress
-        self.prune_window = prune_window
+        self.rule = rule
         pool = solver.pool
         self.side_by_side = (pool is not None and pool.size >= 2) if side_by_side is None else (
             bool(side_by_side) and pool is not None)
@@ -248,6 +253,7 @@ class Portfolio:
                     "stalled" if r.stalled else r.state.status.value),
                 "time_s": sum(rec.time_total for rec in r.state.history) + r.state.policy_time,
                 "chosen": r is best,
+                **({"reason": r.reason} if r.reason else {}),
             }
             for r in runs
         )
@@ -295,23 +301,22 @@ class Portfolio:
         return before
 
     def _prune(self, runs: list[_Running]) -> None:
-        done = [r.state.cost for r in runs if r.state.status is not None and not r.cancelled]
-        if not done or self.prune_progress <= 0.0:
+        """The rule, between rounds: cut members that cannot plausibly catch the leader; once
+        a member has stopped on its own, stop stalled leaders (not the reference)."""
+        rule = self.rule
+        if rule is None:
             return
-        best_done = min(done)
+        lead = min(r.state.cost for r in runs)
+        stopped = any(r.state.status is not None and not (r.cancelled or r.stalled)
+                      for r in runs)
         for run in runs:
-            if run.running and self._stalled(run.state):
-                if run.state.cost > best_done:
-                    run.cancelled = True
-                elif not run.member.reference:
+            if not run.running:
+                continue
+            reason = rule.cut(run.state, lead)
+            if reason is not None:
+                run.cancelled, run.reason = True, reason
+            elif stopped and not run.member.reference and run.state.cost <= lead:
+                reason = rule.stalled(run.state)
+                if reason is not None:
                     run.state.status = SolveStatus.CONVERGED
-                    run.stalled = True
-
-    def _stalled(self, state) -> bool:
-        history = state.history
-        if len(history) < self.prune_window:
-            return False
-        recent = history[-self.prune_window :]
-        before = recent[0].cost + recent[0].actual_reduction
-        progress = sum(r.actual_reduction for r in recent)
-        return progress < self.prune_progress * abs(before)
+                    run.stalled, run.reason = True, reason

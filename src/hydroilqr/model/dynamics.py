@@ -46,6 +46,19 @@ def _first_bad(values: np.ndarray) -> str:
     return f"first at index {index}: {values[index]}"
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _finite(value, kind: str, size: int) -> np.ndarray:
+    """:func:`_finite_vector`, with a fast path for what the solver passes: a float64 array of
+    the right shape needs only its finiteness checked."""
+    if value.__class__ is np.ndarray and value.dtype is _FLOAT64 and value.shape == (size,):
+        if np.isfinite(value).all():
+            return value
+        raise DynamicsError(f"the {kind} has NaN or inf entries ({_first_bad(value)})")
+    return _finite_vector(kind, value, size)
+
+
 def _finite_vector(kind: str, value, size: int) -> np.ndarray:
     """``value`` as a float vector (size,): InputError if not numeric or misshapen, DynamicsError
     if it holds NaN or inf (Drake would abort on it)."""
@@ -304,17 +317,19 @@ class DrakeDynamics:
             InputError: Not numeric or of the wrong size.
             DynamicsError: NaN or inf in x or u (e.g. a diverged rollout).
         """
-        return self._checked_state(x), _finite_vector("input", u, self.nu)
+        return self._checked_state(x), _finite(u, "input", self.nu)
 
     def _checked_state(self, x) -> np.ndarray:
         """x as a finite float vector of size (nx,) (the state half of :meth:`checked`)."""
-        return _finite_vector("state", x, self.nx)
+        return _finite(x, "state", self.nx)
 
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
         """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""
-        x, u = self.checked(x, u)
-        self._write_state(x)
-        self._input.GetMutableData().set_value(u)
+        self._write_state(_finite(x, "state", self.nx))
+        # Through the fixed value's vector in place: GetMutableData() marks the input changed
+        # (so the step is recomputed), and writing the vector costs less than replacing it.
+        self._input.GetMutableData().get_mutable_value().SetFromVector(
+            _finite(u, "input", self.nu))
 
     def _set_state(self, x: np.ndarray) -> None:
         """Writes x into the internal plant context (checked as in :meth:`checked`)."""
@@ -334,11 +349,15 @@ class DrakeDynamics:
             raise DynamicsError(one_line(exc)) from exc
         if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
-        return x_next.copy()
+        return x_next.copy()  # a view of Drake's cache, which the next step overwrites
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
-        return self.state_space.normalize(self.step_raw(x, u))
+        x_next = self.step_raw(x, u)
+        # StateSpace.normalize's arithmetic, in place on the fresh copy.
+        for s in self.state_space.quaternion_starts:
+            x_next[s : s + 4] /= np.linalg.norm(x_next[s : s + 4], axis=-1, keepdims=True)
+        return x_next
 
     def rollout(self, x0, us) -> np.ndarray:
         """Open-loop simulation: states (N+1, nx) for inputs ``us`` (N, nu)."""
@@ -348,8 +367,9 @@ class DrakeDynamics:
             raise InputError(f"inputs must have shape (N, {self.nu}), got {us.shape}")
         xs = np.empty((us.shape[0] + 1, self.nx))
         xs[0] = self.state_space.normalize(x0)
+        step = self.step
         for k, u in enumerate(us):
-            xs[k + 1] = self.step(xs[k], u)
+            xs[k + 1] = step(xs[k], u)
         return xs
 
     def step_autodiff(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
