@@ -6,9 +6,10 @@ after every round the rule may cut members. The portfolio ends with the lowest c
 every cut is checked against the cut member's own full run: a cut member that would have
 ended lower than the portfolio's result is a *wrong cut*. Time is modelled from the recorded
 seconds per iteration: a round side by side lasts its slowest member's iteration (more members
-than workers share them), a lone member runs on the whole pool (its derivative phase
-``--jacobian-speedup`` times faster), and problems below ``pool_min_work`` take turns serially;
-the paper's algorithm alone is its own full run, on the pool where it is large enough.
+than workers share them; members side by side use the pool whatever the problem's size), a
+lone member runs on the whole pool (its derivative phase ``--jacobian-speedup`` times faster)
+unless the problem is below ``pool_min_work``; the paper's algorithm alone is its own full
+run, on the pool where it is large enough.
 
 The rule (issue 21): a member that is not the leader is cut once ``gap > K * max(rate *
 remaining, E * expected)``, where gap is its cost above the lowest cost any member holds,
@@ -46,6 +47,7 @@ class Rule:
     E: float = 1.0
     stall_leader: bool = False
     cut: bool = True
+    H: int = 10**9  # iterations the pace is extrapolated over (at most those its cap leaves)
 
 
 @dataclass
@@ -97,8 +99,8 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
             times.append(m.lone[k] if (pooled and len(running) == 1) else m.seconds[k])
             if i[m.name] >= m.n:
                 out[m.name] = "done"
-        if not pooled:
-            seconds += sum(times)
+        if len(times) == 1:
+            seconds += times[0]
         elif len(times) <= workers:
             seconds += max(times)
         else:
@@ -111,7 +113,8 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
             k, c = i[m.name], costs[m.name]
             if rule.cut and c > lead and k >= rule.window:
                 rate = (m.cost_at(k - rule.window) - c) / rule.window
-                plausible = max(rate * (cap - k), rule.E * max(m.expected[k - 1], 0.0))
+                plausible = max(rate * min(cap - k, rule.H),
+                                rule.E * max(m.expected[k - 1], 0.0))
                 if c - lead > rule.K * plausible:
                     out[m.name] = "cut"
                     cuts.append((m.name, k))
@@ -169,6 +172,7 @@ def main() -> None:
     parser.add_argument("--K", type=float, default=3.0)
     parser.add_argument("--window", type=int, default=3)
     parser.add_argument("--E", type=float, default=1.0)
+    parser.add_argument("--H", type=int, default=10**9)
     parser.add_argument("--stall-leader", action="store_true")
     parser.add_argument("--no-cut", action="store_true")
     parser.add_argument("--pool-min-work", type=int, default=1000)
@@ -179,10 +183,10 @@ def main() -> None:
     runs = load(args.runs)
     names = args.members.split(",")
     if args.grid:
-        rules = [Rule(K, w, E, s) for K, w, E, s in itertools.product(
-            (1, 2, 3, 5, 10), (2, 3, 5), (0, 1, 3), (False, True))]
+        rules = [Rule(K, w, E, s, True, H) for K, w, E, s, H in itertools.product(
+            (1, 2, 3, 5), (2, 3, 5), (0, 1, 3), (True,), (10, 20, 50, 10**9))]
     else:
-        rules = [Rule(args.K, args.window, args.E, args.stall_leader, not args.no_cut)]
+        rules = [Rule(args.K, args.window, args.E, args.stall_leader, not args.no_cut, args.H)]
     for rule in rules:
         summary = evaluate(runs, names, rule, args.pool_min_work, args.jacobian_speedup,
                            verbose=args.cases)

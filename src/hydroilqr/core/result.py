@@ -176,7 +176,8 @@ class SolveResult:
             asked for; not part of ``history``).
         member: With ``strategy="portfolio"``: the member whose result this is.
         members: With ``strategy="portfolio"``: per member a dict of name, cost, iterations,
-            status (or ``cancelled``), seconds and whether it was chosen.
+            status (``cancelled`` or ``stalled`` when the portfolio stopped it, with a
+            ``reason``), seconds and whether it was chosen.
         hint: One line on what to do next, or "" (e.g. the pairs that never touch for
             ``NO_CONTACT_GRADIENT``).
     """

@@ -11,20 +11,19 @@ in :mod:`hydroilqr.ilqr.strategy`).
 
 With a pool of two or more workers the members of a round run *side by side*, each serially in
 its own worker (a lone solve leaves a core idle in its backward pass and first line-search
-trial); with one process, below ``pool_min_work`` or while the solver's own pool is starting,
-they take turns. Either way the outcome is the same, bit for bit: a
+trial), whatever the problem's size; with one process, or while the solver's own pool is
+starting, they take turns. Either way the outcome is the same, bit for bit: a
 member's trajectory does not depend on where its steps run, and the pruning below is decided
 between rounds. When one member is left it continues on the whole pool.
 
-Once some member has stopped, a running member that has *stalled* (its last ``prune_window``
-iterations together lowered its cost by less than ``prune_progress`` of it) stops too: it is
-cancelled when a stopped member holds a lower cost (dominated), and otherwise ends as converged
-(the lowest cost so far, polished no further: the damped member otherwise creeps to its
-iteration cap at well under 1 % per iteration) -- unless it is the *reference* member (the
-paper's algorithm by default), which then runs to its own stop rule, so that the portfolio
-never ends above the paper's algorithm where that leads. Costs only decrease, so a member far
-above a finished one that still moves fast is left to run: contact can open a new descent at
-any iteration.
+Between rounds a :class:`~hydroilqr.ilqr.schedule.CancelRule` stops paying for losers: a
+member that does not hold the lowest cost is cut once its gap to that cost exceeds a multiple
+of what it can plausibly still gain (its recent pace, or its model's expected reduction: a
+plateau with a large expected reduction is not a stall), and a leader that has stalled stops
+polishing once another member has stopped on its own -- unless it is the *reference* member
+(the paper's algorithm by default), which then runs to its own stop rule. A leader is never
+cut, so the portfolio never ends above the paper's algorithm where that leads.
+``SolveResult.members`` says which members were cut or stopped, and why.
 """
 from __future__ import annotations
 
@@ -263,7 +262,8 @@ class Portfolio:
     def _round(self, problem: Problem, running: list[_Running], callback):
         """One iteration of each running member (side by side or taking turns), each record
         handed to ``callback``; the status a callback's answer asks for, or None."""
-        if self.side_by_side and len(running) > 1 and self.solver.pool_for(problem):
+        if (self.side_by_side and len(running) > 1
+                and self.solver.pool_for(problem, whole_iterations=True)):
             before = self._round_side_by_side(problem, running)
             for i, run in enumerate(running):
                 status = _tell(callback, run)

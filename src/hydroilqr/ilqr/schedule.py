@@ -3,9 +3,10 @@ progress.
 
 A member that does not hold the lowest cost is cut once the gap to that cost is more than
 ``factor`` times what it can plausibly still gain: the larger of its recent pace kept up for
-every iteration its cap leaves (``rate * remaining``, rate: its mean reduction per iteration
-over the last ``window`` iterations) and ``expected`` times the reduction its own model
-predicted for its last step -- a plateau with a large expected reduction is not a stall. Costs
+the next ``horizon`` iterations (at most those its cap leaves; rate: its mean reduction per
+iteration over the last ``window`` iterations) and ``expected`` times the reduction its own
+model predicted for its last step -- a plateau with a large expected reduction is not a
+stall. Costs
 only decrease, so the lowest cost any member holds now bounds the portfolio's result from
 above: a member cut by this rule would have had to beat it at ``factor`` times its pace.
 
@@ -33,6 +34,7 @@ class CancelRule:
     Attributes:
         factor: K > 0: cut when the gap exceeds K times the plausible gain.
         window: Iterations (>= 1) the pace is measured over; no member is cut before.
+        horizon: Iterations (>= 1) the pace is extrapolated over (at most those left).
         expected: E >= 0: the model's predicted reduction counts E times.
         stall_leader: Stop a stalled leader once another member has stopped.
         stall_progress: Relative gain over ``window`` iterations below which a leader stalls.
@@ -40,6 +42,7 @@ class CancelRule:
 
     factor: float = 3.0
     window: int = 3
+    horizon: int = 10**9
     expected: float = 1.0
     stall_leader: bool = True
     stall_progress: float = 1e-2
@@ -48,6 +51,7 @@ class CancelRule:
         if not self.factor > 0.0:
             raise InputError(f"factor must be > 0, got {self.factor!r}")
         object.__setattr__(self, "window", positive_int("window", self.window))
+        object.__setattr__(self, "horizon", positive_int("horizon", self.horizon))
         for name in ("expected", "stall_progress"):
             if not getattr(self, name) >= 0.0:
                 raise InputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
@@ -65,14 +69,14 @@ class CancelRule:
             return None
         before = _cost_before(history, k - self.window)
         rate = (before - cost) / self.window
-        remaining = max(state.max_iterations - k, 0)
+        remaining = min(max(state.max_iterations - k, 0), self.horizon)
         model = max(history[-1].expected_reduction, 0.0)
         plausible = max(rate * remaining, self.expected * model)
         gap = cost - lead
         if gap <= self.factor * plausible:
             return None
         return (f"{gap:.4g} above the leader, more than {self.factor:g} x what it could still "
-                f"gain (max of {rate:.3g}/iteration x {remaining} left, "
+                f"gain (max of {rate:.3g}/iteration x {remaining} iterations, "
                 f"{self.expected:g} x expected {model:.3g})")
 
     def stalled(self, state) -> str | None:

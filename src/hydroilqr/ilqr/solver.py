@@ -95,12 +95,14 @@ class ILQR:
         other.stop_rule = StopRule(options)
         return other
 
-    def pool_for(self, problem: Problem) -> WorkerPool | None:
-        """The pool a step of ``problem`` uses now: None without one, below
-        ``options.pool_min_work`` or, for a pool this solver started, until its workers have
-        built the system (asking them to, the first time)."""
+    def pool_for(self, problem: Problem, whole_iterations: bool = False) -> WorkerPool | None:
+        """The pool work on ``problem`` uses now: None without one, below
+        ``options.pool_min_work`` (unless the work is ``whole_iterations``, as a portfolio's
+        members side by side are: nothing per knot to ship) or, for a pool this solver
+        started, until its workers have built the system (asking them to, the first time)."""
         pool = self.pool
-        if pool is None or problem_work(problem) < self.options.pool_min_work:
+        if pool is None or (not whole_iterations
+                            and problem_work(problem) < self.options.pool_min_work):
             return None
         if self._background_pool:
             pool.prepare(problem.dynamics)
