@@ -69,7 +69,10 @@ def test_one_timed_solve_record_for_benchmark_and_robustness(monkeypatch):
     record, result = solve_record("tiny", "default", problem, us0, options, None)
     assert record == {"case": "tiny", "solver": "default", "kind": "solve", "cost": result.cost,
                       "status": result.status.value, "iterations": result.iterations,
-                      "time_s": record["time_s"], "derivative_method": "forward", "workers": 1}
+                      "time_s": record["time_s"], "derivative_method": "forward", "workers": 1,
+                      "trace": record["trace"]}
+    assert [c for _, c in record["trace"]] == [result.initial_cost,
+                                               *(r.cost for r in result.history)]
     assert record["time_s"] >= result.solve_time > 0
     full, _ = _solve_record("tiny", "default", problem, us0, options, None)
     assert set(full) == set(record) | {"phase_times_s", "iteration_times_s"}

@@ -65,6 +65,16 @@ def test_suite_records_and_ratio_arithmetic():
         assert c["time_ratio"] == d["time_s"] / v["time_s"]
         assert c[f"{c['metric']}_default"] == d[d["metric"]]
         assert c["params"] == next(x.params for x in cases if x.name == c["case"])
+        # When the default first held the paper's final cost, read off its trace.
+        times, costs = zip(*d["trace"], strict=True)
+        assert costs[0] == d["initial_cost"] and list(costs) == sorted(costs, reverse=True)
+        assert list(times) == sorted(times) and costs[-1] == pytest.approx(d["cost"])
+        reached = c["time_to_vanilla_cost_s"]
+        if d["cost"] <= v["cost"]:
+            first = next(t for t, cost in d["trace"] if cost <= v["cost"] * (1 + 1e-12))
+            assert reached == first <= d["time_s"]
+        else:
+            assert reached is None
     s = summarize(records)
     ratios = [c["cost_ratio"] for c in comparisons]
     assert s["worst_cost_ratio"] == max(ratios) and s["median_cost_ratio"] == np.median(ratios)
@@ -75,12 +85,13 @@ def test_suite_records_and_ratio_arithmetic():
 
 def test_summary_of_known_ratios():
     records = [{"kind": "comparison", "case": n, "cost_ratio": r, "time_default_s": td,
-                "time_vanilla_s": tv}
-               for n, r, td, tv in (("a", 0.5, 1.0, 2.0), ("b", 1.2, 3.0, 1.0),
-                                    ("c", 0.9, 1.0, 1.0))]
+                "time_vanilla_s": tv, "time_to_vanilla_cost_s": reach}
+               for n, r, td, tv, reach in (("a", 0.5, 1.0, 2.0, 0.25), ("b", 1.2, 3.0, 1.0, None),
+                                           ("c", 0.9, 1.0, 1.0, 0.5))]
     s = summarize(records)
     assert (s["worst_case"], s["worst_cost_ratio"], s["median_cost_ratio"]) == ("b", 1.2, 0.9)
     assert s["cases_worse_than_1.01"] == 1 and s["total_time_ratio"] == 5.0 / 4.0
+    assert s["cases_reaching_vanilla_cost"] == 2 and s["time_to_vanilla_cost_s"] == 0.75
 
 
 def test_cli_suite_writes_lines_and_figure(tmp_path, capsys):

@@ -53,6 +53,24 @@ def _time_to_cost(result: SolveResult, target: float) -> float | None:
     return None
 
 
+class BestSoFar:
+    """An iteration callback that records (seconds since it was made, lowest cost so far) after
+    every record, of any member: when a solve first reached a cost."""
+
+    def __init__(self, initial_cost: float) -> None:
+        self.start = time.perf_counter()
+        self.best = float(initial_cost)
+        self.trace: list[tuple[float, float]] = [(0.0, self.best)]
+
+    def __call__(self, record) -> None:
+        self.best = min(self.best, record.cost)
+        self.trace.append((time.perf_counter() - self.start, self.best))
+
+    def time_to(self, target: float) -> float | None:
+        """Seconds until the lowest cost was at most ``target`` (None: never)."""
+        return next((t for t, c in self.trace if c <= target + 1e-12 * abs(target)), None)
+
+
 def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOptions,
                  pool: WorkerPool | None) -> tuple[dict, SolveResult]:
     """Solves ``problem`` from ``us0`` once, timed, and returns its ``solve`` record and result.
@@ -60,11 +78,15 @@ def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOp
     The record (shared by this module and the robustness suite) holds case, solver (``label``),
     kind, cost, status, iterations, wall seconds (``time_s``, solver construction excluded),
     the derivative method used and the worker count (1 without ``pool``); for a portfolio, the
-    winning member and every member's outcome.
+    winning member and every member's outcome; and ``trace``, the lowest cost so far after
+    each iteration with its second (:class:`BestSoFar`).
     """
     solver = ILQR(options, pool=pool)
+    us0 = problem.check_inputs(us0)
+    trace = BestSoFar(problem.cost(problem.dynamics.rollout(problem.x0, us0), us0))
     start = time.perf_counter()
-    result = solver.solve(problem, us0)
+    trace.start = start
+    result = solver.solve(problem, us0, callback=trace)
     wall = time.perf_counter() - start
     return {
         "case": case, "solver": label, "kind": "solve", "cost": result.cost,
@@ -72,6 +94,7 @@ def solve_record(case: str, label: str, problem: Problem, us0, options: SolverOp
         "derivative_method": result.derivative_method,
         "workers": pool.size if pool is not None else 1,
         **({"member": result.member, "members": list(result.members)} if result.member else {}),
+        "trace": trace.trace,
     }, result
 
 

@@ -328,13 +328,19 @@ def _solve(case: SuiteCase, label: str, problem: Problem, us0: np.ndarray,
 
 
 def compare(default: dict, vanilla: dict) -> dict:
-    """The per-case comparison of two ``solve`` records (ratios are default / vanilla)."""
+    """The per-case comparison of two ``solve`` records (ratios are default / vanilla);
+    ``time_to_vanilla_cost_s``: when the default first reached the paper's final cost (None:
+    never), from its ``trace``."""
     metric = default["metric"]
+    target = vanilla["cost"]
+    reached = next((t for t, c in default.get("trace", ())
+                    if c <= target + 1e-12 * abs(target)), None)
     return {"case": default["case"], "system": default["system"], "kind": "comparison",
             "cost_default": default["cost"], "cost_vanilla": vanilla["cost"],
             "cost_ratio": default["cost"] / vanilla["cost"],
             "time_default_s": default["time_s"], "time_vanilla_s": vanilla["time_s"],
-            "time_ratio": default["time_s"] / vanilla["time_s"], "metric": metric,
+            "time_ratio": default["time_s"] / vanilla["time_s"],
+            "time_to_vanilla_cost_s": reached, "metric": metric,
             f"{metric}_default": default[metric], f"{metric}_vanilla": vanilla[metric]}
 
 
@@ -391,12 +397,16 @@ def summarize(records: Iterable[dict]) -> dict:
     worst = max(comparisons, key=lambda r: r["cost_ratio"])
     time_default = sum(r["time_default_s"] for r in comparisons)
     time_vanilla = sum(r["time_vanilla_s"] for r in comparisons)
+    reached = [r["time_to_vanilla_cost_s"] for r in comparisons
+               if r.get("time_to_vanilla_cost_s") is not None]
     return {"kind": "summary", "cases": len(comparisons),
             "worst_cost_ratio": worst["cost_ratio"], "worst_case": worst["case"],
             "median_cost_ratio": statistics.median(ratios),
             "cases_worse_than_1.01": sum(r > 1.01 for r in ratios),
             "time_default_s": time_default, "time_vanilla_s": time_vanilla,
-            "total_time_ratio": time_default / time_vanilla}
+            "total_time_ratio": time_default / time_vanilla,
+            "cases_reaching_vanilla_cost": len(reached),
+            "time_to_vanilla_cost_s": sum(reached)}
 
 
 def summary_table(records: Sequence[dict], console=None) -> None:
@@ -411,17 +421,22 @@ def summary_table(records: Sequence[dict], console=None) -> None:
         console = Console(stderr=True, width=None if sys.stderr.isatty() else 110)
     table = Table(title="robustness suite: D = default, V = vanilla")
     table.add_column("case", no_wrap=True)
-    for column in ("cost V", "cost D", "cost D/V", "time V [s]", "time D [s]", "time D/V"):
+    for column in ("cost V", "cost D", "cost D/V", "time V [s]", "time D [s]", "time D/V",
+                   "D at V's cost [s]"):
         table.add_column(column, justify="right", no_wrap=True)
     for r in records:
         if r.get("kind") == "comparison":
+            reached = r.get("time_to_vanilla_cost_s")
             table.add_row(r["case"], f"{r['cost_vanilla']:.4g}", f"{r['cost_default']:.4g}",
                           f"{r['cost_ratio']:.3f}", f"{r['time_vanilla_s']:.1f}",
-                          f"{r['time_default_s']:.1f}", f"{r['time_ratio']:.2f}")
+                          f"{r['time_default_s']:.1f}", f"{r['time_ratio']:.2f}",
+                          "never" if reached is None else f"{reached:.1f}")
     console.print(table)
     s = summarize(records)
     console.print(f"{s['cases']} cases: worst cost ratio {s['worst_cost_ratio']:.3f} "
                   f"({s['worst_case']}), median {s['median_cost_ratio']:.3f}, "
                   f"{s['cases_worse_than_1.01']} above 1.01; total time default "
                   f"{s['time_default_s']:.1f} s vs vanilla {s['time_vanilla_s']:.1f} s "
-                  f"(ratio {s['total_time_ratio']:.2f})")
+                  f"(ratio {s['total_time_ratio']:.2f}); the default reached the paper's cost "
+                  f"in {s['cases_reaching_vanilla_cost']} cases, after "
+                  f"{s['time_to_vanilla_cost_s']:.1f} s in all")
