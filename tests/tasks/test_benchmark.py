@@ -91,6 +91,6 @@ def test_one_timed_solve_record_for_benchmark_and_robustness(monkeypatch):
     assert list(row)[:2] == ["case", "system"]
     assert set(row) == {"case", "system", "solver", "kind", "cost", "initial_cost", "miss",
                         "metric", "iterations", "status", "time_s", "derivative_method",
-                        "workers"}
+                        "workers", "trace"}
     assert (row["system"], row["metric"], row["solver"]) == ("double-integrator", "miss",
                                                              "vanilla")
