@@ -309,3 +309,33 @@ def test_a_portfolio_time_limit_stops_every_member_after_the_round(side_by_side)
     best = min(first, key=lambda name: first[name].cost)
     assert result.member == best and result.cost == first[best].cost
     assert np.array_equal(result.gains, first[best].gains)  # the policy of its trajectory
+
+
+def test_a_member_may_start_from_its_own_guess():
+    problem = fake_problem(NONLINEAR)
+    given = np.full((problem.horizon, problem.nu), 0.5)
+    solver = ILQR(Single(max_iterations=4), differentiator=FakeJacobian())
+    members = (Member("given"), Member("zero", guess="zero"))
+    result = Portfolio(solver, members, rule=None).solve(problem, given)
+    from_zero = ILQR(Single(max_iterations=4), differentiator=FakeJacobian()).solve(problem)
+    summary = {m["name"]: m for m in result.members}
+    assert summary["zero"]["cost"] == from_zero.cost
+    assert summary["given"]["cost"] == solve_single_from(problem, given).cost != from_zero.cost
+    with pytest.raises(InputError, match="member guess"):
+        Member("x", guess="random")
+
+
+def solve_single_from(problem, us0):
+    return ILQR(Single(max_iterations=4), differentiator=FakeJacobian()).solve(problem, us0)
+
+
+def test_a_gravity_guess_holds_the_start_against_gravity():
+    from pathlib import Path
+
+    from hydroilqr.tasks.spec import problem_from_spec, read_spec
+
+    spec = read_spec(Path(__file__).parents[2] / "examples" / "own_robot" / "reach.toml")
+    problem, us0 = problem_from_spec(spec, horizon=3)  # its initial_guess is "gravity"
+    guess = Member("g", guess="gravity").initial_inputs(problem, np.zeros_like(us0))
+    np.testing.assert_allclose(guess, us0, rtol=0, atol=1e-12)
+    assert np.any(np.abs(guess) > 0.1)

@@ -30,8 +30,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Literal, get_args
 
-from hydroilqr.core.errors import InputError
+import numpy as np
+
+from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
 from hydroilqr.ilqr.schedule import CancelRule
 from hydroilqr.ilqr.stop import callback_status
@@ -55,6 +58,10 @@ PAPER_CHANGES: dict = {
 }
 
 
+MemberGuess = Literal["given", "zero", "gravity"]
+MEMBER_GUESSES: tuple[str, ...] = get_args(MemberGuess)
+
+
 @dataclass(frozen=True)
 class Member:
     """One configuration of a portfolio.
@@ -65,11 +72,29 @@ class Member:
         reference: Never stopped early while it holds the lowest cost: it runs to its own
             stop rule then, so the portfolio's cost is never above this member's alone unless
             it stalls above a finished member's cost (then it is cancelled).
+        guess: Where it starts: ``given`` (the solve's initial guess), ``zero`` (no input) or
+            ``gravity`` (the actuation that holds x0 against gravity, held), within the
+            input bounds.
     """
 
     name: str
     changes: dict = field(default_factory=dict)
     reference: bool = False
+    guess: MemberGuess = "given"
+
+    def __post_init__(self) -> None:
+        check_choice("member guess", self.guess, MEMBER_GUESSES)
+
+    def initial_inputs(self, problem: Problem, us0) -> np.ndarray | None:
+        """This member's initial guess (N, nu) for ``problem`` given the solve's ``us0``."""
+        if self.guess == "given":
+            return us0
+        if self.guess == "zero":
+            return np.zeros((problem.horizon, problem.nu))
+        from hydroilqr.model.statics import gravity_compensation_input
+
+        u = gravity_compensation_input(problem.dynamics.plant, problem.x0)
+        return np.tile(np.clip(u, problem.u_lower, problem.u_upper), (problem.horizon, 1))
 
 
 #: The default members: the solver's own (damped) options and the paper's undamped algorithm,
@@ -227,7 +252,8 @@ class Portfolio:
         started = time.perf_counter()
         limit = self.solver.options.time_limit if time_limit is None else time_limit
         runs = [
-            _Running(m, s, s.start(problem, us0, max_iterations=max_iterations, time_limit=0.0))
+            _Running(m, s, s.start(problem, m.initial_inputs(problem, us0),
+                                   max_iterations=max_iterations, time_limit=0.0))
             for m, s in zip(self.members, self._solvers, strict=True)
         ]
         stopped: SolveStatus | None = None
