@@ -46,19 +46,6 @@ def _first_bad(values: np.ndarray) -> str:
     return f"first at index {index}: {values[index]}"
 
 
-_FLOAT64 = np.dtype(np.float64)
-
-
-def _finite(value, kind: str, size: int) -> np.ndarray:
-    """:func:`_finite_vector`, with a fast path for what the solver passes: a float64 array of
-    the right shape needs only its finiteness checked."""
-    if value.__class__ is np.ndarray and value.dtype is _FLOAT64 and value.shape == (size,):
-        if np.isfinite(value).all():
-            return value
-        raise DynamicsError(f"the {kind} has NaN or inf entries ({_first_bad(value)})")
-    return _finite_vector(kind, value, size)
-
-
 def _finite_vector(kind: str, value, size: int) -> np.ndarray:
     """``value`` as a float vector (size,): InputError if not numeric or misshapen, DynamicsError
     if it holds NaN or inf (Drake would abort on it)."""
@@ -317,19 +304,18 @@ class DrakeDynamics:
             InputError: Not numeric or of the wrong size.
             DynamicsError: NaN or inf in x or u (e.g. a diverged rollout).
         """
-        return self._checked_state(x), _finite(u, "input", self.nu)
+        return self._checked_state(x), _finite_vector("input", u, self.nu)
 
     def _checked_state(self, x) -> np.ndarray:
         """x as a finite float vector of size (nx,) (the state half of :meth:`checked`)."""
-        return _finite(x, "state", self.nx)
+        return _finite_vector("state", x, self.nx)
 
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
         """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""
-        self._write_state(_finite(x, "state", self.nx))
-        # Through the fixed value's vector in place: GetMutableData() marks the input changed
-        # (so the step is recomputed), and writing the vector costs less than replacing it.
-        self._input.GetMutableData().get_mutable_value().SetFromVector(
-            _finite(u, "input", self.nu))
+        x, u = _finite_vector("state", x, self.nx), _finite_vector("input", u, self.nu)
+        self._write_state(x)
+        # In place (cheaper than a new vector); GetMutableData() marks the input as changed.
+        self._input.GetMutableData().get_mutable_value().SetFromVector(u)
 
     def _set_state(self, x: np.ndarray) -> None:
         """Writes x into the internal plant context (checked as in :meth:`checked`)."""
@@ -354,8 +340,7 @@ class DrakeDynamics:
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
         x_next = self.step_raw(x, u)
-        # StateSpace.normalize's arithmetic, in place on the fresh copy.
-        for s in self.state_space.quaternion_starts:
+        for s in self.state_space.quaternion_starts:  # StateSpace.normalize's, in place
             x_next[s : s + 4] /= np.linalg.norm(x_next[s : s + 4], axis=-1, keepdims=True)
         return x_next
 
@@ -367,9 +352,8 @@ class DrakeDynamics:
             raise InputError(f"inputs must have shape (N, {self.nu}), got {us.shape}")
         xs = np.empty((us.shape[0] + 1, self.nx))
         xs[0] = self.state_space.normalize(x0)
-        step = self.step
         for k, u in enumerate(us):
-            xs[k + 1] = step(xs[k], u)
+            xs[k + 1] = self.step(xs[k], u)
         return xs
 
     def step_autodiff(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
