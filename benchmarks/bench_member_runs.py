@@ -13,6 +13,7 @@ Usage: python benchmarks/bench_member_runs.py [--workers 2] [--cases GLOBS] [--h
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import time
 from concurrent.futures import as_completed
@@ -56,7 +57,14 @@ def main() -> None:
     parser.add_argument("--cases", default=None)
     parser.add_argument("--holdout-seed", type=int, default=None)
     parser.add_argument("--members", default=",".join(CANDIDATES))
+    parser.add_argument("--skip", default=None, metavar="JSONL",
+                        help="leave out the (case, member) runs this earlier output holds")
+    parser.add_argument("--no-zero", default=None, metavar="GLOBS",
+                        help="cases whose zero-guess members are left out")
     args = parser.parse_args()
+    done = set()
+    if args.skip:
+        done = {(r["case"], r["member"]) for r in map(json.loads, open(args.skip))}
     patterns = args.cases.split(",") if args.cases else None
     cases = select_cases(patterns, holdout_seed=args.holdout_seed)
     members = args.members.split(",")
@@ -69,6 +77,11 @@ def main() -> None:
                 changes, guess = CANDIDATES[name]
                 if guess == "zero" and not np.any(us0):
                     continue  # the case's guess is zero already
+                if guess == "zero" and args.no_zero and any(
+                        fnmatch.fnmatchcase(case.name, g) for g in args.no_zero.split(",")):
+                    continue
+                if (case.name, name) in done:
+                    continue
                 guess_us = np.zeros_like(us0) if guess == "zero" else us0
                 options = replace(base, **changes)
                 future = pool.executor.submit(_run, problem, guess_us, options)

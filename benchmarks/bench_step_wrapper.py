@@ -4,7 +4,8 @@ Drake's own step is what ``step`` cannot avoid: write x and u into the context, 
 discrete update, read it. ``step`` adds the input checks (Drake aborts on NaN or a wrong size),
 the finiteness check of the result, its copy and the quaternion normalization. Per system, at
 states along a rollout of its initial guess, the two are timed in turn (median of rounds) and
-one JSON line gives both and the wrapper's overhead in per cent of Drake's step.
+one JSON line gives both (CPU time of this thread, so the machine's other load does not count)
+and the wrapper's overhead in per cent of Drake's step.
 
 Usage: python benchmarks/bench_step_wrapper.py [--rounds 7] [--steps 300]
 """
@@ -56,9 +57,10 @@ def main() -> None:
         samples = {"drake": [], "step": []}
         for _ in range(args.rounds):
             for label, fn in (("drake", drake), ("step", wrapped)):
-                start = time.perf_counter()
+                # This thread's CPU seconds: other processes on a busy machine do not count.
+                start = time.thread_time()
                 fn()
-                samples[label].append((time.perf_counter() - start) / len(knots))
+                samples[label].append((time.thread_time() - start) / len(knots))
         drake_s, step_s = (statistics.median(samples[k]) for k in ("drake", "step"))
         print(json.dumps({"system": name, "drake_step_us": 1e6 * drake_s,
                           "step_us": 1e6 * step_s,

@@ -48,6 +48,9 @@ class Rule:
     stall_leader: bool = False
     cut: bool = True
     H: int = 10**9  # iterations the pace is extrapolated over (at most those its cap leaves)
+    stall_progress: float = 0.01  # a leader's gain over the window below which it stalls
+    old: bool = False  # the pre-issue-21 rule instead (see simulate)
+    damped_guard: bool = False  # no cut while a window step was taken at mu >= 1
 
 
 @dataclass
@@ -58,6 +61,7 @@ class Member:
     seconds: np.ndarray  # (n,) serial seconds per iteration
     lone: np.ndarray  # (n,) seconds on the whole pool
     n: int
+    mu: np.ndarray  # (n,) regularization of each iteration
 
     def cost_at(self, i: int) -> float:
         return float(self.cost[i])
@@ -79,7 +83,8 @@ def member(run: dict, cap: int, speedup: float) -> Member:
                                                                "forward"))
     cost = np.concatenate([[run["initial_cost"]], np.asarray(h["cost"][:n])])
     return Member(run["member"], cost, np.asarray(h["expected_reduction"][:n]),
-                  der + back + fwd, der / speedup + back + fwd, n)
+                  der + back + fwd, der / speedup + back + fwd, n,
+                  np.asarray(h["regularization"][:n]))
 
 
 def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers: int = 2):
@@ -107,11 +112,27 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
             seconds += max(max(times), sum(times) / workers)
         costs = {m.name: m.cost_at(i[m.name]) for m in members}
         lead = min(costs.values())
+        if rule.old:
+            # Once a member has stopped, one whose last 3 iterations gained < 1 % stops:
+            # cancelled above the best stopped cost, else (not the paper's) converged.
+            done = [costs[n] for n, v in out.items() if v == "done"]
+            for m in running:
+                k = i[m.name]
+                if not done or out[m.name] is not None or k < 3:
+                    continue
+                if m.cost_at(k - 3) - costs[m.name] < 0.01 * abs(m.cost_at(k - 3)):
+                    if costs[m.name] > min(done):
+                        out[m.name] = "cut"
+                        cuts.append((m.name, k))
+                    elif m.name != "paper":
+                        out[m.name] = "stalled"
+            continue
         for m in running:
             if out[m.name] is not None:
                 continue
             k, c = i[m.name], costs[m.name]
-            if rule.cut and c > lead and k >= rule.window:
+            damped = rule.damped_guard and np.any(m.mu[k - rule.window : k] >= 1.0)
+            if rule.cut and c > lead and k >= rule.window and not damped:
                 rate = (m.cost_at(k - rule.window) - c) / rule.window
                 plausible = max(rate * min(cap - k, rule.H),
                                 rule.E * max(m.expected[k - 1], 0.0))
@@ -122,7 +143,7 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
             if (rule.stall_leader and m.name != "paper" and k >= rule.window and c <= lead
                     and any(v == "done" for v in out.values())):
                 before = m.cost_at(k - rule.window)
-                small = 0.01 * abs(before)
+                small = rule.stall_progress * abs(before)
                 if before - c < small and rule.E * max(m.expected[k - 1], 0.0) < small:
                     out[m.name] = "stalled"
     final = min(m.cost_at(i[m.name]) for m in members)
@@ -174,7 +195,11 @@ def main() -> None:
     parser.add_argument("--E", type=float, default=1.0)
     parser.add_argument("--H", type=int, default=10**9)
     parser.add_argument("--stall-leader", action="store_true")
+    parser.add_argument("--stall-progress", type=float, default=0.01)
     parser.add_argument("--no-cut", action="store_true")
+    parser.add_argument("--old-rule", action="store_true", help="the pre-issue-21 rule")
+    parser.add_argument("--damped-guard", action="store_true",
+                        help="no cut while a step of the window was taken at mu >= 1")
     parser.add_argument("--pool-min-work", type=int, default=1000)
     parser.add_argument("--jacobian-speedup", type=float, default=1.8)
     parser.add_argument("--grid", action="store_true", help="every rule of a small grid")
@@ -183,10 +208,13 @@ def main() -> None:
     runs = load(args.runs)
     names = args.members.split(",")
     if args.grid:
-        rules = [Rule(K, w, E, s, True, H) for K, w, E, s, H in itertools.product(
-            (1, 2, 3, 5), (2, 3, 5), (0, 1, 3), (True,), (10, 20, 50, 10**9))]
+        rules = [Rule(K, w, E, True, True, H, sp, False, g)
+                 for K, w, E, H, sp, g in itertools.product(
+                     (1, 2, 3, 5, 10), (2, 3, 5, 8), (0, 1), (10, 20, 50, 10**9), (0.01, 0.03),
+                     (False, True))]
     else:
-        rules = [Rule(args.K, args.window, args.E, args.stall_leader, not args.no_cut, args.H)]
+        rules = [Rule(args.K, args.window, args.E, args.stall_leader, not args.no_cut, args.H,
+                      args.stall_progress, args.old_rule, args.damped_guard)]
     for rule in rules:
         summary = evaluate(runs, names, rule, args.pool_min_work, args.jacobian_speedup,
                            verbose=args.cases)
