@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from hydroilqr import ILQR, SolverOptions
-from hydroilqr.ilqr.solver import problem_work
+from hydroilqr.ilqr.options import problem_work
 from hydroilqr.tasks.robustness import select_cases, with_case_changes
 
 DEFAULT_CASES = ("cart-pole-00,cart-pole-06,pusher-ahead-y+0.00,pusher-right-y+0.06,"

@@ -51,6 +51,7 @@ class Rule:
     stall_progress: float = 0.01  # a leader's gain over the window below which it stalls
     old: bool = False  # the pre-issue-21 rule instead (see simulate)
     damped_guard: bool = False  # no cut while a window step was taken at mu >= 1
+    promise: bool = False  # the model's reduction per unit step (expected / eps) for E
 
 
 @dataclass
@@ -62,6 +63,8 @@ class Member:
     lone: np.ndarray  # (n,) seconds on the whole pool
     n: int
     mu: np.ndarray  # (n,) regularization of each iteration
+    eps: np.ndarray  # (n,) accepted step size (0: rejected)
+    smallest_step: float = 1.0  # the smallest step its line search tries
 
     def cost_at(self, i: int) -> float:
         return float(self.cost[i])
@@ -84,7 +87,16 @@ def member(run: dict, cap: int, speedup: float) -> Member:
     cost = np.concatenate([[run["initial_cost"]], np.asarray(h["cost"][:n])])
     return Member(run["member"], cost, np.asarray(h["expected_reduction"][:n]),
                   der + back + fwd, der / speedup + back + fwd, n,
-                  np.asarray(h["regularization"][:n]))
+                  np.asarray(h["regularization"][:n]), np.asarray(h["step_size"][:n]),
+                  smallest_step(run["options"]))
+
+
+def smallest_step(options: dict) -> float:
+    """``hydroilqr.ilqr.schedule.smallest_step`` of an options dict."""
+    eps = 1.0
+    while eps * options["step_decrease"] >= options["min_step"]:
+        eps *= options["step_decrease"]
+    return eps
 
 
 def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers: int = 2):
@@ -134,8 +146,10 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
             damped = rule.damped_guard and np.any(m.mu[k - rule.window : k] >= 1.0)
             if rule.cut and c > lead and k >= rule.window and not damped:
                 rate = (m.cost_at(k - rule.window) - c) / rule.window
-                plausible = max(rate * min(cap - k, rule.H),
-                                rule.E * max(m.expected[k - 1], 0.0))
+                model = max(m.expected[k - 1], 0.0)
+                if rule.promise:  # per unit step: taken, or (rejected) the smallest tried
+                    model /= m.eps[k - 1] if m.eps[k - 1] > 0.0 else m.smallest_step
+                plausible = max(rate * min(cap - k, rule.H), rule.E * model)
                 if c - lead > rule.K * plausible:
                     out[m.name] = "cut"
                     cuts.append((m.name, k))
@@ -150,7 +164,8 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
     return final, seconds, cuts, dict(i)
 
 
-def evaluate(runs, names, rule: Rule, pool_min_work: int, speedup: float, verbose=False):
+def evaluate(runs, names, rule: Rule, pool_min_work: int, speedup: float, verbose=False,
+             small_only=(), small_work: int = 1000):
     ratios, wrong, t_default, t_vanilla, above, per_case = [], [], 0.0, 0.0, 0, []
     for case, ms in runs.items():
         if not all(n in ms for n in names if not n.endswith("-zero")) or "paper" not in ms:
@@ -158,7 +173,9 @@ def evaluate(runs, names, rule: Rule, pool_min_work: int, speedup: float, verbos
         cap = ms["damped"]["options"]["max_iterations"] if "damped" in ms else 100
         system = ms["paper"]["system"]
         pooled = CASE_WORK.get(case, WORK.get(system, 10**9)) >= pool_min_work
-        members = [member(ms[n], cap, speedup) for n in names if n in ms]
+        work = CASE_WORK.get(case, WORK.get(system, 10**9))
+        members = [member(ms[n], cap, speedup) for n in names
+                   if n in ms and (n not in small_only or work < small_work)]
         final, seconds, cuts, iters = simulate(members, rule, cap, pooled)
         vanilla = member(ms["paper"], 10**9, speedup)
         v_time = float(np.sum(vanilla.lone if pooled else vanilla.seconds))
@@ -198,26 +215,33 @@ def main() -> None:
     parser.add_argument("--stall-progress", type=float, default=0.01)
     parser.add_argument("--no-cut", action="store_true")
     parser.add_argument("--old-rule", action="store_true", help="the pre-issue-21 rule")
+    parser.add_argument("--promise", action="store_true",
+                        help="E weighs the model's reduction per unit step (expected / eps)")
     parser.add_argument("--damped-guard", action="store_true",
                         help="no cut while a step of the window was taken at mu >= 1")
     parser.add_argument("--pool-min-work", type=int, default=1000)
     parser.add_argument("--jacobian-speedup", type=float, default=1.8)
     parser.add_argument("--grid", action="store_true", help="every rule of a small grid")
     parser.add_argument("--cases", action="store_true", help="per-case lines too")
+    parser.add_argument("--small-only", default="", help="members only on problems below "
+                        "--small-work knots x partials")
+    parser.add_argument("--small-work", type=int, default=1000)
     args = parser.parse_args()
     runs = load(args.runs)
     names = args.members.split(",")
     if args.grid:
-        rules = [Rule(K, w, E, True, True, H, sp, False, g)
-                 for K, w, E, H, sp, g in itertools.product(
-                     (1, 2, 3, 5, 10), (2, 3, 5, 8), (0, 1), (10, 20, 50, 10**9), (0.01, 0.03),
+        rules = [Rule(K, w, E, True, True, H, sp, False, False, pr)
+                 for K, w, E, H, sp, pr in itertools.product(
+                     (1, 2, 3, 5), (3, 5, 8), (0.1, 0.3, 1), (10, 20, 50, 10**9), (0.02, 0.03),
                      (False, True))]
     else:
         rules = [Rule(args.K, args.window, args.E, args.stall_leader, not args.no_cut, args.H,
-                      args.stall_progress, args.old_rule, args.damped_guard)]
+                      args.stall_progress, args.old_rule, args.damped_guard, args.promise)]
     for rule in rules:
         summary = evaluate(runs, names, rule, args.pool_min_work, args.jacobian_speedup,
-                           verbose=args.cases)
+                           verbose=args.cases, small_only=tuple(filter(None,
+                                                                       args.small_only.split(","))),
+                           small_work=args.small_work)
         print(json.dumps(summary), flush=True)
 
 

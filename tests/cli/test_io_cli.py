@@ -169,7 +169,7 @@ def test_cli_time_limit_writes_the_best_so_far(tmp_path, capsys):
     assert line["status"] == "time_limit" and line["iterations"] == 1  # one round
     loaded = load_result(out_dir)
     assert loaded.result.status.value == "time_limit"
-    assert [m["iterations"] for m in loaded.result.members] == [1, 1]
+    assert {m["iterations"] for m in loaded.result.members} == {1}  # every member, one round
     assert loaded.result.cost < loaded.result.initial_cost
     code, _, err = run_cli(capsys, "solve", "cart-pole-wall", "--time-limit", "0",
                            "-o", str(tmp_path / "bad"))

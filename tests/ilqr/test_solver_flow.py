@@ -442,7 +442,7 @@ def test_a_callback_answering_a_status_stops_with_it():
 def test_a_problem_below_pool_min_work_runs_serially_and_alike():
     # Issue 21, item 3: a system so small that its Jacobians cost less than the workers' start
     # (and the shipping) runs serially; the results are the same either way.
-    from hydroilqr.ilqr.solver import problem_work
+    from hydroilqr.ilqr.options import problem_work
 
     problem = fake_problem(FAILS_ABOVE_2)
     register_system(problem.dynamics.recipe, problem.dynamics)

@@ -20,7 +20,11 @@ def Single(**fields):
     return SolverOptions(**{"strategy": "single", **fields})
 
 FAST = Member("fast", {"regularization": "none"})  # exact Newton steps on the fake system
-SLOW = Member("slow", {"mu_init": 1e6, "rel_cost_tolerance": 0.0, "max_iterations": 60})  # crawls
+# mu barely relaxes (factor 1.001): it crawls, far above FAST, for its 60 iterations.
+SLOW = Member("slow", {"mu_init": 1e6, "mu_factor": 1.001, "rel_cost_tolerance": 0.0,
+                       "max_iterations": 60})
+#: What the fake-system tests run as the default members (the keypoint scouts need Drake).
+TWO = DEFAULT_MEMBERS[:2]
 
 
 def solve_single(problem, options):
@@ -70,19 +74,22 @@ def test_a_stalled_member_worse_than_a_finished_one_is_cancelled():
 
 
 def test_a_plateau_with_a_large_expected_reduction_then_a_drop_is_not_cancelled():
-    # Issue 21: a member stuck for 7 iterations (its trials fail, like Drake's in contact)
-    # while its model expects a large reduction, which then drops below the leader.
+    # Issue 21: a member stuck for 9 iterations, longer than the rule's window (its trials
+    # fail, like Drake's in contact) while its model expects a large reduction, which then
+    # drops below the leader.
     problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
     solver = ILQR(Single(), differentiator=FakeJacobian())
-    plateau = Member("plateau", {"mu_init": 0.0, "min_step": 0.5})
+    # mu starts at 0 and is raised from 1e-12 after each failed search: 9 failed iterations.
+    plateau = Member("plateau", {"mu_init": 0.0, "min_step": 0.5, "mu_min": 1e-12})
     capped = Member("capped", {"max_iterations": 1, "mu_init": 1.0})  # stops at once, lower
     alone = solve_single(problem, Single(**plateau.changes))
-    assert all(not r.accepted and r.expected_reduction > 500 for r in alone.history[:7])
+    assert all(not r.accepted and r.expected_reduction > 500 for r in alone.history[:9])
+    assert CancelRule().window < 9
     result = Portfolio(solver, (capped, plateau)).solve(problem)
     summary = {m["name"]: m for m in result.members}
     assert summary["capped"]["cost"] < alone.initial_cost  # the leader through the plateau
     assert result.member == "plateau" and summary["plateau"]["status"] != "cancelled"
-    # Then, leading, it stops polishing once it gains < 1 % in 3 iterations.
+    # Then, leading, it stops polishing once it gains < 3 % in the rule's window.
     assert alone.cost <= result.cost < 1.01 * alone.cost < summary["capped"]["cost"]
     # Judged by its pace alone (the expected reduction ignored), it would have been dropped.
     blind = Portfolio(solver, (capped, plateau), rule=CancelRule(expected=0.0)).solve(problem)
@@ -132,6 +139,7 @@ def test_strategy_option_runs_the_default_members_and_a_warm_start_runs_single()
     options = Single(strategy="portfolio", derivative_method="autodiff")
     solver = ILQR(options, differentiator=FakeJacobian())
     result = solver.solve(problem)
+    # All four join a problem this small; with the caller's Jacobians the scouts use them too.
     assert [m["name"] for m in result.members] == [m.name for m in DEFAULT_MEMBERS]
     paper = solve_single(problem, Single(**PAPER_CHANGES))
     damped = solve_single(problem, Single())
@@ -154,11 +162,11 @@ def test_members_on_a_pool_leave_no_processes_behind():
     problem = fake_problem(FakeDynamics(c=3.0, fail_above=2.0))
     options = Single(strategy="portfolio", workers=2, derivative_method="autodiff",
                      pool_min_work=0)
-    with ILQR(options) as s:
-        s.differentiator.inner = FakeJacobian()  # workers rebuild the fake from its recipe
+    with ILQR(options, differentiator=FakeJacobian()) as s:  # workers rebuild the fake
+        s.pool.warm_up(problem.dynamics)
         result = s.solve(problem)
         pids = {f.result() for f in [s.pool.executor.submit(os.getpid) for _ in range(4)]}
-    assert result.member in ("damped", "paper") and len(result.members) == 2
+    assert result.member in [m.name for m in DEFAULT_MEMBERS] and len(result.members) == 4
     assert pids and os.getpid() not in pids
     deadline = time.monotonic() + 10.0
     while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
@@ -187,12 +195,13 @@ def test_a_stalled_leader_stops_once_another_member_has():
     problem = fake_problem(NONLINEAR)
     solver = ILQR(Single(), differentiator=FakeJacobian())
     capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})  # one tiny step
-    crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0})
+    crawl = Member("crawl", {"mu_init": 1e5, "mu_factor": 1.001, "rel_cost_tolerance": 0.0})
     result = Portfolio(solver, (capped, crawl)).solve(problem)
     summary = {m["name"]: m for m in result.members}
     assert result.member == "crawl" and summary["crawl"]["status"] == "stalled"
     assert result.status is SolveStatus.CONVERGED
-    assert summary["crawl"]["iterations"] == 3  # the prune window
+    assert summary["crawl"]["iterations"] == CancelRule().window
+    assert "gained" in summary["crawl"]["reason"]
     assert summary["crawl"]["cost"] < summary["capped"]["cost"]
     alone = solve_single(problem, Single(**crawl.changes))
     assert alone.iterations > 3 and alone.cost < result.cost  # it would have gone on
@@ -202,7 +211,8 @@ def test_a_reference_member_leading_runs_to_its_own_end():
     problem = fake_problem(NONLINEAR)
     solver = ILQR(Single(), differentiator=FakeJacobian())
     capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})
-    crawl = Member("crawl", {"mu_init": 1e5, "rel_cost_tolerance": 0.0}, reference=True)
+    crawl = Member("crawl", {"mu_init": 1e5, "mu_factor": 1.001, "rel_cost_tolerance": 0.0},
+                   reference=True)
     result = Portfolio(solver, (capped, crawl)).solve(problem)
     alone = solve_single(problem, Single(**crawl.changes))
     summary = {m["name"]: m for m in result.members}
@@ -217,7 +227,7 @@ def _untimed(result):
     return members, history
 
 
-@pytest.mark.parametrize("members", [DEFAULT_MEMBERS, (SLOW, FAST, Member("damped"))])
+@pytest.mark.parametrize("members", [TWO, (SLOW, FAST, Member("damped"))])
 def test_side_by_side_rounds_equal_taking_turns(members):
     problem = fake_problem(NONLINEAR)
     with ILQR(Single(workers=2, derivative_method="autodiff", pool_min_work=0)) as s:

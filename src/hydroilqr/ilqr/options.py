@@ -21,6 +21,12 @@ Strategy = Literal["single", "portfolio"]
 STRATEGIES: tuple[str, ...] = get_args(Strategy)
 #: Default ``pool_min_work``: see ``benchmarks/bench_pool_rule.py``.
 POOL_MIN_WORK = 1000
+
+
+def problem_work(problem) -> int:
+    """A problem's size for ``pool_min_work`` and the portfolio's small-problem members:
+    knots x partials, N (ndx + nu)."""
+    return problem.horizon * (problem.dynamics.ndx + problem.nu)
 KEYPOINT_MODES: tuple[str, ...] = get_args(Keypoints)
 REGULARIZATIONS: tuple[str, ...] = get_args(Regularization)
 

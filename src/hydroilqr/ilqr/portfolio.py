@@ -34,8 +34,9 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, check_choice
+from hydroilqr.core.errors import InputError, check_choice, positive_int
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
+from hydroilqr.ilqr.options import problem_work
 from hydroilqr.ilqr.schedule import CancelRule
 from hydroilqr.ilqr.stop import callback_status
 from hydroilqr.problem import Problem
@@ -75,15 +76,24 @@ class Member:
         guess: Where it starts: ``given`` (the solve's initial guess), ``zero`` (no input) or
             ``gravity`` (the actuation that holds x0 against gravity, held), within the
             input bounds.
+        max_work: Joins only problems smaller than this, in knots x partials N (ndx + nu)
+            (None: every problem).
     """
 
     name: str
     changes: dict = field(default_factory=dict)
     reference: bool = False
     guess: MemberGuess = "given"
+    max_work: int | None = None
 
     def __post_init__(self) -> None:
         check_choice("member guess", self.guess, MEMBER_GUESSES)
+        if self.max_work is not None:
+            object.__setattr__(self, "max_work", positive_int("max_work", self.max_work))
+
+    def joins(self, problem: Problem) -> bool:
+        """Whether this member runs on ``problem`` (see ``max_work``)."""
+        return self.max_work is None or problem_work(problem) < self.max_work
 
     def initial_inputs(self, problem: Problem, us0) -> np.ndarray | None:
         """This member's initial guess (N, nu) for ``problem`` given the solve's ``us0``."""
@@ -97,10 +107,22 @@ class Member:
         return np.tile(np.clip(u, problem.u_lower, problem.u_upper), (problem.horizon, 1))
 
 
-#: The default members: the solver's own (damped) options and the paper's undamped algorithm,
-#: the reference (the default is never worse than the paper's algorithm where that leads).
-DEFAULT_MEMBERS: tuple[Member, ...] = (Member("damped"),
-                                       Member("paper", PAPER_CHANGES, reference=True))
+#: Problems smaller than this (knots x partials) also get the keypoint scouts: there they
+#: moved the suite's median (4 cart-pole cases of 18 below 0.9 of the paper's cost that the two
+#: others leave at 1.0) for little time; on larger systems they found nothing the others did
+#: not and halved the others' share of the workers (``docs/robustness.md``).
+SCOUT_MAX_WORK = 1000
+
+#: The default members: the solver's own (damped) options; the paper's undamped algorithm, the
+#: reference (the default is never worse than the paper's algorithm where that leads); and, on
+#: small problems, each of the two with adaptive keypoint derivatives (cheap scouts whose
+#: interpolated Jacobians lead elsewhere).
+DEFAULT_MEMBERS: tuple[Member, ...] = (
+    Member("damped"),
+    Member("paper", PAPER_CHANGES, reference=True),
+    Member("damped-kp", {"keypoints": "adaptive"}, max_work=SCOUT_MAX_WORK),
+    Member("paper-kp", {**PAPER_CHANGES, "keypoints": "adaptive"}, max_work=SCOUT_MAX_WORK),
+)
 
 
 @dataclass
@@ -254,8 +276,10 @@ class Portfolio:
         runs = [
             _Running(m, s, s.start(problem, m.initial_inputs(problem, us0),
                                    max_iterations=max_iterations, time_limit=0.0))
-            for m, s in zip(self.members, self._solvers, strict=True)
+            for m, s in zip(self.members, self._solvers, strict=True) if m.joins(problem)
         ]
+        if not runs:
+            raise InputError(f"no portfolio member joins a problem of size {problem_work(problem)}")
         stopped: SolveStatus | None = None
         while stopped is None and any(r.running for r in runs):
             stopped = self._round(problem, [r for r in runs if r.running], callback)
@@ -338,7 +362,7 @@ class Portfolio:
         for run in runs:
             if not run.running:
                 continue
-            reason = rule.cut(run.state, lead)
+            reason = rule.cut(run.state, lead, run.solver.options)
             if reason is not None:
                 run.cancelled, run.reason = True, reason
             elif stopped and not run.member.reference and run.state.cost <= lead:

@@ -31,7 +31,7 @@ from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize
 from hydroilqr.ilqr.backward import backward_pass
 from hydroilqr.ilqr.diagnosis import diagnose
 from hydroilqr.ilqr.line_search import _line_search
-from hydroilqr.ilqr.options import SolverOptions, _nonnegative, _positive_int
+from hydroilqr.ilqr.options import SolverOptions, _nonnegative, _positive_int, problem_work
 from hydroilqr.ilqr.state import SolverState, StepOutcome
 from hydroilqr.ilqr.stop import StopRule, callback_status
 from hydroilqr.ilqr.strategy import choose_strategy
@@ -437,11 +437,6 @@ def without_pool(differentiator: Differentiator) -> Differentiator:
             differentiator.inner, ParallelDifferentiator):
         return differentiator.with_inner(differentiator.inner.inner)
     return differentiator
-
-
-def problem_work(problem: Problem) -> int:
-    """A problem's size for ``pool_min_work``: knots x partials, N (ndx + nu)."""
-    return problem.horizon * (problem.dynamics.ndx + problem.nu)
 
 
 def solve(
