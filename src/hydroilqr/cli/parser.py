@@ -105,8 +105,9 @@ def _add_solver_arguments(parser: argparse.ArgumentParser) -> None:
         "--strategy",
         choices=STRATEGIES,
         default=None,
-        help="portfolio (default): this solver and the paper's algorithm side by side, the "
-        "lower cost kept; single: this solver alone (vanilla: always single)",
+        help="portfolio (default): this solver, the paper's algorithm and (small problems) "
+        "keypoint scouts side by side, losers cut, the lowest cost kept; single: this solver "
+        "alone (vanilla: always single)",
     )
     g.add_argument(
         "--derivatives",
