@@ -6,11 +6,12 @@ subject to   x_0 fixed,  x_{k+1} = f(x_k, u_k),  u_lower <= u_k <= u_upper
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_vector, brief, normalized, positive_int
+from hydroilqr.core.errors import InputError, as_vector, normalized, positive_int, real_array
 from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from hydroilqr.model.dynamics import DrakeDynamics
 
@@ -49,6 +50,7 @@ class Problem:
     def __post_init__(self) -> None:
         dyn = self.dynamics
         object.__setattr__(self, "horizon", positive_int("horizon", self.horizon))
+        check_horizon_fits(self.horizon, dyn.state_space.nx, dyn.ndx, dyn.nu)
         x0 = normalized(dyn.state_space, "x0", as_vector("x0", self.x0, dyn.nx))
         object.__setattr__(self, "x0", x0)
         if not isinstance(self.running_cost, RunningCost):
@@ -103,14 +105,16 @@ class Problem:
         return bool(np.any(np.isfinite(self.u_lower)) or np.any(np.isfinite(self.u_upper)))
 
     def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
-        """Total cost of a trajectory (xs (N+1, nx), us (N, nu))."""
-        return float(
-            np.sum(self.running_cost.values(xs[:-1], us)) + self.terminal_cost.value(xs[-1])
-        )
+        """Total cost of a trajectory (xs (N+1, nx), us (N, nu)); +inf where it overflows."""
+        # An overflow is +inf, which the solver rejects (a trial) or reports (the initial guess);
+        # numpy's warning would add nothing but a multi-line message.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return float(np.sum(self.running_cost.values(xs[:-1], us))
+                         + self.terminal_cost.value(xs[-1]))
 
     def check_inputs(self, us) -> np.ndarray:
         """Validates an input trajectory (N, nu) and clips it to the bounds."""
-        arr = np.asarray(us, dtype=float)
+        arr = real_array("initial inputs", us)
         if arr.shape != (self.horizon, self.nu):
             raise InputError(
                 f"initial inputs must have shape ({self.horizon}, {self.nu}), got {arr.shape}"
@@ -151,13 +155,45 @@ class Problem:
         }
 
 
+def solver_bytes(horizon: int, nx: int, ndx: int, nu: int) -> int:
+    """About how many bytes a solve's per-knot arrays take: Jacobians, gains, cost expansions
+    and value-function blocks (ndx^2 and ndx nu each, three of them), trajectories."""
+    per_knot = 3 * ndx * ndx + 3 * ndx * nu + nu * nu + 2 * nx + 2 * nu
+    return 8 * int(horizon) * per_knot
+
+
+def _memory_bytes() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, OSError, ValueError):  # not a POSIX system
+        return None
+
+
+def check_horizon_fits(horizon: int, nx: int, ndx: int, nu: int, name: str = "horizon") -> None:
+    """Refuses a horizon whose arrays cannot fit in this machine's memory (before numpy fails
+    with a MemoryError somewhere inside the solve).
+
+    Raises:
+        InputError: Naming the horizon, the size it needs and the memory there is.
+    """
+    need, have = solver_bytes(horizon, nx, ndx, nu), _memory_bytes()
+    if have is not None and need > have:
+        raise InputError(f"{name} {horizon} needs about {_size(need)} for the solver's "
+                         f"per-knot arrays, more than this machine's {_size(have)} of memory")
+
+
+def _size(count: float) -> str:
+    for unit in ("bytes", "KB", "MB", "GB", "TB"):
+        if count < 1000:
+            return f"{count:.3g} {unit}"
+        count /= 1000
+    return f"{count:.3g} PB"
+
+
 def _bound(name: str, value, default: np.ndarray, nu: int) -> np.ndarray:
     if value is None:
         return default.copy()
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric, got {brief(value)}") from exc
+    arr = real_array(name, value)
     if arr.ndim == 0:
         arr = np.full(nu, float(arr))
     if arr.shape != (nu,):

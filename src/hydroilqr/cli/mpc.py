@@ -18,7 +18,7 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _push,
 )
-from hydroilqr.cli.view import _check_renderer, _even_knots, _filmstrip
+from hydroilqr.cli.view import _check_filmstrip, _check_renderer, _even_knots, _filmstrip
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import InputError
 from hydroilqr.ilqr.options import SolverOptions
@@ -49,10 +49,10 @@ def add_parser(subparsers) -> None:
 
 def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
     """The flags of the run itself, between the example's and the solver's."""
-    ex_p.add_argument("--resolves", type=_positive_int, default=100,
-                      help="number of windows solved (100)")
-    ex_p.add_argument("--shift", type=_positive_int, default=4,
-                      help="steps executed per resolve (4)")
+    ex_p.add_argument("--resolves", type=_positive_int, default=None,
+                      help="number of windows solved (100, or the spec's [mpc] resolves)")
+    ex_p.add_argument("--shift", type=_positive_int, default=None,
+                      help="steps executed per resolve (4, or the spec's [mpc] shift)")
     ex_p.add_argument("--first-iterations", type=_positive_int, default=None, metavar="N",
                       help="iteration cap of the first window, solved from the initial "
                       "guess (default: --max-iterations)")
@@ -112,8 +112,9 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_dir(args.output or Path("results") / f"{example.name}-mpc")
     options = _options(args)
     setup = example.receding_horizon(args)
-    config = RecedingHorizonConfig(window=setup.window, shift=args.shift, resolves=args.resolves,
-                                   max_iterations=args.max_iterations or 5,
+    config = RecedingHorizonConfig(window=setup.window, shift=args.shift or setup.shift,
+                                   resolves=args.resolves or setup.resolves,
+                                   max_iterations=args.max_iterations or setup.iterations,
                                    first_max_iterations=args.first_iterations)
     # Results do not depend on the worker count: a run resumes on a machine with other cores.
     identity = {"example": example.name, "params": setup.identity,
@@ -130,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         plant = example.playback_system(setup.make_problem(0, setup.x0), args.execute_time_step)
     if args.filmstrip:
         _check_renderer()
+        _check_filmstrip("--filmstrip", args.filmstrip, config.resolves * config.shift + 1)
     # Everything that can be refused is checked before the progress bar starts.
     done = resolves_done(out, config, identity, identity_defaults, push) if args.resume else 0
     with ILQR(options) as solver, progress_bar(disable=args.no_progress) as bar:
@@ -180,17 +182,19 @@ def _run_files(args: argparse.Namespace, example, setup, config, options: Solver
     arrays = {"xs": result.xs, "us": result.us, "gains": result.gains,
               "iteration_times": result.iteration_times, "time_step": np.array(result.time_step),
               "contacts": contacts}
-    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta)
+    figures = {}  # in mpc.json's list of files, as the npz is
     nq = setup.dynamics.state_space.nq
     if setup.dynamics.state_space.quaternion_starts:
         v_des = setup.identity.get("v_des", 0.0)
-        files[out / "velocity.png"] = base_velocity_png(
+        figures["velocity.png"] = base_velocity_png(
             {f"v_des {v_des:g}": (times, result.xs[:, nq + 3], v_des)},
             title=f"{example.name}: forward base velocity")
     if contacts.size:
-        files[out / "gait.png"] = gait_diagram_png(times[:-1], contacts, ("FL", "FR", "HL", "HR"),
-                                                   title=f"{example.name}: foot contact")
-    if args.filmstrip:
+        feet = tuple(summary.pop("foot_names", ("FL", "FR", "HL", "HR")))
+        figures["gait.png"] = gait_diagram_png(times[:-1], contacts, feet,
+                                               title=f"{example.name}: foot contact")
+    files = bundle_files(out, MPC_NPZ, arrays, MPC_JSON, meta, figures)
+    if args.filmstrip:  # not listed: 'view --filmstrip' may write another one in its place
         files[out / "filmstrip.png"] = _filmstrip(
             example, setup.dynamics, result.xs, result.time_step, _even_knots(len(result.xs),
                                                                             args.filmstrip),

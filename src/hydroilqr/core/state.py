@@ -57,8 +57,10 @@ def quat_log(q: np.ndarray) -> np.ndarray:
     s = np.linalg.norm(vec, axis=-1, keepdims=True)
     angle = 2.0 * np.arctan2(s, w)
     small = s < 1e-8
-    scale = np.where(small, 2.0 / np.where(small, w, 1.0), angle / np.where(small, 1.0, s))
-    return scale * vec
+    # A zero quaternion (not a rotation) gives NaN here, without numpy's warnings.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(small, 2.0 / np.where(small, w, 1.0), angle / np.where(small, 1.0, s))
+        return scale * vec
 
 
 def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
@@ -77,6 +79,12 @@ def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     coef = np.where(small, 1.0 / 12.0,
                     1.0 / safe**2 - (1.0 + np.cos(safe)) / (2.0 * safe * np.sin(safe)))
     return np.eye(3) - 0.5 * hat + coef * (hat @ hat)
+
+
+#: Drake joint types whose velocities v are the tangent dq (q-dot = v, or a quaternion joint's
+#: world-frame angular and linear velocity): a Jacobian with respect to v is one with respect to
+#: dq. Others (roll-pitch-yaw floating, ball) need q-dot times :meth:`StateSpace.tangent_basis`.
+TANGENT_IS_V = frozenset({"revolute", "prismatic", "weld", "quaternion_floating"})
 
 
 @dataclass(frozen=True)

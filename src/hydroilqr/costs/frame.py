@@ -26,8 +26,14 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import FrameIndex, JacobianWrtVariable
 
-from hydroilqr.core.errors import InputError, as_array
-from hydroilqr.core.state import _quat_conj, _quat_mul, quat_log, so3_left_jacobian_inverse
+from hydroilqr.core.errors import MAX_WEIGHT, InputError, as_array, real_array
+from hydroilqr.core.state import (
+    TANGENT_IS_V,
+    _quat_conj,
+    _quat_mul,
+    quat_log,
+    so3_left_jacobian_inverse,
+)
 from hydroilqr.costs.base import CostTerm, TermExpansion
 from hydroilqr.model.dynamics import DrakeDynamics
 
@@ -61,7 +67,7 @@ def find_frame(plant, name: str):
 
 
 def _weight(name: str, value, size: int | None) -> np.ndarray | float:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim == 0 or size is None:
         if arr.ndim != 0:
             raise InputError(f"{name} must be a number, got shape {arr.shape}")
@@ -69,11 +75,13 @@ def _weight(name: str, value, size: int | None) -> np.ndarray | float:
         raise InputError(f"{name} must be a number or {size} numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise InputError(f"{name} must be finite and non-negative, got {arr.tolist()}")
+    if np.any(arr > MAX_WEIGHT):  # the cap of Q and R: beyond it a cost overflows to inf
+        raise InputError(f"{name} must be at most {MAX_WEIGHT:.0e}, got {np.max(arr):.3g}")
     return float(arr) if arr.ndim == 0 else arr
 
 
 def _per_knot(name: str, value, width: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim not in (1, 2) or arr.shape[-1] != width or (arr.ndim == 2 and len(arr) == 0):
         raise InputError(f"{name} must have shape ({width},) or (knots, {width}), got {arr.shape}")
     return as_array(name, arr, arr.shape)
@@ -83,9 +91,15 @@ def _quaternions(value) -> np.ndarray:
     """Unit quaternions (wxyz) (..., 4) of rotation targets given as quaternions or matrices."""
     if isinstance(value, RotationMatrix):
         value = value.matrix()
-    arr = np.asarray(value, dtype=float)
+    arr = real_array("rotation_target", value)
     if arr.shape[-2:] == (3, 3):
         mats = as_array("rotation_target", arr, arr.shape).reshape(-1, 3, 3)
+        # Drake checks orthonormality only in debug builds: a scaled or mirrored matrix would
+        # give a quaternion of some other rotation.
+        gram = np.swapaxes(mats, -1, -2) @ mats
+        if not (np.allclose(gram, np.eye(3), atol=1e-6) and np.all(np.linalg.det(mats) > 0)):
+            raise InputError("rotation_target matrices must be rotations (orthonormal, "
+                             "determinant +1)")
         try:
             quats = [RotationMatrix(m).ToQuaternion().wxyz() for m in mats]
         except RuntimeError as exc:
@@ -103,9 +117,7 @@ def rpy_quaternion(rpy) -> np.ndarray:
     return RollPitchYaw(np.asarray(rpy, dtype=float)).ToQuaternion().wxyz()
 
 
-#: Joints whose velocities are the tangent dq of :mod:`hydroilqr.core.state` (q-dot = v, or a
-#: quaternion joint's world-frame angular and linear velocity).
-_TANGENT_IS_V = frozenset({"revolute", "prismatic", "weld", "quaternion_floating"})
+_TANGENT_IS_V = TANGENT_IS_V  # see hydroilqr.core.state
 
 
 class _FrameTerm(CostTerm):

@@ -21,6 +21,7 @@ What model files contain is handled as follows:
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from typing import Literal, get_args
@@ -43,12 +44,13 @@ from pydrake.geometry import (
     SceneGraph,
     Shape,
     Sphere,
+    VolumeMesh,
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia, UnitInertia
 
-from hydroilqr.core.errors import InputError, check_choice
+from hydroilqr.core.errors import InputError, brief, check_choice, one_line
 
 Compliance = Literal["compliant", "rigid"]
 COMPLIANCES: tuple[str, ...] = get_args(Compliance)
@@ -56,7 +58,15 @@ PrimitiveShape = Literal["box", "sphere", "cylinder"]
 PRIMITIVE_SHAPES: tuple[str, ...] = get_args(PrimitiveShape)
 # Sizes each primitive takes: box (x, y, z) edge lengths, sphere (r), cylinder (r, length).
 SHAPE_SIZES = {"box": 3, "sphere": 1, "cylinder": 2}
+#: Largest primitive dimension, m (the paper's ground is 25 m; a kilometre is no contact problem).
+MAX_SIZE = 1e3
 MARKER_SIZE = 0.002
+#: Largest value of each material number. Far past anything physical (moduli are below 1e12 Pa,
+#: friction coefficients below about 2, dissipation below about 100 s/m), and far below where
+#: Drake's combinations overflow: it combines two frictions as 2 a b / (a + b), which aborts the
+#: process from 1.3e154 on.
+MATERIAL_LIMITS = {"modulus": 1e15, "dissipation": 1e4, "mu_static": 100.0, "mu_dynamic": 100.0,
+                   "resolution_hint": 1e3, "slab_thickness": 1e3}
 
 _logger = logging.getLogger("hydroilqr")
 
@@ -89,13 +99,13 @@ class ContactProperties:
         if not isinstance(self.compliance, str):
             raise InputError(f"compliance must be a string, got {self.compliance!r}")
         check_choice("compliance", self.compliance, COMPLIANCES)
-        _check_number("modulus", self.modulus, "Pa", positive=True)
+        check_material("modulus", self.modulus, "Pa", positive=True)
         if self.resolution_hint is not None:
-            _check_number("resolution_hint", self.resolution_hint, "m", positive=True)
-        _check_number("dissipation", self.dissipation, "s/m")
-        _check_number("slab_thickness", self.slab_thickness, "m", positive=True)
-        _check_number("mu_dynamic", self.mu_dynamic, "")
-        _check_number("mu_static", self.mu_static, "")
+            check_material("resolution_hint", self.resolution_hint, "m", positive=True)
+        check_material("dissipation", self.dissipation, "s/m")
+        check_material("slab_thickness", self.slab_thickness, "m", positive=True)
+        check_material("mu_dynamic", self.mu_dynamic)
+        check_material("mu_static", self.mu_static)
         if self.mu_dynamic > self.mu_static:
             raise InputError(f"friction needs mu_dynamic <= mu_static, got {self.mu_dynamic!r} > "
                              f"{self.mu_static!r}")
@@ -141,12 +151,27 @@ class ContactProperties:
         return ContactProperties(**values)
 
 
-def _check_number(name: str, value, unit: str, positive: bool = False) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
-    if not ok or value < 0 or (positive and value == 0):
+def check_material(name: str, value, unit: str = "", positive: bool = False,
+                   limit: float | None = None, label: str | None = None) -> float:
+    """A material number: finite, >= 0 (> 0 if ``positive``) and at most ``limit`` (default
+    :data:`MATERIAL_LIMITS` [name]); ``label`` names it in the error (default ``name``).
+
+    Raises:
+        InputError: ``"<label> must be a number > 0 and at most <limit> <unit>, got <value>"``.
+    """
+    limit = MATERIAL_LIMITS.get(name, np.inf) if limit is None else limit
+    ok = (isinstance(value, int | float | np.integer | np.floating)
+          and not isinstance(value, bool | np.bool_) and np.isfinite(value))
+    if not ok or value < 0 or (positive and value == 0) or value > limit:
         bound = "> 0" if positive else ">= 0"
-        raise InputError(f"{name} must be a number {bound}{' ' + unit if unit else ''}, "
-                         f"got {value!r}")
+        most = f" and at most {limit:g}" if np.isfinite(limit) else ""
+        raise InputError(f"{label or name} must be a number {bound}{most}"
+                         f"{' ' + unit if unit else ''}, got {brief(value)}")
+    return float(value)
+
+
+def _check_number(name: str, value, unit: str, positive: bool = False) -> None:
+    check_material(name, value, unit, positive, limit=np.inf)
 
 
 def _default_hint(shape: Shape) -> float | None:
@@ -191,7 +216,9 @@ def add_hydroelastic_properties(
 ) -> list[str]:
     """Gives hydroelastic properties to every collision geometry that has none.
 
-    Existing hydroelastic properties are kept (a model file's own tags win). Call it on a
+    Existing hydroelastic properties are kept, and so is every other property a model file
+    states (friction, dissipation: a file's own tags win; a friction of exactly 1, 1 is what
+    Drake's parsers give untagged geometry, and counts as not stated). Call it on a
     not-yet-finalized plant, after the models are added, e.g. in a system builder::
 
         Parser(plant).AddModels("arm.urdf")
@@ -242,8 +269,32 @@ def add_hydroelastic_properties(
                 _logger.info(notes[-1])
                 continue
             props = material.proximity_properties(shape)
+            _keep_file_values(current, props)
             scene_graph.AssignRole(source, geometry, props, RoleAssign.kReplace)
     return notes
+
+
+#: The friction Drake's URDF and SDF parsers give a collision whose file states none.
+PARSER_DEFAULT_FRICTION = (1.0, 1.0)
+
+
+def _keep_file_values(file_props: ProximityProperties, props: ProximityProperties) -> None:
+    """Every property the model file states (friction, dissipation, a modulus or hint without
+    a compliance type) replaces the material's in ``props``: the file's own tags win. Friction
+    equal to the parsers' default counts as not stated."""
+    for group in file_props.GetGroupNames():
+        for name in file_props.GetPropertiesInGroup(group):
+            try:
+                value = file_props.GetProperty(group, name)
+            except (RuntimeError, TypeError):  # a type pydrake does not bind: Drake's own
+                continue
+            if isinstance(value, CoulombFriction) and (
+                    value.static_friction(), value.dynamic_friction()) == PARSER_DEFAULT_FRICTION:
+                continue
+            if props.HasProperty(group, name):
+                props.UpdateProperty(group, name, value)
+            else:
+                props.AddProperty(group, name, value)
 
 
 def _bodies(plant: MultibodyPlant) -> list[Body]:
@@ -262,32 +313,92 @@ def describe_geometry(plant: MultibodyPlant, inspector, geometry: GeometryId) ->
             f"(model instance {instance!r})")
 
 
+def hydroelastic_kind(inspector, geometry: GeometryId) -> Compliance | None:
+    """``rigid`` or ``compliant`` for a geometry with hydroelastic properties (None without).
+
+    Read from the hydroelastic representation SceneGraph built (a surface mesh is rigid, a
+    volume mesh compliant); half spaces have none and are told apart by their modulus (pydrake
+    cannot read the compliance type itself).
+    """
+    props = inspector.GetProximityProperties(geometry)
+    if not has_hydroelastic(props):
+        return None
+    mesh = inspector.maybe_get_hydroelastic_mesh(geometry)
+    if mesh is not None:
+        return "compliant" if isinstance(mesh, VolumeMesh) else "rigid"
+    return "compliant" if props.HasProperty("hydroelastic", "hydroelastic_modulus") else "rigid"
+
+
+def _body_name(plant: MultibodyPlant, inspector, geometry: GeometryId) -> str:
+    body = plant.GetBodyFromFrameId(inspector.GetFrameId(geometry))
+    return "world" if body is None else body.name()
+
+
+# Drake's refusal of a rigid-rigid contact: "... two rigid objects (Sphere with id 20, Box with
+# id 26) ...".
+_RIGID_PAIR = re.compile(r"two rigid objects \((\w+) with id (\d+), (\w+) with id (\d+)\)")
+
+
+def drake_failure(plant: MultibodyPlant, scene_graph: SceneGraph, exc: Exception) -> str:
+    """Drake's error on one line; two rigid geometries in contact are named as a user can find
+    them (Drake gives shape types, internal ids and a point-contact fallback this library
+    refuses)."""
+    match = _RIGID_PAIR.search(str(exc))
+    if match is None:
+        return one_line(exc)
+    inspector = scene_graph.model_inspector()
+    ids = {g.get_value(): g for g in inspector.GetAllGeometryIds()}
+    names = [describe_geometry(plant, inspector, ids[int(i)]) if int(i) in ids else f"a {shape}"
+             for shape, i in (match.groups()[:2], match.groups()[2:])]
+    return (f"{names[0]} and {names[1]} touch and both are rigid: strict hydroelastic contact "
+            "needs one of them compliant (compliance = \"compliant\" in the spec's [contact] or "
+            "[[contact.bodies]], or a compliant ContactProperties in the builder)")
+
+
 def check_hydroelastic(plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
-    """Raises if a geometry that can collide lacks hydroelastic properties (strict contact).
+    """Raises if strict hydroelastic contact cannot compute a pair that can collide: a
+    geometry without hydroelastic properties, or two rigid geometries.
 
     A geometry can collide when some pair it is in is not filtered out; checked on the finalized
-    plant, where Drake has filtered welded and adjacent bodies.
+    plant, where Drake has filtered welded and adjacent bodies (and the spec's selection has
+    filtered more). Found here, not mid-solve, where Drake would stop at the first touch.
 
     Raises:
-        InputError: Naming the first such geometry, how many more there are, and the fix.
+        InputError: Naming the first such geometry or pair, how many more there are, and the
+            keys that fix it.
     """
     inspector = scene_graph.model_inspector()
+    candidates = sorted(inspector.GetCollisionCandidates(),
+                        key=lambda pair: sorted(g.get_value() for g in pair))
     seen, missing = set(), []
-    for pair in inspector.GetCollisionCandidates():
+    for pair in candidates:
         for geometry in pair:
             if geometry in seen:
                 continue
             seen.add(geometry)
             if not has_hydroelastic(inspector.GetProximityProperties(geometry)):
                 missing.append(geometry)
-    if not missing:
-        return
-    missing.sort(key=lambda g: g.get_value())
-    more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
-    raise InputError(
-        f"{describe_geometry(plant, inspector, missing[0])} can collide but has no hydroelastic "
-        f"properties{more}: add a [contact] table to the spec, or call "
-        "hydroilqr.model.contact.add_hydroelastic_properties(plant, scene_graph) in the builder")
+    if missing:
+        missing.sort(key=lambda g: g.get_value())
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise InputError(
+            f"{describe_geometry(plant, inspector, missing[0])} can collide but has no "
+            f"hydroelastic properties{more}: add a [contact] table to the spec, or call "
+            "hydroilqr.model.contact.add_hydroelastic_properties(plant, scene_graph) in the "
+            "builder")
+    rigid = [(a, b) for a, b in candidates
+             if hydroelastic_kind(inspector, a) == hydroelastic_kind(inspector, b) == "rigid"]
+    if rigid:
+        names = sorted({tuple(sorted((_body_name(plant, inspector, a),
+                                      _body_name(plant, inspector, b)))) for a, b in rigid})
+        a, b = names[0]
+        more = f" (and {len(names) - 1} more body pairs)" if len(names) > 1 else ""
+        raise InputError(
+            f"bodies {a!r} and {b!r} are both rigid and can touch, which strict hydroelastic "
+            f"contact cannot compute{more}: make one compliant ([[contact.bodies]] body = "
+            f"\"{b}\", compliance = \"compliant\"), take one out of contact ([[contact.bodies]] "
+            f"body = \"{b}\", contact = false) or exclude the pair ([[contact.exclude]] "
+            f"bodies = [\"{a}\", \"{b}\"])")
 
 
 def primitive_shape(shape: str, size) -> Shape:
@@ -298,9 +409,12 @@ def primitive_shape(shape: str, size) -> Shape:
     check_choice("shape", shape, PRIMITIVE_SHAPES)
     values = np.atleast_1d(np.asarray(size, dtype=float)) if _numeric(size) else None
     count = SHAPE_SIZES[shape]
+    shown = values.tolist() if values is not None else brief(size)  # [0.1], not np.float64(0.1)
     if (values is None or values.ndim != 1 or values.shape[0] != count
             or not np.all(np.isfinite(values)) or np.any(values <= 0)):
-        raise InputError(f"a {shape}'s size must be {count} positive numbers (m), got {size!r}")
+        raise InputError(f"a {shape}'s size must be {count} positive numbers (m), got {shown}")
+    if np.any(values > MAX_SIZE):  # the inertia of a larger one overflows
+        raise InputError(f"a {shape}'s size must be at most {MAX_SIZE:g} m, got {shown}")
     if shape == "box":
         return Box(*values)
     if shape == "sphere":
@@ -309,8 +423,9 @@ def primitive_shape(shape: str, size) -> Shape:
 
 
 def _numeric(value) -> bool:
-    items = value if isinstance(value, list | tuple) else [value]
-    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in items)
+    items = value if isinstance(value, list | tuple | np.ndarray) else [value]
+    return all(isinstance(v, int | float | np.integer | np.floating)
+               and not isinstance(v, bool | np.bool_) for v in items)
 
 
 def solid_inertia(shape: Shape, mass: float) -> SpatialInertia:

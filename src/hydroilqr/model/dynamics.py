@@ -12,10 +12,9 @@ actuator, in actuator-index order).
 
 from __future__ import annotations
 
-import numbers
 import pickle
 from dataclasses import dataclass, replace
-from typing import Literal, Protocol, get_args
+from typing import Protocol
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
@@ -27,18 +26,19 @@ from hydroilqr.core.errors import (
     DynamicsError,
     InputError,
     as_vector,
-    brief,
-    check_choice,
     one_line,
 )
-from hydroilqr.core.state import StateSpace
-from hydroilqr.model.contact import check_hydroelastic
+from hydroilqr.core.state import TANGENT_IS_V, StateSpace
+from hydroilqr.model.contact import check_hydroelastic, drake_failure
+from hydroilqr.model.dynamics_config import (  # noqa: F401 (re-exported)
+    CONTACT_APPROXIMATIONS,
+    CONTACT_MODELS,
+    MAX_TIME_STEP,
+    ContactApproximation,
+    ContactModel,
+    DynamicsConfig,
+)
 from hydroilqr.model.recipes import register_system, system_from_recipe
-
-ContactApproximation = Literal["lagged", "sap", "similar"]
-ContactModel = Literal["hydroelastic", "hydroelastic_with_fallback", "point"]
-CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
-CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
 
 
 def _first_bad(values: np.ndarray) -> str:
@@ -82,42 +82,6 @@ class SystemBuilder(Protocol):
 
     def __call__(self, plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
         """Populates ``plant`` (not finalized) and registers its geometry with ``scene_graph``."""
-
-
-@dataclass(frozen=True)
-class DynamicsConfig:
-    """How the plant is discretized.
-
-    Attributes:
-        time_step: Discrete step dt in seconds (> 0).
-        contact_approximation: Drake's discrete contact solver: ``lagged`` (default; convex,
-            smooth in the state), ``sap`` or ``similar``.
-        contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
-            silent fallback to point contact), ``hydroelastic_with_fallback`` or ``point``.
-        effort_limits: Whether the plant enforces its actuators' effort limits. Drake clamps
-            the actuation to them inside the step, so a problem without input bounds must use
-            False (the limits are lifted on the plant; ``u_lower``/``u_upper`` still report
-            the model's limits).
-    """
-
-    time_step: float
-    contact_approximation: ContactApproximation = "lagged"
-    contact_model: ContactModel = "hydroelastic"
-    effort_limits: bool = True
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.effort_limits, bool | np.bool_):
-            raise InputError(
-                f"effort_limits must be true or false, got {brief(self.effort_limits)}")
-        if isinstance(self.time_step, bool) or not isinstance(self.time_step, numbers.Real):
-            raise InputError(
-                f"time_step must be a positive number of seconds, got {brief(self.time_step)}")
-        if not (np.isfinite(self.time_step) and self.time_step > 0.0):
-            raise InputError(
-                f"time_step must be a positive number of seconds, got {self.time_step}"
-            )
-        check_choice("contact approximation", self.contact_approximation, CONTACT_APPROXIMATIONS)
-        check_choice("contact model", self.contact_model, CONTACT_MODELS)
 
 
 def _state_space_of(plant: MultibodyPlant) -> StateSpace:
@@ -332,7 +296,7 @@ class DrakeDynamics:
         try:
             x_next = self.plant.EvalUniquePeriodicDiscreteUpdate(self._plant_context).value()
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
         return x_next.copy()  # a view of Drake's cache, which the next step overwrites
@@ -391,7 +355,7 @@ class DrakeDynamics:
         try:
             out = plant_ad.EvalUniquePeriodicDiscreteUpdate(plant_context_ad).value()
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         value = ExtractValue(out)[:, 0]
         if not np.isfinite(value).all():
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
@@ -407,7 +371,7 @@ class DrakeDynamics:
         try:
             return self.plant.get_contact_results_output_port().Eval(self._plant_context)
         except RuntimeError as exc:
-            raise DynamicsError(one_line(exc)) from exc
+            raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
 
     def contact_pairs(self, x: np.ndarray, u: np.ndarray) -> list[tuple[str, str, int]]:
         """(body, body, number of contact-surface faces) for each hydroelastic contact of a step."""
@@ -442,11 +406,16 @@ class DrakeDynamics:
 
         Pairs whose distance Drake cannot compute (e.g. half space vs box) are left out.
         ``gradients`` adds d distance / d dx from the closest points' translational Jacobians
-        along the contact normal (tangent coordinates: world-frame rotations, as Drake's v).
+        along the contact normal, in the tangent coordinates of :mod:`hydroilqr.core.state`:
+        Drake's v where v is the tangent dq (:data:`TANGENT_IS_V`), else q-dot times the
+        tangent basis (roll-pitch-yaw floating and ball joints, whose v is an angular velocity).
         """
         from pydrake.multibody.tree import JacobianWrtVariable
 
         x = as_vector("x", x, self.nx)
+        simple = all(self.plant.get_joint(i).type_name() in TANGENT_IS_V
+                     for i in self.plant.GetJointIndices())
+        wrt = JacobianWrtVariable.kV if simple else JacobianWrtVariable.kQDot
         self._set_state(x)
         sg_context = self.scene_graph.GetMyContextFromRoot(self._context)
         query = self.scene_graph.get_query_output_port().Eval(sg_context)
@@ -465,11 +434,12 @@ class DrakeDynamics:
                     frame = self.plant.GetBodyFromFrameId(inspector.GetFrameId(gid)).body_frame()
                     p_FC = inspector.GetPoseInFrame(gid) @ p_GC
                     jacobians.append(self.plant.CalcJacobianTranslationalVelocity(
-                        self._plant_context, JacobianWrtVariable.kV, frame, p_FC, world, world))
+                        self._plant_context, wrt, frame, p_FC, world, world))
                 # nhat_BA_W points from B to A: moving A's point along it grows the distance.
+                row = pair.nhat_BA_W @ (jacobians[0] - jacobians[1])
+                nq, nv = self.state_space.nq, self.state_space.nv
                 gradient = np.zeros(self.ndx)
-                gradient[: self.plant.num_velocities()] = pair.nhat_BA_W @ (
-                    jacobians[0] - jacobians[1])
+                gradient[:nv] = row if simple else row @ self.state_space.tangent_basis(x)[:nq, :nv]
             out.append(PairDistance(self._geometry_body_name(inspector, a),
                                     self._geometry_body_name(inspector, b),
                                     float(pair.distance), gradient))

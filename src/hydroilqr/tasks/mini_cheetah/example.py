@@ -8,6 +8,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from hydroilqr.model.contact import MATERIAL_LIMITS
 from hydroilqr.models.ground import GROUND_SHAPES
 from hydroilqr.models.mini_cheetah import BODY_MODULUS, FOOT_RESOLUTION_HINT
 from hydroilqr.problem import Problem
@@ -26,7 +27,8 @@ class MiniCheetahExample(Example):
 
     name = "mini-cheetah"
     filmstrip_follow = True
-    description = "Mini Cheetah: one 0.2 s window from standing (use 'hydroilqr mpc' for gaits)"
+    description = ("Mini Cheetah: one window (0.2 s by default) from standing (use 'hydroilqr "
+                   "mpc' for gaits)")
     mpc_description = ("Mini Cheetah gait discovery: windows (0.2 s by default) solved one "
                        "after another, each shifted and warm-started (--resolves of them)")
 
@@ -59,7 +61,7 @@ class MiniCheetahExample(Example):
 
     def build(self, args: argparse.Namespace) -> tuple[Problem, np.ndarray]:
         task = MiniCheetahTask(MiniCheetahParams(
-            v_des=args.v_des, contact_approximation=args.contact_approximation,
+            v_des=args.v_des, window=args.window, contact_approximation=args.contact_approximation,
             builder=_builder(args), ramp_time=args.ramp, **_prior_args(args)))
         return task.window_problem(0, task.x0), task.initial_guess()
 
@@ -100,8 +102,10 @@ def _friction_pair(text: str) -> tuple[float, float]:
         pair = tuple(float(v) for v in text.split(","))
     except ValueError:
         pair = ()
-    if len(pair) != 2:
-        raise argparse.ArgumentTypeError(f"expected MU_D,MU_S (two numbers), got {text!r}")
+    limit = MATERIAL_LIMITS["mu_static"]
+    if len(pair) != 2 or not all(0.0 <= v <= limit for v in pair):
+        raise argparse.ArgumentTypeError(f"expected MU_D,MU_S (two numbers in [0, {limit:g}]), "
+                                         f"got {text!r}")
     return pair
 
 

@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_array, as_vector, check_choice
+from hydroilqr.core.errors import (
+    MAX_WEIGHT,
+    InputError,
+    as_array,
+    as_vector,
+    check_choice,
+    real_array,
+)
 from hydroilqr.costs.base import CostSum, RunningCost, TerminalCost, TerminalCostSum
 from hydroilqr.costs.frame import (
     FrameOrientationTerm,
@@ -15,8 +22,9 @@ from hydroilqr.costs.frame import (
 )
 from hydroilqr.costs.quadratic import QuadraticRunningCost, QuadraticTerminalCost, StateTerm
 from hydroilqr.model.dynamics import DrakeDynamics, DynamicsConfig
-from hydroilqr.model.statics import gravity_compensation_input
-from hydroilqr.problem import Problem
+from hydroilqr.model.selection import overlap_message, self_overlaps
+from hydroilqr.model.statics import static_balance_input
+from hydroilqr.problem import Problem, check_horizon_fits
 from hydroilqr.tasks.spec.builder import builder_from_spec
 from hydroilqr.tasks.spec.parse import FRAME_COST_KEYS, _nonnegative, _positive, _table
 
@@ -42,17 +50,19 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
     time_step = dynamics.time_step
     space, nu = dynamics.state_space, dynamics.nu
     n = _positive("horizon", horizon if horizon is not None else prob.get("horizon", 50), int)
+    check_horizon_fits(n, space.nx, space.ndx, nu)  # before the initial guess is tiled
     for key in ("x0", "Q", "Qf"):
         if key not in prob:
             raise InputError(f"[problem] needs {key} (see 'hydroilqr solve model --describe')")
     x0 = as_vector("x0", prob["x0"], space.nx)
     x_nom = as_vector("x_nom", prob.get("x_nom", x0), space.nx)
+    check_start(dynamics, x0)
 
     def inputs(key: str, value) -> np.ndarray:
         if isinstance(value, str):
             check_choice(key, value, ("zero", "gravity"))
             if value == "gravity":
-                return gravity_compensation_input(dynamics.plant, x0)
+                return static_balance_input(dynamics, x0)
             return np.zeros(nu)
         return as_vector(key, value, nu)
 
@@ -63,9 +73,9 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                       and not any(isinstance(g, list) for g in guess))
     us0 = (np.tile(inputs("initial_guess", guess), (n, 1)) if held
            else as_array("initial_guess", guess, (n, nu)))
-    running = QuadraticRunningCost(space, nu, time_step * _weight(prob["Q"]),
-                                   time_step * _weight(prob.get("R", 0.0)), x_nom, u_nom)
-    terminal = QuadraticTerminalCost(space, _weight(prob["Qf"]), x_nom)
+    running = QuadraticRunningCost(space, nu, time_step * _weight("Q", prob["Q"]),
+                                   time_step * _weight("R", prob.get("R", 0.0)), x_nom, u_nom)
+    terminal = QuadraticTerminalCost(space, _weight("Qf", prob["Qf"]), x_nom)
     running, terminal = add_frame_terms(spec.get("cost", {}), dynamics, n, running, terminal)
     bounds = {} if limits else {"u_lower": -np.inf, "u_upper": np.inf}
     problem = Problem(dynamics, x0, n, running, terminal, name="model",
@@ -73,6 +83,14 @@ def problem_from_spec(spec: dict, contact_approximation: str = "lagged",
                                            "contact_approximation": contact_approximation}},
                       **bounds)
     return problem, np.clip(us0, problem.u_lower, problem.u_upper)
+
+
+def check_start(dynamics: DrakeDynamics, x0: np.ndarray) -> None:
+    """Refuses a start state where two bodies of one model instance overlap (vendors' meshes
+    of neighbouring links often do): each step would start with a large internal force."""
+    overlaps = self_overlaps(dynamics, dynamics.state_space.normalize(x0))
+    if overlaps:
+        raise InputError(overlap_message(overlaps))
 
 
 def add_frame_terms(cost: dict, dynamics: DrakeDynamics, horizon: int, running: RunningCost,
@@ -108,14 +126,14 @@ def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, h
     """The running and terminal terms of one ``[[cost.frame]]`` entry."""
     weights = {k: _nonnegative(k, entry.get(k, 0.0)) for k in
                ("weight", "terminal_weight", "rotation_weight", "terminal_rotation_weight")}
+    for key, value in weights.items():
+        if value > MAX_WEIGHT:  # the cap of Q: beyond it the cost overflows to inf
+            raise InputError(f"{key} must be at most {MAX_WEIGHT:.0e}, got {value:.3g}")
     if "target" not in entry and "rotation_target" not in entry:
         raise InputError("needs a target or a rotation_target")
     dt, run, end = dynamics.time_step, [], []
     if "target" in entry:
-        try:
-            target = np.asarray(entry["target"], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError("target must be 3 numbers or a list of 3-vectors") from exc
+        target = real_array("target", entry["target"])
         if target.ndim == 2 and len(target) != horizon + 1:
             raise InputError(f"a target per knot needs N + 1 = {horizon + 1} rows (knots 0..N), "
                              f"got {len(target)}")
@@ -148,12 +166,9 @@ def _frame_entry(entry: dict, frame: str, label: str, dynamics: DrakeDynamics, h
     return run, end
 
 
-def _weight(value):
+def _weight(name: str, value):
     """A weight as given (scalar, diagonal list or matrix), checked later by the cost."""
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"a weight must be numbers, got {value!r}") from exc
+    return real_array(name, value)
 
 
 def terminal_errors(terminal: TerminalCost, x: np.ndarray) -> dict:
