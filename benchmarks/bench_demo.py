@@ -27,7 +27,7 @@ def _run(args: list[str], out: Path) -> dict:
                            *args, "-o", str(out)], capture_output=True, text=True, check=True)
     wall = time.perf_counter() - start
     line = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {"wall_s": wall, "solve_s": line["solve_time_s"], "cost": line["cost"],
+    return {"wall_s": wall, "solve_s": line["solve_time"], "cost": line["cost"],
             "iterations": line["iterations"], "member": line.get("member")}
 
 

@@ -121,8 +121,10 @@ def test_trials_still_running_after_an_accepted_step_are_cancelled(tmp_path):
     from hydroilqr.ilqr.line_search import _line_search
 
     log = tmp_path / "steps.log"
-    # The full step here takes 0.1 s, the workers have started the smaller one by then.
-    problem = fake_problem(SlowInWorkers(str(log), delay=0.02, owner_delay=0.005))
+    # The full step here takes 0.1 s, the workers have started the smaller one by then; a
+    # worker's step takes 0.05 s, so a trial runs 1 s to the horizon if nobody cancels it (and a
+    # loaded machine's late cancel still leaves it well short).
+    problem = fake_problem(SlowInWorkers(str(log), delay=0.05, owner_delay=0.005))
     solver = ILQR(Single(regularization="none"), differentiator=FakeJacobian())
     state = solver.start(problem)
     state.A, state.B = FakeJacobian().jacobians(problem.dynamics, state.xs, state.us)
