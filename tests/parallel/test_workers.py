@@ -148,7 +148,10 @@ def test_cli_second_signal_exits_at_once_writing_nothing(tmp_path):
         assert len(helpers) >= 2, proc.poll()
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
-        time.sleep(0.05)
+        # Far enough apart that the two are not one: a signal that arrives while the first is
+        # still pending (the main thread inside a long Drake call, on a loaded machine) merges
+        # with it, and the solve then writes its best so far as after one.
+        time.sleep(0.5)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 128 + signal.SIGTERM, err

@@ -381,7 +381,11 @@ def test_portfolio_bookkeeping_round_trips_and_old_files_load(tmp_path):
     options = SolverOptions(derivative_method="forward", max_iterations=1, strategy="portfolio")
     with ILQR(options) as solver:
         result = solver.solve(problem)
-    assert result.policy_time > 0.0 and result.member and len(result.members) == 2
+    from hydroilqr.ilqr.portfolio import DEFAULT_MEMBERS
+
+    joined = [m.name for m in DEFAULT_MEMBERS if m.joins(problem)]  # all four on a cart-pole
+    assert result.policy_time > 0.0 and result.member in joined
+    assert [m["name"] for m in result.members] == joined
     out = save_result(tmp_path / "portfolio", result, problem, options)
     r = load_result(out).result
     assert r.policy_time == result.policy_time
