@@ -196,7 +196,8 @@ def test_a_stalled_leader_stops_once_another_member_has():
     solver = ILQR(Single(), differentiator=FakeJacobian())
     capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})  # one tiny step
     crawl = Member("crawl", {"mu_init": 1e5, "mu_factor": 1.001, "rel_cost_tolerance": 0.0})
-    result = Portfolio(solver, (capped, crawl)).solve(problem)
+    rule = CancelRule(stall_leader=True)
+    result = Portfolio(solver, (capped, crawl), rule=rule).solve(problem)
     summary = {m["name"]: m for m in result.members}
     assert result.member == "crawl" and summary["crawl"]["status"] == "stalled"
     assert result.status is SolveStatus.CONVERGED
@@ -205,6 +206,21 @@ def test_a_stalled_leader_stops_once_another_member_has():
     assert summary["crawl"]["cost"] < summary["capped"]["cost"]
     alone = solve_single(problem, Single(**crawl.changes))
     assert alone.iterations > 3 and alone.cost < result.cost  # it would have gone on
+
+
+def test_by_default_a_leader_on_a_plateau_runs_to_its_own_end():
+    # The stalled-leader stop is off by default: a leader's slow stretch is not its end (the
+    # Kinova lift's damped member crept at 43 for 8 iterations, then fell to 2.96 alone).
+    problem = fake_problem(NONLINEAR)
+    solver = ILQR(Single(), differentiator=FakeJacobian())
+    capped = Member("capped", {"max_iterations": 1, "mu_init": 1e8})
+    crawl = Member("crawl", {"mu_init": 1e5, "mu_factor": 1.001, "rel_cost_tolerance": 0.0})
+    result = Portfolio(solver, (capped, crawl)).solve(problem)
+    alone = solve_single(problem, Single(**crawl.changes))
+    summary = {m["name"]: m for m in result.members}
+    assert result.member == "crawl" and summary["crawl"]["status"] == alone.status.value
+    assert result.iterations == alone.iterations > CancelRule().window
+    assert result.cost == alone.cost
 
 
 def test_a_reference_member_leading_runs_to_its_own_end():

@@ -15,10 +15,13 @@ A member that does not hold the lowest cost is cut once the gap to that cost is 
 Costs only decrease, so the lowest cost any member holds now bounds the portfolio's result from
 above. No member is cut before ``window`` iterations; a leader is never cut.
 
-With ``stall_leader``, a leader (other than a reference member) whose last ``window``
-iterations gained less than ``stall_progress`` of its cost, and whose model expects no more of
-a step either, stops as converged once another member has stopped on its own: it is polished
-no further.
+With ``stall_leader`` (off by default), a leader (other than a reference member) whose last
+``window`` iterations gained less than ``stall_progress`` of its cost, and whose model expects
+no more of a step either, stops as converged once another member has stopped on its own: it is
+polished no further. Off, because a leader's plateau is not its end: on the Kinova lift in
+target mode the damped member gained 1.13 of 44 in 8 iterations, was stopped at 43.07 (20 cm
+from the target), and alone went on to 2.96 (8.6 mm) after 92; in real suite runs 23 of the 24
+leaders it stopped would have ended lower.
 
 The defaults were chosen offline on full runs of every candidate member over the robustness
 suite and a held-out draw (``benchmarks/bench_member_runs.py``, then
@@ -44,7 +47,8 @@ class CancelRule:
         horizon: Iterations (>= 1) the pace is extrapolated over (at most those left).
         expected: E >= 0: the model's promise (predicted reduction per unit step) counts E
             times.
-        stall_leader: Stop a stalled leader once another member has stopped.
+        stall_leader: Stop a stalled leader once another member has stopped (off: see the
+            module docstring).
         stall_progress: Relative gain over ``window`` iterations below which a leader stalls.
     """
 
@@ -52,7 +56,7 @@ class CancelRule:
     window: int = 8
     horizon: int = 50
     expected: float = 0.3
-    stall_leader: bool = True
+    stall_leader: bool = False
     stall_progress: float = 0.03
 
     def __post_init__(self) -> None:
