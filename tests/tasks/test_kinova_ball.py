@@ -26,10 +26,11 @@ def forward_solve():
     # depending on Drake's version (1.51 yes, 1.58 no). A 1000 weight pulls the ball towards
     # the target from the first iterations on both.
     problem = make_problem(scenario="forward", horizon=20, target_weight=1000.0)
-    # Solved until the stop rule says converged (the default cap of 100 is far: 16 iterations
-    # on Drake 1.51, 3 on 1.58), so the playback checks hold for the plan the solver stands by
-    # rather than for one a cap picked.
-    options = SolverOptions(derivative_method="autodiff")
+    # Solved until the stop rule says converged, so the playback checks hold for the plan the
+    # solver stands by rather than for one a cap picked: the damped member creeps from 41.5 to
+    # 3.71 and converges after 191 iterations on Drake 1.51 (the default cap of 100 stops it at
+    # 3.80; the portfolio's stalled-leader stop, now off, used to end it early).
+    options = SolverOptions(derivative_method="autodiff", max_iterations=300)
     result = ILQR(options).solve(problem, gravity_compensation(problem))
     return problem, result
 
