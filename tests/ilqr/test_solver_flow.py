@@ -5,7 +5,9 @@ branch must leave (statuses, mu schedule, counters, the returned policy).
 """
 
 import itertools
+import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -87,6 +89,21 @@ def test_full_step_with_negligible_relative_progress_converges():
         assert r.actual_reduction / (r.cost + r.actual_reduction) >= options.rel_cost_tolerance
 
 
+@pytest.mark.parametrize("regularization", ["control", "state"])
+def test_a_heavily_damped_full_step_is_not_convergence(regularization):
+    # Issue 24, bug 2: from mu_init = 1e6 the first full step lowers the cost by < 1e-4 of it
+    # because it is damped; the relative-progress tests, like the expected-reduction one, only
+    # count while mu < 1 (it used to stop "converged" after one iteration at 1034.9).
+    damped, _ = solve(fake_problem(NONLINEAR), Single(mu_init=1e6, regularization=regularization))
+    usual, _ = solve(fake_problem(NONLINEAR), Single(regularization=regularization))
+    first = damped.history[0]
+    assert first.step_size == 1.0 and first.regularization == 1e6
+    assert first.actual_reduction / (first.cost + first.actual_reduction) < 1e-4
+    assert damped.converged and damped.iterations > 3
+    assert damped.cost == pytest.approx(usual.cost, rel=1e-6)
+    assert damped.history[-1].regularization < 1.0
+
+
 def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
     result, _ = solve(fake_problem(FAILS_ABOVE_2), Single(regularization="none",
                                                                   max_iterations=3))
@@ -94,6 +111,35 @@ def test_drake_failure_in_a_trial_rejects_that_trial_and_backtracks():
     assert first.accepted and first.step_size == 0.5 and first.line_search_trials == 2
     assert np.all(np.abs(result.us) <= 2.0)
     assert result.status is SolveStatus.MAX_ITERATIONS and result.iterations == 3
+
+
+def test_trials_still_running_after_an_accepted_step_are_cancelled(tmp_path):
+    # Issue 24, bug 8: after the line search took the full step (tried here), the workers'
+    # smaller trials kept rolling out to the horizon, and the next iteration queued behind them.
+    from systems import SlowInWorkers
+
+    from hydroilqr.ilqr.line_search import _line_search
+
+    log = tmp_path / "steps.log"
+    # The full step here takes 0.1 s, the workers have started the smaller one by then; a
+    # worker's step takes 0.05 s, so a trial runs 1 s to the horizon if nobody cancels it (and a
+    # loaded machine's late cancel still leaves it well short).
+    problem = fake_problem(SlowInWorkers(str(log), delay=0.05, owner_delay=0.005))
+    solver = ILQR(Single(regularization="none"), differentiator=FakeJacobian())
+    state = solver.start(problem)
+    state.A, state.B = FakeJacobian().jacobians(problem.dynamics, state.xs, state.us)
+    bp, _, _ = solver._direction(problem, state, 0.0, 1.0)
+    with WorkerPool(2) as pool:
+        pool.warm_up(problem.dynamics)
+        log.write_text("")
+        accepted, eps, _, trials = _line_search(solver.options, problem, state.xs, state.us,
+                                                state.cost, bp, pool, speculate=True)
+        assert accepted is not None and eps == 1.0 and trials == 1  # the full step, here
+        # The other trial (eps = 1/2) was in a worker; let the pool go idle, then count.
+        for f in [pool.executor.submit(int) for _ in range(4)]:
+            f.result()
+    steps = len(log.read_text().split())
+    assert steps < N // 2, f"the cancelled trial still took {steps} of {N} steps"
 
 
 def test_trial_returns_infinite_cost_when_the_rollout_fails():
@@ -300,7 +346,7 @@ class _CountingExecutor(ThreadPoolExecutor):
 def test_a_solve_uses_only_the_workers_it_is_given(workers):
     problem = fake_problem(FAILS_ABOVE_2)
     register_system(problem.dynamics.recipe, problem.dynamics)
-    options = Single(mu_init=1e-3, max_iterations=6)
+    options = Single(mu_init=1e-3, max_iterations=6, pool_min_work=0)
     serial, _ = solve(problem, options)
     with _CountingExecutor(3) as executor:
         solver = ILQR(options, differentiator=FakeJacobian(), pool=WorkerPool(3, executor))
@@ -367,3 +413,76 @@ def test_options_accept_numpy_numbers():
     options = Single(workers=np.int64(2), mu_init=np.float32(1.0), final_policy=np.True_)
     assert type(options.workers) is int and options.workers == 2
     assert options.final_policy is True
+
+
+def test_time_limit_stops_with_the_best_so_far_and_its_policy():
+    problem = fake_problem(NONLINEAR)
+    full, _ = solve(problem, Single())
+    limited, _ = solve(problem, Single(time_limit=1e-9))  # spent after the first iteration
+    assert limited.status is SolveStatus.TIME_LIMIT and limited.iterations == 1
+    assert limited.cost == full.history[0].cost < limited.initial_cost
+    gains, _ = fresh_gains(problem, limited.xs, limited.us,
+                           limited.final_regularization)
+    np.testing.assert_allclose(limited.gains, gains, rtol=1e-12, atol=1e-12)
+    # The per-solve override, and a limit never reached changes nothing.
+    override, _ = solve(problem, Single(), time_limit=1e-9)
+    assert override.status is SolveStatus.TIME_LIMIT and override.iterations == 1
+    roomy, _ = solve(problem, Single(time_limit=3600.0))
+    assert roomy.status is full.status and np.array_equal(roomy.us, full.us)
+    with pytest.raises(InputError, match="time_limit"):
+        Single(time_limit=-1.0)
+    with pytest.raises(InputError, match="time_limit"):
+        solve(problem, Single(), time_limit=float("nan"))
+
+
+def test_a_callback_answering_a_status_stops_with_it():
+    result, _ = solve(fake_problem(NONLINEAR), Single(),
+                      callback=lambda r: SolveStatus.INTERRUPTED if r.iteration == 2 else None)
+    assert result.status is SolveStatus.INTERRUPTED and result.iterations == 2
+
+
+def test_a_problem_below_pool_min_work_runs_serially_and_alike():
+    # Issue 21, item 3: a system so small that its Jacobians cost less than the workers' start
+    # (and the shipping) runs serially; the results are the same either way.
+    from hydroilqr.ilqr.options import problem_work
+
+    problem = fake_problem(FAILS_ABOVE_2)
+    register_system(problem.dynamics.recipe, problem.dynamics)
+    work = problem_work(problem)
+    assert work == N * (2 + 1)
+    serial, _ = solve(problem, Single(mu_init=1e-3, max_iterations=6))
+    submitted = {}
+    for threshold in (work + 1, work, 0):
+        with _CountingExecutor(2) as executor:
+            options = Single(mu_init=1e-3, max_iterations=6, pool_min_work=threshold)
+            solver = ILQR(options, differentiator=FakeJacobian(), pool=WorkerPool(2, executor))
+            result = solver.solve(problem)
+        submitted[threshold] = executor.chunks + executor.trials
+        assert np.array_equal(result.xs, serial.xs) and result.cost == serial.cost
+        assert np.array_equal(result.gains, serial.gains)
+    assert submitted[work + 1] == 0 < submitted[work] == submitted[0]
+
+
+def test_the_solvers_own_pool_starts_in_the_background_and_is_used_once_warm():
+    from hydroilqr.tasks.cart_pole_wall import make_problem
+
+    problem = make_problem(horizon=30)  # 150 partial-knots
+    options = Single(max_iterations=4, derivative_method="forward")
+    serial = ILQR(options).solve(problem)
+    with ILQR(replace(options, workers=2)) as small:  # below the default pool_min_work
+        alike = small.solve(problem)
+        assert small.pool.executor._processes in (None, {})  # no worker was ever started
+    with ILQR(replace(options, workers=2, pool_min_work=0)) as solver:
+        state = solver.start(problem)
+        assert solver.pool_for(problem) is None  # starting: this step runs here
+        solver.iterate(state)
+        deadline = time.monotonic() + 120
+        while solver.pool_for(problem) is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert solver.pool_for(problem) is solver.pool  # warm: the next steps use it
+        while solver.iterate(state) is None:
+            pass
+        pooled = solver.finish(state)
+    for result in (alike, pooled):
+        assert np.array_equal(result.xs, serial.xs) and result.cost == serial.cost
+        assert np.array_equal(result.gains, serial.gains)

@@ -10,6 +10,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hydroilqr.core.errors import InputError
@@ -24,7 +25,8 @@ SOLVER_SCRIPT = textwrap.dedent("""
 
     if __name__ == "__main__":
         problem = make_problem(horizon=60)
-        options = SolverOptions(workers=2, max_iterations=200, derivative_method="forward")
+        options = SolverOptions(workers=2, max_iterations=200, derivative_method="forward",
+                                pool_min_work=0)
         with ILQR(options) as solver:
             solver.pool.warm_up(problem.dynamics)
             print("ready", flush=True)
@@ -100,18 +102,58 @@ def test_workers_die_with_a_killed_solver(tmp_path, sig):
         proc.wait()
 
 
-def test_cli_sigterm_shuts_the_pool_down_and_writes_nothing(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_cli_signal_writes_the_best_so_far_and_shuts_the_pool_down(tmp_path, sig):
+    # Issue 21, item 4: a real solve stopped by SIGTERM (or Ctrl-C) leaves a loadable result,
+    # status interrupted, with the policy of its trajectory; then exits 143 (130).
+    from hydroilqr.storage.results import load_result
+
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "hydroilqr.cli", "solve", "cart-pole-wall", "--workers", "2",
-         "--option", "max_iterations=500", "--option", "rel_cost_tolerance=0", "-o", str(out)],
+         "--option", "max_iterations=500", "--option", "rel_cost_tolerance=0", "--option",
+         "pool_min_work=0", "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        helpers = _processes_of(proc, 2)
+        assert len(helpers) >= 2, proc.poll()
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        stdout, err = proc.communicate(timeout=60)
+        assert proc.returncode == 128 + sig, err
+        assert "Traceback" not in err, err
+        assert "interrupted" in err
+        assert _wait_gone(helpers) == set()
+        loaded = load_result(out)
+        result = loaded.result
+        assert result.status.value == "interrupted" and '"interrupted"' in stdout
+        assert 0 < result.iterations < 500 * 2 and result.cost < result.initial_cost
+        assert {m["status"] for m in result.members} <= {"interrupted", "converged",
+                                                          "cancelled", "stalled"}
+        gains = loaded.policy().gains
+        assert gains.shape == (result.us.shape[0], 1, 4) and np.any(gains != 0.0)
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_cli_second_signal_exits_at_once_writing_nothing(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hydroilqr.cli", "solve", "kinova-ball", "--workers", "2",
+         "--option", "max_iterations=500", "-o", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         helpers = _processes_of(proc, 2)
         assert len(helpers) >= 2, proc.poll()
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=30)
+        # Far enough apart that the two are not one: a signal that arrives while the first is
+        # still pending (the main thread inside a long Drake call, on a loaded machine) merges
+        # with it, and the solve then writes its best so far as after one.
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
         assert proc.returncode == 128 + signal.SIGTERM, err
         assert "Traceback" not in err, err
         assert _wait_gone(helpers) == set()
@@ -166,7 +208,8 @@ GUARDED_SCRIPT = textwrap.dedent("""
 
     def main():
         problem = make_problem(horizon=5)
-        with ILQR(SolverOptions(workers=2, max_iterations=2)) as solver:
+        with ILQR(SolverOptions(workers=2, max_iterations=2, pool_min_work=0)) as solver:
+            solver.pool.warm_up(problem.dynamics)
             result = solver.solve(problem)
         print("solved", result.cost)
 
@@ -217,3 +260,20 @@ def test_guarded_script_solves_with_workers(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("solved "), proc.stdout
     assert _wait_gone(_marked_processes(marker)) == set()
+
+
+def test_a_running_batch_sees_its_cancel_and_no_other(tmp_path):
+    from systems import wait_for_cancel
+
+    with WorkerPool(2) as pool:
+        first, second = pool.batch(), pool.batch()
+        assert 0 < first < second
+        started = [tmp_path / "a", tmp_path / "b"]
+        futures = [pool.executor.submit(wait_for_cancel, b, str(p), t)
+                   for b, p, t in ((first, started[0], 20.0), (second, started[1], 1.0))]
+        deadline = time.monotonic() + 30
+        while not all(p.exists() for p in started) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        pool.cancel(first)
+        assert futures[0].result(timeout=30) is True  # stopped early, while running
+        assert futures[1].result(timeout=30) is False  # another batch runs on

@@ -27,13 +27,13 @@ from hydroilqr.core.errors import DynamicsError, HydroIlqrError, InputError
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import Differentiator, make_differentiator, method_name
-from hydroilqr.derivatives.parallel import parallelize
+from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize
 from hydroilqr.ilqr.backward import backward_pass
 from hydroilqr.ilqr.diagnosis import diagnose
 from hydroilqr.ilqr.line_search import _line_search
-from hydroilqr.ilqr.options import SolverOptions, _nonnegative, _positive_int
+from hydroilqr.ilqr.options import SolverOptions, _nonnegative, _positive_int, problem_work
 from hydroilqr.ilqr.state import SolverState, StepOutcome
-from hydroilqr.ilqr.stop import StopRule
+from hydroilqr.ilqr.stop import StopRule, callback_status
 from hydroilqr.ilqr.strategy import choose_strategy
 from hydroilqr.parallel.pool import WorkerPool
 from hydroilqr.problem import Problem
@@ -46,7 +46,9 @@ class ILQR:
     of knots by worker processes and line-search step sizes are tried speculatively in parallel,
     the first acceptable one in decreasing order winning exactly as in the serial search. The
     pool is started once and reused by every :meth:`solve`; call :meth:`close` (or use ``with``)
-    to stop it.
+    to stop it. A problem smaller than ``options.pool_min_work`` runs serially. A pool this
+    solver starts itself is started in the background by :meth:`start`: iterations run
+    serially until its workers have built the system (results are the same either way).
 
     Args:
         options: Solver settings.
@@ -66,6 +68,8 @@ class ILQR:
         inner = differentiator or make_differentiator(self.options.derivative_method)
         self._owns_pool = pool is None and self.options.workers > 1
         self.pool = WorkerPool(self.options.workers) if self._owns_pool else pool
+        # A pool of our own is used once warm; a caller's when asked (it may be warm already).
+        self._background_pool = self._owns_pool
         self._parallel = None
         if self.pool is not None:
             inner = parallelize(inner, self.pool)  # inside any keypoints the caller gave
@@ -85,10 +89,25 @@ class ILQR:
         other.custom_differentiator = self.custom_differentiator
         other._owns_pool = False
         other.pool = self.pool
+        other._background_pool = self._background_pool
         other._parallel = self._parallel
         other.differentiator = self.differentiator
         other.stop_rule = StopRule(options)
         return other
+
+    def pool_for(self, problem: Problem, whole_iterations: bool = False) -> WorkerPool | None:
+        """The pool work on ``problem`` uses now: None without one, below
+        ``options.pool_min_work`` (unless the work is ``whole_iterations``, as a portfolio's
+        members side by side are: nothing per knot to ship) or, for a pool this solver
+        started, until its workers have built the system (asking them to, the first time)."""
+        pool = self.pool
+        if pool is None or (not whole_iterations
+                            and problem_work(problem) < self.options.pool_min_work):
+            return None
+        if self._background_pool:
+            pool.prepare(problem.dynamics)
+            return pool if pool.ready(problem.dynamics) else None
+        return pool
 
     def close(self) -> None:
         """Stops the worker processes this solver started."""
@@ -110,6 +129,7 @@ class ILQR:
         mu0: float | None = None,
         max_iterations: int | None = None,
         workers: int | None = None,
+        time_limit: float | None = None,
     ) -> SolverState:
         """Rolls out the initial guess and returns the state :meth:`step` advances.
 
@@ -120,20 +140,23 @@ class ILQR:
             max_iterations: Iteration cap (>= 1) instead of ``options.max_iterations``.
             workers: Pool workers this solve may use at once (1 <= workers <= pool size);
                 all of the pool by default. Results do not depend on it.
+            time_limit: Seconds (>= 0, 0: none) instead of ``options.time_limit``.
 
         Raises:
-            InputError: Bad initial guess, mu0, max_iterations or workers. HydroIlqrError: the
-                initial guess cannot be simulated.
+            InputError: Bad initial guess, mu0, max_iterations, workers or time_limit.
+                HydroIlqrError: the initial guess cannot be simulated.
         """
         opts = self.options
         started = time.perf_counter()
         cap = opts.max_iterations if max_iterations is None else _positive_int(
             "max_iterations", max_iterations)
+        limit = opts.time_limit if time_limit is None else _nonnegative("time_limit", time_limit)
         if mu0 is not None:
             mu0 = _nonnegative("mu0", mu0)
         if not isinstance(problem, Problem):
             raise InputError(f"start(problem, ...) needs a hydroilqr Problem, got "
                              f"{type(problem).__name__}")
+        self.pool_for(problem)  # a pool of our own starts building the system now
         capacity = self.pool.size if self.pool is not None else 1
         if workers is not None:
             workers = self._checked_workers(workers)
@@ -161,6 +184,7 @@ class ILQR:
             gains=np.zeros((N, nu, dyn.ndx)),
             feedforward=np.zeros((N, nu)),
             started=started,
+            time_limit=limit,
         )
 
     def _checked_workers(self, workers) -> int:
@@ -213,7 +237,7 @@ class ILQR:
                 )
             )
         accepted, eps, expected, trials = _line_search(
-            opts, problem, state.xs, state.us, cost, bp, self.pool,
+            opts, problem, state.xs, state.us, cost, bp, self.pool_for(problem),
             speculate=state.last_step < 1.0, workers=workers,
         )
         t3 = time.perf_counter()
@@ -254,6 +278,7 @@ class ILQR:
         # shrink, instead of relaxing because the (tiny) step happened to pass.
         if state.outcome is StepOutcome.REJECTED or state.last_step < opts.damping_step:
             state.mu, state.delta = _increase(mu, state.delta, opts)
+            state.mu_raised = True
         else:
             state.mu, state.delta = _decrease(mu, state.delta, opts)
 
@@ -263,16 +288,19 @@ class ILQR:
         callback: Callable[[IterationRecord], object] | None = None,
         workers: int | None = None,
     ) -> SolveStatus | None:
-        """:meth:`step`, the callback, then the stop rule; sets and returns ``state.status``.
+        """:meth:`step`, the callback, then the stop rule and the time limit; sets and returns
+        ``state.status``.
 
         A callback that returns ``True`` stops the solve with
-        :attr:`SolveStatus.STOPPED_BY_CALLBACK` (unless the stop rule stops it anyway).
+        :attr:`SolveStatus.STOPPED_BY_CALLBACK`, one that returns a :class:`SolveStatus` with
+        that status (the CLI's signal handler returns ``INTERRUPTED``), unless the stop rule
+        stops it anyway. Then ``state.time_limit`` gives :attr:`SolveStatus.TIME_LIMIT`.
         """
         record = self.step(state, workers)
         wants_stop = callback(record) if callback is not None else None
-        status = self.stop_rule(state)
-        if status is None and wants_stop is True:
-            status = SolveStatus.STOPPED_BY_CALLBACK
+        status = self.stop_rule(state) or callback_status(wants_stop)
+        if status is None and state.out_of_time():
+            status = SolveStatus.TIME_LIMIT
         state.status = status
         return status
 
@@ -327,6 +355,7 @@ class ILQR:
         mu0: float | None = None,
         max_iterations: int | None = None,
         final_policy: bool | None = None,
+        time_limit: float | None = None,
     ) -> SolveResult:
         """Optimizes the inputs of ``problem`` from the initial guess ``us0`` (N, nu; 0 if None).
 
@@ -339,22 +368,27 @@ class ILQR:
             problem: The problem.
             us0: Initial input trajectory, clipped to the bounds.
             callback: Called with each :class:`IterationRecord` as it completes; returning
-                ``True`` stops the solve (status ``stopped_by_callback``).
+                ``True`` stops the solve (status ``stopped_by_callback``), returning a
+                :class:`SolveStatus` stops it with that status.
             mu0: Start regularization instead of ``options.mu_init`` (a warm-started resolve
                 passes the previous solve's ``final_regularization``).
             max_iterations: Iteration cap instead of ``options.max_iterations``.
             final_policy: Overrides ``options.final_policy`` (False for a solve whose policy
                 nobody executes, e.g. a warm-start stage).
+            time_limit: Seconds instead of ``options.time_limit`` (0: none).
 
         Raises:
-            InputError: Bad initial guess, mu0 or max_iterations. HydroIlqrError: the initial
-                guess cannot be simulated.
+            InputError: Bad initial guess, mu0, max_iterations or time_limit. HydroIlqrError:
+                the initial guess cannot be simulated.
         """
         return choose_strategy(self, mu0).solve(
-            problem, us0, callback, max_iterations=max_iterations, final_policy=final_policy
+            problem, us0, callback, max_iterations=max_iterations, final_policy=final_policy,
+            time_limit=time_limit,
         )
 
     def _jacobians(self, problem: Problem, xs, us, workers: int):
+        if self.pool_for(problem) is None:
+            return without_pool(self.differentiator).jacobians(problem.dynamics, xs, us)
         if self._parallel is not None:
             self._parallel.workers = workers
         return self.differentiator.jacobians(problem.dynamics, xs, us)
@@ -376,6 +410,7 @@ class ILQR:
         bp = backward_pass(state.A, state.B, running, terminal, mu, lo, hi, state_reg)
         while bp is None and adaptive and mu <= opts.mu_max:
             mu, delta = _increase(mu, delta, opts)
+            state.mu_raised = True
             bp = backward_pass(state.A, state.B, running, terminal, mu, lo, hi, state_reg)
         return bp, mu, delta
 
@@ -401,6 +436,16 @@ def _decrease(mu: float, delta: float, opts: SolverOptions) -> tuple[float, floa
     delta = min(1.0 / opts.mu_factor, delta / opts.mu_factor)
     mu = mu * delta
     return (mu if mu >= opts.mu_min else 0.0), delta
+
+
+def without_pool(differentiator: Differentiator) -> Differentiator:
+    """``differentiator`` without its worker-pool layer (the same Jacobians, serially)."""
+    if isinstance(differentiator, ParallelDifferentiator):
+        return differentiator.inner
+    if isinstance(differentiator, KeypointDifferentiator) and isinstance(
+            differentiator.inner, ParallelDifferentiator):
+        return differentiator.with_inner(differentiator.inner.inner)
+    return differentiator
 
 
 def solve(

@@ -12,10 +12,9 @@ actuator, in actuator-index order).
 
 from __future__ import annotations
 
-import numbers
 import pickle
 from dataclasses import dataclass, replace
-from typing import Literal, Protocol, get_args
+from typing import Protocol
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
@@ -27,20 +26,19 @@ from hydroilqr.core.errors import (
     DynamicsError,
     InputError,
     as_vector,
-    brief,
-    check_choice,
     one_line,
 )
 from hydroilqr.core.state import TANGENT_IS_V, StateSpace
 from hydroilqr.model.contact import check_hydroelastic, drake_failure
+from hydroilqr.model.dynamics_config import (  # noqa: F401 (re-exported)
+    CONTACT_APPROXIMATIONS,
+    CONTACT_MODELS,
+    MAX_TIME_STEP,
+    ContactApproximation,
+    ContactModel,
+    DynamicsConfig,
+)
 from hydroilqr.model.recipes import register_system, system_from_recipe
-
-ContactApproximation = Literal["lagged", "sap", "similar"]
-ContactModel = Literal["hydroelastic", "hydroelastic_with_fallback", "point"]
-CONTACT_APPROXIMATIONS: tuple[str, ...] = get_args(ContactApproximation)
-CONTACT_MODELS: tuple[str, ...] = get_args(ContactModel)
-#: Longest discrete step, s: contact needs many steps per second (the examples take 5-10 ms).
-MAX_TIME_STEP = 1.0
 
 
 def _first_bad(values: np.ndarray) -> str:
@@ -84,45 +82,6 @@ class SystemBuilder(Protocol):
 
     def __call__(self, plant: MultibodyPlant, scene_graph: SceneGraph) -> None:
         """Populates ``plant`` (not finalized) and registers its geometry with ``scene_graph``."""
-
-
-@dataclass(frozen=True)
-class DynamicsConfig:
-    """How the plant is discretized.
-
-    Attributes:
-        time_step: Discrete step dt in seconds (> 0, at most 1).
-        contact_approximation: Drake's discrete contact solver: ``lagged`` (default; convex,
-            smooth in the state), ``sap`` or ``similar``.
-        contact_model: ``hydroelastic`` (strict: an unsupported geometry pair is an error, not a
-            silent fallback to point contact), ``hydroelastic_with_fallback`` or ``point``.
-        effort_limits: Whether the plant enforces its actuators' effort limits. Drake clamps
-            the actuation to them inside the step, so a problem without input bounds must use
-            False (the limits are lifted on the plant; ``u_lower``/``u_upper`` still report
-            the model's limits).
-    """
-
-    time_step: float
-    contact_approximation: ContactApproximation = "lagged"
-    contact_model: ContactModel = "hydroelastic"
-    effort_limits: bool = True
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.effort_limits, bool | np.bool_):
-            raise InputError(
-                f"effort_limits must be true or false, got {brief(self.effort_limits)}")
-        if isinstance(self.time_step, bool) or not isinstance(self.time_step, numbers.Real):
-            raise InputError(
-                f"time_step must be a positive number of seconds, got {brief(self.time_step)}")
-        if not (np.isfinite(self.time_step) and self.time_step > 0.0):
-            raise InputError(
-                f"time_step must be a positive number of seconds, got {self.time_step}"
-            )
-        if self.time_step > MAX_TIME_STEP:  # else its errors surface as a Q times dt too large
-            raise InputError(f"time_step must be at most {MAX_TIME_STEP:g} s, got "
-                             f"{self.time_step:g}")
-        check_choice("contact approximation", self.contact_approximation, CONTACT_APPROXIMATIONS)
-        check_choice("contact model", self.contact_model, CONTACT_MODELS)
 
 
 def _state_space_of(plant: MultibodyPlant) -> StateSpace:
@@ -317,9 +276,10 @@ class DrakeDynamics:
 
     def set_state_and_input(self, x: np.ndarray, u: np.ndarray) -> None:
         """Writes x and u into the internal plant context (checked: see :meth:`checked`)."""
-        x, u = self.checked(x, u)
+        x, u = _finite_vector("state", x, self.nx), _finite_vector("input", u, self.nu)
         self._write_state(x)
-        self._input.GetMutableData().set_value(u)
+        # In place (cheaper than a new vector); GetMutableData() marks the input as changed.
+        self._input.GetMutableData().get_mutable_value().SetFromVector(u)
 
     def _set_state(self, x: np.ndarray) -> None:
         """Writes x into the internal plant context (checked as in :meth:`checked`)."""
@@ -339,11 +299,14 @@ class DrakeDynamics:
             raise DynamicsError(drake_failure(self.plant, self.scene_graph, exc)) from exc
         if not np.isfinite(x_next).all():  # overflow: the next step would abort in Drake
             raise DynamicsError("the step produced NaN or inf (inputs or state far too large)")
-        return x_next.copy()
+        return x_next.copy()  # a view of Drake's cache, which the next step overwrites
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
-        return self.state_space.normalize(self.step_raw(x, u))
+        x_next = self.step_raw(x, u)
+        for s in self.state_space.quaternion_starts:  # StateSpace.normalize's, in place
+            x_next[s : s + 4] /= np.linalg.norm(x_next[s : s + 4], axis=-1, keepdims=True)
+        return x_next
 
     def rollout(self, x0, us) -> np.ndarray:
         """Open-loop simulation: states (N+1, nx) for inputs ``us`` (N, nu)."""

@@ -13,6 +13,13 @@ The cases come from a grid fixed here, in code, before any result was seen (issu
   (``examples/data/pusher_box.urdf`` with its own hydroelastic properties and
   ``pusher_box.toml`` for ``solve model --spec``): 3 pusher start offsets on the box's face x 3
   box targets.
+- users' files (issue 21), each solved with the options its user ran it with
+  (:attr:`SuiteCase.changes`): ``acrobot-swingup``, Drake's ``Acrobot.urdf`` as shipped swung
+  up from hanging over a long horizon with small running weights (no contact); ``acrobot-wall``,
+  the same beside a wall its links can strike; ``push-box-*``, the worked example
+  ``examples/own_robot/push_box.toml`` (a welded two-link arm pushes a *free* box: a floating
+  base, quaternion and all) to its target against the wall and to one short of it (in a
+  source checkout; without ``examples/`` these two are left out).
 
 Per case, in one process and on the same worker pool: ``SolverOptions.vanilla()`` and the
 default (or given) options, alternating which goes first. Each solve gives a ``solve`` record
@@ -30,6 +37,7 @@ from collections.abc import Callable, Iterable, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
 from importlib.resources import files
+from pathlib import Path
 
 import numpy as np
 
@@ -74,6 +82,17 @@ PUSHER_TARGETS: dict[str, tuple[float, float]] = {  # box target (x, y), m
 }
 PUSHER_CONTACT_X = -0.139  # m: the sphere (r 0.04) 1 mm into the box's face at x = -0.1
 
+#: The acrobot cases: Drake's own file, a user's spec around it (dt 0.01 s; x = [shoulder,
+#: elbow, their rates], hanging at 0, upright at shoulder = pi) and the options they ran it with.
+ACROBOT_FILE = "drake/examples/acrobot/Acrobot.urdf"
+ACROBOT_PROBLEM = {"x0": [0.0, 0.0, 0.0, 0.0], "x_nom": [float(np.pi), 0.0, 0.0, 0.0],
+                   "Q": [0.01, 0.01, 0.001, 0.001], "R": 0.001, "Qf": [100.0, 100.0, 10.0, 10.0]}
+ACROBOT_HORIZONS = {"acrobot-swingup": 400, "acrobot-wall": 200}
+ACROBOT_WALL = {"name": "wall", "shape": "box", "size": [0.2, 1.0, 4.0], "xyz": [-1.6, 0.2, -0.5]}
+USER_OPTIONS = {"max_iterations": 300, "rel_cost_tolerance": 1e-7, "stall_iterations": 20}
+#: The worked example's box target x (m): against the wall (its own), and 8 cm short of it.
+PUSH_BOX_TARGETS = {"wall": 0.70, "short": 0.62}
+
 QUICK_CASES = ("cart-pole-00", "pusher-ahead-y+0.00")
 QUICK_HORIZON = 20
 
@@ -90,6 +109,8 @@ class SuiteCase:
         metric: ``metric(problem, xs, us)`` -> the task's own figure (smaller is better).
         metric_name: What ``metric`` measures.
         params: The grid point, JSON-able.
+        changes: ``SolverOptions`` fields the case's user ran the candidate with (fields the
+            suite's caller set are kept); the paper's algorithm runs as it is.
     """
 
     name: str
@@ -98,6 +119,7 @@ class SuiteCase:
     metric: Callable[[Problem, np.ndarray, np.ndarray], float]
     metric_name: str
     params: dict = field(default_factory=dict)
+    changes: dict = field(default_factory=dict)
 
 
 def latin_hypercube(count: int, dims: int, seed: int) -> np.ndarray:
@@ -211,18 +233,73 @@ def _pusher_cases(seed: int | None = None) -> list[SuiteCase]:
     return cases
 
 
+def acrobot_problem(wall: bool, horizon: int | None = None) -> tuple[Problem, np.ndarray]:
+    """Drake's acrobot file with the suite's user spec (and the wall)."""
+    from hydroilqr.model.resources import drake_resource
+
+    model = {"files": [drake_resource(ACROBOT_FILE)], "time_step": 0.01}
+    if wall:
+        model["bodies"] = [dict(ACROBOT_WALL)]
+    name = "acrobot-wall" if wall else "acrobot-swingup"
+    # The file has no contact properties; every link is compliant (a rigid pair cannot touch).
+    spec = {"model": model, "contact": {"compliance": "compliant", "modulus": 1e6},
+            "problem": {**ACROBOT_PROBLEM, "horizon": ACROBOT_HORIZONS[name]}}
+    return problem_from_spec(spec, horizon=horizon)
+
+
+def _angle_error(problem, xs, us) -> float:
+    """|final (shoulder, elbow) - upright|, each angle wrapped to (-pi, pi]."""
+    error = xs[-1, :2] - np.asarray(ACROBOT_PROBLEM["x_nom"][:2])
+    return float(np.linalg.norm(np.angle(np.exp(1j * error))))
+
+
+def _acrobot_cases() -> list[SuiteCase]:
+    return [SuiteCase(name, "acrobot", lambda h, wall=wall: acrobot_problem(wall, h),
+                      _angle_error, "final_angle_error", {"horizon": ACROBOT_HORIZONS[name]},
+                      dict(USER_OPTIONS))
+            for name, wall in (("acrobot-swingup", False), ("acrobot-wall", True))]
+
+
+def push_box_spec_path() -> Path:
+    """The worked example's spec in a source checkout (``examples/own_robot/push_box.toml``)."""
+    return Path(__file__).resolve().parents[3] / "examples" / "own_robot" / "push_box.toml"
+
+
+def push_box_problem(target_x: float, horizon: int | None = None) -> tuple[Problem, np.ndarray]:
+    """The worked example with the box's target at ``target_x`` (m)."""
+    spec = read_spec(push_box_spec_path())
+    prob = dict(spec["problem"])
+    x_nom = list(prob["x_nom"])
+    x_nom[6] = target_x
+    return problem_from_spec({**spec, "problem": {**prob, "x_nom": x_nom}}, horizon=horizon)
+
+
+def _push_box_cases() -> list[SuiteCase]:
+    if not push_box_spec_path().is_file():
+        return []
+
+    def box_error(problem, xs, us, x=0.0) -> float:
+        return float(np.linalg.norm(xs[-1, 6:8] - np.array([x, 0.0])))  # the box's xy
+
+    return [SuiteCase(f"push-box-{key}", "push-box", lambda h, x=x: push_box_problem(x, h),
+                      lambda p, xs, us, x=x: box_error(p, xs, us, x), "box_error",
+                      {"box_target_x": x})
+            for key, x in PUSH_BOX_TARGETS.items()]
+
+
 def suite_cases(holdout_seed: int | None = None) -> list[SuiteCase]:
     """Every case of the suite, in its fixed order.
 
     ``holdout_seed``: instead, a held-out set drawn from the same ranges with another seed (to
     check that a default chosen on the suite holds elsewhere): 18 cart-pole cases
     (``cart-pole-sSEED-NN``) and 9 pusher cases with uniform offsets and targets
-    (``pusher-sSEED-N-y...``); the Kinova cases are the suite's.
+    (``pusher-sSEED-N-y...``); the Kinova and users' cases are the suite's.
     """
+    users = [*_acrobot_cases(), *_push_box_cases()]
     if holdout_seed is not None:
         return [*_cart_pole_cases(holdout_seed, f"cart-pole-s{holdout_seed}"), *_kinova_cases(),
-                *_pusher_cases(holdout_seed)]
-    return [*_cart_pole_cases(), *_kinova_cases(), *_pusher_cases()]
+                *_pusher_cases(holdout_seed), *users]
+    return [*_cart_pole_cases(), *_kinova_cases(), *_pusher_cases(), *users]
 
 
 def select_cases(patterns: Sequence[str] | None = None, quick: bool = False,
@@ -262,14 +339,27 @@ def _solve(case: SuiteCase, label: str, problem: Problem, us0: np.ndarray,
 
 
 def compare(default: dict, vanilla: dict) -> dict:
-    """The per-case comparison of two ``solve`` records (ratios are default / vanilla)."""
+    """The per-case comparison of two ``solve`` records (ratios are default / vanilla);
+    ``time_to_vanilla_cost_s``: when the default first reached the paper's final cost (None:
+    never), from its ``trace``."""
     metric = default["metric"]
+    target = vanilla["cost"]
+    reached = next((t for t, c in default.get("trace", ())
+                    if c <= target + 1e-12 * abs(target)), None)
     return {"case": default["case"], "system": default["system"], "kind": "comparison",
             "cost_default": default["cost"], "cost_vanilla": vanilla["cost"],
             "cost_ratio": default["cost"] / vanilla["cost"],
             "time_default_s": default["time_s"], "time_vanilla_s": vanilla["time_s"],
-            "time_ratio": default["time_s"] / vanilla["time_s"], "metric": metric,
+            "time_ratio": default["time_s"] / vanilla["time_s"],
+            "time_to_vanilla_cost_s": reached, "metric": metric,
             f"{metric}_default": default[metric], f"{metric}_vanilla": vanilla[metric]}
+
+
+def with_case_changes(options: SolverOptions, case: SuiteCase) -> SolverOptions:
+    """``options`` with the case's user options where ``options`` keeps the default."""
+    default = SolverOptions()
+    return replace(options, **{k: v for k, v in case.changes.items()
+                               if getattr(options, k) == getattr(default, k)})
 
 
 def run_suite(cases: Iterable[SuiteCase], options: SolverOptions | None = None,
@@ -296,7 +386,7 @@ def run_suite(cases: Iterable[SuiteCase], options: SolverOptions | None = None,
             problem, us0 = case.build(horizon)
             if pool is not None:
                 pool.warm_up(problem.dynamics)
-            runs = [("vanilla", vanilla), ("default", options)]
+            runs = [("vanilla", vanilla), ("default", with_case_changes(options, case))]
             # Alternating who goes first keeps drifts of this machine's speed out of the ratio.
             solved = {}
             for label, opts in (runs if i % 2 == 0 else runs[::-1]):
@@ -318,12 +408,16 @@ def summarize(records: Iterable[dict]) -> dict:
     worst = max(comparisons, key=lambda r: r["cost_ratio"])
     time_default = sum(r["time_default_s"] for r in comparisons)
     time_vanilla = sum(r["time_vanilla_s"] for r in comparisons)
+    reached = [r["time_to_vanilla_cost_s"] for r in comparisons
+               if r.get("time_to_vanilla_cost_s") is not None]
     return {"kind": "summary", "cases": len(comparisons),
             "worst_cost_ratio": worst["cost_ratio"], "worst_case": worst["case"],
             "median_cost_ratio": statistics.median(ratios),
             "cases_worse_than_1.01": sum(r > 1.01 for r in ratios),
             "time_default_s": time_default, "time_vanilla_s": time_vanilla,
-            "total_time_ratio": time_default / time_vanilla}
+            "total_time_ratio": time_default / time_vanilla,
+            "cases_reaching_vanilla_cost": len(reached),
+            "time_to_vanilla_cost_s": sum(reached)}
 
 
 def summary_table(records: Sequence[dict], console=None) -> None:
@@ -338,17 +432,22 @@ def summary_table(records: Sequence[dict], console=None) -> None:
         console = Console(stderr=True, width=None if sys.stderr.isatty() else 110)
     table = Table(title="robustness suite: D = default, V = vanilla")
     table.add_column("case", no_wrap=True)
-    for column in ("cost V", "cost D", "cost D/V", "time V [s]", "time D [s]", "time D/V"):
+    for column in ("cost V", "cost D", "cost D/V", "time V [s]", "time D [s]", "time D/V",
+                   "D at V's cost [s]"):
         table.add_column(column, justify="right", no_wrap=True)
     for r in records:
         if r.get("kind") == "comparison":
+            reached = r.get("time_to_vanilla_cost_s")
             table.add_row(r["case"], f"{r['cost_vanilla']:.4g}", f"{r['cost_default']:.4g}",
                           f"{r['cost_ratio']:.3f}", f"{r['time_vanilla_s']:.1f}",
-                          f"{r['time_default_s']:.1f}", f"{r['time_ratio']:.2f}")
+                          f"{r['time_default_s']:.1f}", f"{r['time_ratio']:.2f}",
+                          "never" if reached is None else f"{reached:.1f}")
     console.print(table)
     s = summarize(records)
     console.print(f"{s['cases']} cases: worst cost ratio {s['worst_cost_ratio']:.3f} "
                   f"({s['worst_case']}), median {s['median_cost_ratio']:.3f}, "
                   f"{s['cases_worse_than_1.01']} above 1.01; total time default "
                   f"{s['time_default_s']:.1f} s vs vanilla {s['time_vanilla_s']:.1f} s "
-                  f"(ratio {s['total_time_ratio']:.2f})")
+                  f"(ratio {s['total_time_ratio']:.2f}); the default reached the paper's cost "
+                  f"in {s['cases_reaching_vanilla_cost']} cases, after "
+                  f"{s['time_to_vanilla_cost_s']:.1f} s in all")
