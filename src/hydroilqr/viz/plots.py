@@ -26,6 +26,8 @@ from hydroilqr.core.result import SolveResult
 FORMATS = ("png", "svg", "pdf")
 #: Resolution of PNG figures, dots per inch.
 DPI = 150
+# Legends sit in a fixed corner: matplotlib's loc='best' search takes seconds on long curves
+# under load, and then warns.
 
 
 def _figure(*args, **kwargs):
@@ -93,7 +95,7 @@ def convergence_png(results: Mapping[str, SolveResult], title: str = "",
             ax.set_yscale("log")
             readable_log_axis(ax.yaxis)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(loc="upper right", fontsize=8)
     if title:
         fig.suptitle(title)
     return _save(fig, fmt)
@@ -131,7 +133,7 @@ def modulus_sweep_png(
         readable_log_axis(ax.yaxis)
         ax.grid(True, which="both", alpha=0.3)
     if np.any(tunnelled):
-        ax_o.legend(fontsize=8)
+        ax_o.legend(loc="upper right", fontsize=8)
     if title:
         fig.suptitle(title)
     return _save(fig, fmt)
@@ -209,7 +211,7 @@ def tracked_paths_png(plan_times: np.ndarray, plan_points: np.ndarray,
         ax.set_xlabel("normalized time t / T")
         ax.set_ylabel("commands at an effort limit [%]")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(loc="upper right", fontsize=7)
     if title:
         fig.suptitle(title)
     return _save(fig, fmt)
@@ -230,7 +232,7 @@ def base_velocity_png(runs: Mapping[str, tuple[np.ndarray, np.ndarray, float]],
     ax.set_xlabel("time [s]")
     ax.set_ylabel("forward base velocity [m/s]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
     if title:
         ax.set_title(title)
     return _save(fig, fmt)
@@ -337,7 +339,7 @@ def ratio_scatter_png(comparisons: Sequence[Mapping], title: str = "") -> bytes:
     ax.set_xlabel("time ratio (default / vanilla)")
     ax.set_ylabel("cost ratio (default / vanilla)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(loc="upper right", fontsize=8)
     if title:
         ax.set_title(title)
     return _save(fig, "png")
