@@ -30,7 +30,7 @@ _COLUMNS = (
     ("bwd s", 7),
     ("fwd s", 7),
 )
-_MEMBER_WIDTH = 7
+_MEMBER_WIDTH = 11  # the default members ("damped-kp", "paper-kp") whole
 
 
 class IterationTable:
