@@ -2,18 +2,10 @@
 and flags that must do what they say."""
 
 import pytest
+from test_io_cli import run_cli
 
 from hydroilqr.cli.app import build_parser, main
 from hydroilqr.core.errors import InputError
-
-
-def run_cli(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:  # argparse errors
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def assert_refused(capsys, argv, words, out=None):

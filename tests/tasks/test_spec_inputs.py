@@ -4,9 +4,9 @@ nothing written; never an internal error, a Drake abort or a silently converted 
 import textwrap
 
 import pytest
+from test_io_cli import run_cli
 from test_model_file import BARE_ACTUATED, write_bare, write_spec
 
-from hydroilqr.cli.app import main
 from hydroilqr.core.errors import InputError
 
 FRAME_ENTRY = """
@@ -15,15 +15,6 @@ frame = "arm"
 target = {target}
 terminal_weight = 1.0
 """
-
-
-def run_cli(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:  # argparse errors
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def run_spec(capsys, tmp_path, spec):
