@@ -25,6 +25,18 @@ TROT_CRITERION = (
 )
 
 
+def foot_forces(dynamics, xs: np.ndarray, us: np.ndarray, bodies: Sequence[str]) -> np.ndarray:
+    """(len(us), len(bodies)) vertical contact force (N) on each foot body at each step of a
+    :class:`~hydroilqr.model.dynamics.DrakeDynamics` trajectory."""
+    out = np.zeros((len(us), len(bodies)))
+    for k in range(len(us)):
+        for a, b, _, force in dynamics.contact_forces(xs[k], us[k]):
+            for j, body in enumerate(bodies):
+                if body in (a, b):
+                    out[k, j] += abs(force[2])
+    return out
+
+
 def pair_correlations(contacts: np.ndarray) -> dict[str, float]:
     """Pearson correlations of the feet's contact signals, averaged over the pairs of a kind.
 

@@ -11,6 +11,7 @@ import numpy as np
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.model.dynamics import DrakeDynamics
 from hydroilqr.models.mini_cheetah import BASE_BODY, FOOT_FRAMES, FOOT_RADIUS, LEGS
+from hydroilqr.tasks import footfall
 from hydroilqr.tasks.footfall import (
     TROT_CRITERION,
     TROT_DUTY_RANGE,
@@ -37,14 +38,7 @@ FOOT_BODIES: dict[str, str] = {leg: f"shank_{leg}" for leg in LEGS}
 
 def foot_forces(dynamics: DrakeDynamics, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
     """(len(us), 4) vertical ground force (N) on each foot (fl, fr, hl, hr) at each step."""
-    body_leg = {body: i for i, body in enumerate(FOOT_BODIES.values())}
-    out = np.zeros((len(us), len(LEGS)))
-    for k in range(len(us)):
-        for a, b, _, force in dynamics.contact_forces(xs[k], us[k]):
-            for name in (a, b):
-                if name in body_leg:
-                    out[k, body_leg[name]] += abs(force[2])
-    return out
+    return footfall.foot_forces(dynamics, xs, us, list(FOOT_BODIES.values()))
 
 
 def foot_contacts(dynamics: DrakeDynamics, xs: np.ndarray, us: np.ndarray,

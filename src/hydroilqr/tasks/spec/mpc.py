@@ -40,7 +40,7 @@ from hydroilqr.costs.quadratic import (
     StateTerm,
 )
 from hydroilqr.problem import Problem
-from hydroilqr.tasks.footfall import gait_metrics, longest_flight
+from hydroilqr.tasks.footfall import foot_forces, gait_metrics, longest_flight
 from hydroilqr.tasks.spec.parse import _nonnegative, _positive, _string, _table
 from hydroilqr.tasks.spec.problem import add_frame_terms, problem_from_spec
 
@@ -220,19 +220,6 @@ class SpecWindows:
         return legged_summary(self, xs, us, feet)
 
 
-def foot_forces(dynamics, xs: np.ndarray, us: np.ndarray, feet) -> np.ndarray:
-    """(len(us), len(feet)) vertical contact force (N) on each foot frame's body per step."""
-    plant = dynamics.plant
-    bodies = [find_frame(plant, f).body().name() for f in feet]
-    out = np.zeros((len(us), len(feet)))
-    for k in range(len(us)):
-        for a, b, _, force in dynamics.contact_forces(xs[k], us[k]):
-            for j, body in enumerate(bodies):
-                if body in (a, b):
-                    out[k, j] += abs(force[2])
-    return out
-
-
 def legged_summary(windows: SpecWindows, xs: np.ndarray, us: np.ndarray, feet) -> dict:
     """What ``mpc model`` reports: the floating base's forward velocity over the last
     :data:`TAIL` s against the target, height and uprightness, and with feet named the
@@ -264,7 +251,8 @@ def legged_summary(windows: SpecWindows, xs: np.ndarray, us: np.ndarray, feet) -
     if feet:
         weight = plant.CalcTotalMass(plant.CreateDefaultContext()) * float(
             np.linalg.norm(plant.gravity_field().gravity_vector()))
-        contacts = foot_forces(dynamics, xs, us, feet) > CONTACT_FRACTION * weight
+        bodies = [find_frame(dynamics.plant, f).body().name() for f in feet]
+        contacts = foot_forces(dynamics, xs, us, bodies) > CONTACT_FRACTION * weight
         out["longest_flight_s"] = longest_flight(contacts, dt)
         out["duty_factor"] = {f: float(c) for f, c in zip(feet, contacts.mean(axis=0),
                                                            strict=True)}
