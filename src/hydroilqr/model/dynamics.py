@@ -304,7 +304,9 @@ class DrakeDynamics:
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_{k+1} = f(x_k, u_k) with unit quaternions. Raises DynamicsError if Drake fails."""
         x_next = self.step_raw(x, u)
-        for s in self.state_space.quaternion_starts:  # StateSpace.normalize's, in place
+        # Unit quaternions, in place on the fresh copy: StateSpace.normalize would copy again
+        # (and keep a near-unit one as it is, which a fresh step's need not be).
+        for s in self.state_space.quaternion_starts:
             x_next[s : s + 4] /= np.linalg.norm(x_next[s : s + 4], axis=-1, keepdims=True)
         return x_next
 
