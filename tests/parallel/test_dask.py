@@ -91,3 +91,28 @@ def test_cli_mpc_on_a_dask_scheduler_equals_local(dask_cluster, tmp_path, capsys
     code = main([*common, "--scheduler", address, "-o", str(bad)])
     err = capsys.readouterr().err
     assert code == 2 and "--scheduler needs --executor dask" in err and not bad.exists()
+
+
+def test_cli_solve_on_a_dask_scheduler_equals_local(dask_cluster, tmp_path, capsys):
+    """The default portfolio's members run side by side on the cluster's workers as on the
+    local pool's: the same trajectory, gains and winner."""
+    from hydroilqr.cli.app import main
+
+    common = ("solve", "cart-pole-wall", "--horizon", "20", "--max-iterations", "6",
+              "--workers", "2")
+    address = dask_cluster.scheduler.address
+    assert main([*common, "--executor", "dask", "--scheduler", address, "-o",
+                 str(tmp_path / "dask")]) == 0
+    assert main([*common, "-o", str(tmp_path / "local")]) == 0
+    capsys.readouterr()
+    dask, local = (np.load(tmp_path / name / "result.npz") for name in ("dask", "local"))
+    for key in ("xs", "us", "gains", "feedforward", "history_cost"):
+        np.testing.assert_array_equal(dask[key], local[key])
+    meta = {name: json.loads((tmp_path / name / "result.json").read_text())
+            for name in ("dask", "local")}
+    assert meta["dask"]["executor"] == "dask" and meta["local"]["executor"] == "local"
+    assert meta["dask"]["member"] == meta["local"]["member"]
+    bad = tmp_path / "bad"
+    code = main([*common, "--scheduler", address, "-o", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2 and "--scheduler needs --executor dask" in err and not bad.exists()

@@ -1,5 +1,5 @@
-"""The scale-out flags of one run (``mpc``; ``solve`` can take them the same way): its per-knot
-Jacobians and line-search trials on a Dask cluster instead of local worker processes.
+"""The scale-out flags of one run (``mpc`` and ``solve``): its per-knot Jacobians, line-search
+trials and portfolio members on a Dask cluster instead of local worker processes.
 
 Each chunk of knots is one Dask task (:class:`~hydroilqr.derivatives.parallel.
 ParallelDifferentiator` through :class:`~hydroilqr.parallel.pool.WorkerPool`, which takes any

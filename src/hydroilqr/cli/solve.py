@@ -11,6 +11,7 @@ import numpy as np
 
 from hydroilqr.cli.common import _json_line, _task_title
 from hydroilqr.cli.parser import _add_solver_arguments, _options, _Parser, _positive_float
+from hydroilqr.cli.scale_out import add_scale_out_arguments, open_pool
 from hydroilqr.cli.signals import stop_on_signal
 from hydroilqr.core.errors import InputError
 from hydroilqr.core.result import SolveStatus
@@ -34,6 +35,7 @@ def add_parser(subparsers) -> None:
         )
         example.add_arguments(ex_p)
         _add_solver_arguments(ex_p)
+        add_scale_out_arguments(ex_p)
         ex_p.add_argument(
             "--init",
             type=Path,
@@ -124,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
 
         stages.append(contact_seeking_problem(problem, _body_pairs(args.seek_contact)))
     table = IterationTable(title=f"{example.name} ({args.solver})") if args.verbose else None
-    with stop_on_signal(table) as callback, ILQR(options) as solver:
+    with (stop_on_signal(table) as callback, open_pool(args) as pool,
+          ILQR(options, pool=pool) as solver):
         result, stage_records = _solve_all(solver, problem, us0, stages, callback,
                                            args.time_limit or options.time_limit or None)
         _save(args, example, out, problem, options, result, stage_records)
@@ -149,7 +152,7 @@ def _save(args, example, out: Path, problem, options, result, stage_records) -> 
         problem,
         options,
         summary=summary,
-        extra={"example": example.name, "command": sys.argv[1:]},
+        extra={"example": example.name, "command": sys.argv[1:], "executor": args.executor},
         attachments={"convergence.png": png},
     )
     print(
