@@ -19,8 +19,11 @@ with a large expected reduction is not a stall"); it is never applied before ``w
 iterations. With ``--stall-leader``, a leader whose last 3 iterations gained < 1 % stops once
 another member has stopped (the pre-issue-21 portfolio's "stalled").
 
+With ``--polish TOL``, every member but the paper's stops as a polishing stop would (see
+:func:`polished`): the trade of median cost for time that a looser stop buys.
+
 Usage: python benchmarks/replay_schedules.py RUNS.jsonl [RUNS2.jsonl ...] [--members a,b]
-       [--K 3] [--window 3] [--E 1] [--grid] [--pool-min-work 1000]
+       [--K 3] [--window 3] [--E 1] [--grid] [--pool-min-work 1000] [--polish 1e-3]
 Prints one JSON line per candidate (and with --cases, per case).
 """
 
@@ -79,9 +82,21 @@ def load(paths):
     return runs
 
 
-def member(run: dict, cap: int, speedup: float) -> Member:
+def polished(run: dict, tol: float, window: int) -> int:
+    """Iterations ``run`` would take under a polishing stop: at the first iteration k >= window
+    whose gain over the last ``window`` iterations is positive and below ``tol`` of the cost
+    ``window`` iterations back (tol 0 or the paper's member: all of them)."""
+    cost = [run["initial_cost"], *run["history"]["cost"]]
+    if tol > 0.0 and run["member"] != "paper":
+        for k in range(window, len(cost)):
+            if 0.0 < cost[k - window] - cost[k] < tol * abs(cost[k - window]):
+                return k
+    return len(cost) - 1
+
+
+def member(run: dict, cap: int, speedup: float, polish: tuple[float, int] = (0.0, 3)) -> Member:
     h = run["history"]
-    n = min(len(h["cost"]), cap)
+    n = min(polished(run, *polish), cap)
     der, back, fwd = (np.asarray(h[f"time_{p}"][:n]) for p in ("derivatives", "backward",
                                                                "forward"))
     cost = np.concatenate([[run["initial_cost"]], np.asarray(h["cost"][:n])])
@@ -165,7 +180,7 @@ def simulate(members: list[Member], rule: Rule, cap: int, pooled: bool, workers:
 
 
 def evaluate(runs, names, rule: Rule, pool_min_work: int, speedup: float, verbose=False,
-             small_only=(), small_work: int = 1000):
+             small_only=(), small_work: int = 1000, polish: tuple[float, int] = (0.0, 3)):
     ratios, wrong, t_default, t_vanilla, above, per_case = [], [], 0.0, 0.0, 0, []
     for case, ms in runs.items():
         if not all(n in ms for n in names if not n.endswith("-zero")) or "paper" not in ms:
@@ -174,14 +189,14 @@ def evaluate(runs, names, rule: Rule, pool_min_work: int, speedup: float, verbos
         system = ms["paper"]["system"]
         pooled = CASE_WORK.get(case, WORK.get(system, 10**9)) >= pool_min_work
         work = CASE_WORK.get(case, WORK.get(system, 10**9))
-        members = [member(ms[n], cap, speedup) for n in names
+        members = [member(ms[n], cap, speedup, polish) for n in names
                    if n in ms and (n not in small_only or work < small_work)]
         final, seconds, cuts, iters = simulate(members, rule, cap, pooled)
         vanilla = member(ms["paper"], 10**9, speedup)
         v_time = float(np.sum(vanilla.lone if pooled else vanilla.seconds))
         v_cost = vanilla.cost_at(vanilla.n)
         for name, k in cuts:
-            full = member(ms[name], cap, speedup)
+            full = member(ms[name], cap, speedup, polish)
             if full.cost_at(full.n) < final * (1 - 1e-9):
                 wrong.append((case, name, k, full.cost_at(full.n), final))
         ratio = final / v_cost
@@ -226,6 +241,10 @@ def main() -> None:
     parser.add_argument("--small-only", default="", help="members only on problems below "
                         "--small-work knots x partials")
     parser.add_argument("--small-work", type=int, default=1000)
+    parser.add_argument("--polish", type=float, default=0.0, metavar="TOL",
+                        help="members other than the paper's stop once they gain less than TOL "
+                        "(relative) over --polish-window iterations")
+    parser.add_argument("--polish-window", type=int, default=3)
     args = parser.parse_args()
     runs = load(args.runs)
     names = args.members.split(",")
@@ -241,7 +260,8 @@ def main() -> None:
         summary = evaluate(runs, names, rule, args.pool_min_work, args.jacobian_speedup,
                            verbose=args.cases, small_only=tuple(filter(None,
                                                                        args.small_only.split(","))),
-                           small_work=args.small_work)
+                           small_work=args.small_work,
+                           polish=(args.polish, args.polish_window))
         print(json.dumps(summary), flush=True)
 
 
