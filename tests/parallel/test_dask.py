@@ -116,3 +116,14 @@ def test_cli_solve_on_a_dask_scheduler_equals_local(dask_cluster, tmp_path, caps
     code = main([*common, "--scheduler", address, "-o", str(bad)])
     err = capsys.readouterr().err
     assert code == 2 and "--scheduler needs --executor dask" in err and not bad.exists()
+
+
+def test_a_second_local_cluster_starts_without_a_port_warning(dask_cluster):
+    """Two runs on one machine each start a LocalCluster: the second must not fight the first
+    for the HTTP port (distributed warned 'Port 8787 is already in use')."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with dask_client(1) as client:
+            assert client.submit(sum, [1, 2]).result() == 3

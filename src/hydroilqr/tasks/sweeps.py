@@ -72,8 +72,10 @@ def dask_client(workers: int = 1, scheduler: str | None = None):
         with client:
             yield client
         return
+    # The scheduler serves HTTP whatever the dashboard setting; a free port (":0") keeps two
+    # clusters on one machine from fighting over 8787 (and warning about it).
     with LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
         yield client
 
 
