@@ -206,6 +206,38 @@ def test_other_libraries_warnings_are_one_line_each(monkeypatch, capsys):
     assert "log-scaled. (UserWarning in cli/test_cli_inputs.py:" in lines[1]
 
 
+def test_drakes_own_warnings_are_one_line_each(monkeypatch, capsys):
+    """Drake's parser warns through its C++ log (a matrix over several lines, the same
+    unsupported attribute on every joint): one ``hydroilqr: warning: drake:`` line per kind."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from hydroilqr.cli import solve
+
+    joints = "".join(
+        f'<link name="l{i}"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" '
+        f'ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        f'<joint name="j{i}" type="revolute"><parent link="l{i - 1}"/><child link="l{i}"/>'
+        f'<axis xyz="0 0 1"/><dynamics friction="0.5"/></joint>' for i in (1, 2, 3))
+    urdf = (f'<robot name="r"><link name="l0"><inertial><mass value="1"/><inertia ixx="1e-6" '
+            f'iyy="1e-6" izz="1e-6" ixy="1e-6" ixz="1e-6" iyz="1e-6"/></inertial></link>{joints}'
+            f'</robot>')
+
+    def parse(args):
+        plant, _ = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
+        Parser(plant).AddModelsFromString(urdf, "urdf")
+        return 0
+
+    monkeypatch.setattr(solve, "run", parse)
+    code, _, err = run_cli(capsys, "solve", "cart-pole-wall")
+    assert code == 0
+    lines = err.strip().splitlines()
+    assert len(lines) == 2 and all(line.startswith("hydroilqr: warning: drake: ")
+                                   for line in lines), err
+    assert "rotational inertia" in lines[0] and "'friction'" in lines[1]
+
+
 def test_an_error_naming_a_path_with_a_newline_is_one_line(tmp_path, capsys):
     spec = tmp_path / "problem.toml"
     spec.write_text('[model]\nfiles = ["ar\\nm.urdf"]\n[problem]\nx0 = [0.0]\nQ = [1.0]\n'

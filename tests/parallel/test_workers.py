@@ -277,3 +277,20 @@ def test_a_running_batch_sees_its_cancel_and_no_other(tmp_path):
         pool.cancel(first)
         assert futures[0].result(timeout=30) is True  # stopped early, while running
         assert futures[1].result(timeout=30) is False  # another batch runs on
+
+
+def _drake_log_level() -> int:
+    import logging
+
+    return logging.getLogger("drake").getEffectiveLevel()
+
+
+def test_workers_leave_drakes_model_warnings_to_the_owner():
+    """A worker rebuilds the owner's system, so Drake's parse warnings would print once per
+    worker (in logging's raw form) after the owner's own one-line report."""
+    import logging
+
+    with WorkerPool(2) as pool:
+        levels = [f.result() for f in [pool.executor.submit(_drake_log_level) for _ in range(2)]]
+    assert levels == [logging.ERROR, logging.ERROR]
+    assert logging.getLogger("drake").getEffectiveLevel() < logging.ERROR  # the owner's kept

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
+import re
 import signal
 import sys
 import threading
@@ -83,10 +85,36 @@ def _warnings_as_lines():
             shown.add(text)
             print(text, file=sys.stderr)
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("always", HydroIlqrWarning)
-        warnings.showwarning = show
-        yield
+    drake = logging.getLogger("drake")
+    handler = _DrakeLines(shown)
+    propagate = drake.propagate
+    drake.addHandler(handler)
+    drake.propagate = False  # else it is printed a second time in logging's default form
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", HydroIlqrWarning)
+            warnings.showwarning = show
+            yield
+    finally:
+        drake.removeHandler(handler)
+        drake.propagate = propagate
+
+
+class _DrakeLines(logging.Handler):
+    """Drake's own warnings (a vendor URDF's inertia, say: a matrix over several lines) as one
+    ``hydroilqr: warning: drake:`` line each; a warning that differs only in the file's line
+    number (the same unsupported attribute on every joint) is shown once."""
+
+    def __init__(self, shown: set[str]) -> None:
+        super().__init__(logging.WARNING)
+        self.shown = shown
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = one_line(record.getMessage(), limit=400)
+        kind = re.sub(r":\d+: ", ": ", text, count=1)
+        if kind not in self.shown:
+            self.shown.add(kind)
+            print(f"hydroilqr: warning: drake: {text}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import logging
 import os
 import signal
 import sys
@@ -70,6 +71,9 @@ def _release_fork_server() -> None:
 def _init_worker(owner: int, start_method: str) -> None:
     """Worker initializer: die with the parent; leave Ctrl-C to the parent, which shuts down."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A worker rebuilds the owner's system from its recipe: Drake's warnings about the model
+    # (a vendor URDF's inertia, say) were the owner's to report, once, not once per worker.
+    logging.getLogger("drake").setLevel(logging.ERROR)
     parent = os.getppid()
     # The death signal follows the *thread* that forked this worker; only the fork server's
     # (single, permanent) thread is safe to bind to. spawn and fork workers may have been
