@@ -19,13 +19,28 @@ from hydroilqr.cli.parser import (
     _positive_int,
     _workers,
 )
-from hydroilqr.control.playback import REPLAN_EVERY
+from hydroilqr.control.playback import (
+    REPLAN_EVERY,
+    REPLAN_ITERATIONS,
+    REPLAN_REGULARIZATION,
+    WARM_STARTS,
+)
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.ilqr.options import KEYPOINT_MODES, SolverOptions
 from hydroilqr.ilqr.solver import ILQR
 
 #: The replans' keypoints by default (measured on the Kinova targets: docs/gait_study.md).
 MPC_KEYPOINTS, MPC_KEYPOINT_INTERVAL = "interval", 2
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
 
 
 def add_parser(subparsers) -> None:
@@ -48,8 +63,20 @@ def add_parser(subparsers) -> None:
                         help="also run MPC in the loop (with --standard: a fourth run)")
     play_p.add_argument("--replan-every", type=_positive_int, default=REPLAN_EVERY,
                         help=f"mpc: plan knots executed between replans ({REPLAN_EVERY})")
-    play_p.add_argument("--mpc-iterations", type=_positive_int, default=5,
-                        help="mpc: iteration cap of each replan (5)")
+    play_p.add_argument("--mpc-iterations", type=_positive_int, default=REPLAN_ITERATIONS,
+                        help=f"mpc: iteration cap of each replan ({REPLAN_ITERATIONS}; 5 "
+                        "before)")
+    play_p.add_argument("--mpc-regularization", type=_nonnegative_float,
+                        default=REPLAN_REGULARIZATION, metavar="MU",
+                        help=f"mpc: regularization at the start of each replan "
+                        f"({REPLAN_REGULARIZATION:g}; 0: undamped Newton steps, as before)")
+    play_p.add_argument("--mpc-warm-start", choices=WARM_STARTS, default="policy",
+                        help="mpc: each replan starts from the previous one's feedback policy "
+                        "rolled out from the state reached (policy, default) or its inputs "
+                        "replayed open loop (inputs, as before)")
+    play_p.add_argument("--mpc-replan-start", action="store_true",
+                        help="mpc: replan at the first knot too (as before; by default the "
+                        "plan is that replan's solution)")
     play_p.add_argument("--mpc-feedback", choices=FEEDBACK_RATES, default="step",
                         help="mpc: the policy reads the state at every simulated step against "
                         "the plan interpolated between knots (step, default) or at each knot, "
@@ -150,7 +177,10 @@ def _configs(args: argparse.Namespace) -> list:
         return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
                               replan_every=args.replan_every,
                               max_iterations=args.mpc_iterations,
-                              mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget)
+                              mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget,
+                              warm_start=args.mpc_warm_start,
+                              replan_regularization=args.mpc_regularization,
+                              replan_at_start=args.mpc_replan_start)
 
     configs = ([("PD+ half speed", make_config("pd", 0.5)),
                 ("PD+ full speed", make_config("pd", 1.0)),
@@ -168,6 +198,9 @@ def _entry(args: argparse.Namespace, label: str, config, run, space) -> dict:
             "saturated_fraction": run.saturated_fraction,
             **({"solver_seconds": run.solver_seconds, "real_time_factor": run.real_time_factor,
                 "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback,
+                "mpc_iterations": config.max_iterations, "mpc_warm_start": config.warm_start,
+                "mpc_regularization": config.replan_regularization,
+                "mpc_replan_start": config.replan_at_start,
                 "mpc_keypoints": args.mpc_keypoints,
                 "mpc_keypoint_interval": args.mpc_keypoint_interval}
                if config.controller == "mpc" else {}),

@@ -6,10 +6,22 @@ The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepp
     pd:    u = u_bar - Kp (q_J - q_bar_J) - Kd (v_J - s v_bar_J)     (PD+, joints only)
     ilqr:  u = u_bar - K diff(x, x_ref),  x_ref = [q_bar; s v_bar]   (the plan's local policy)
     mpc:   the ilqr law, replanned every ``replan_every`` knots from the state reached
-           (shrinking-horizon MPC towards the plan's final time, warm-started from the plan),
-           read at every finer step against the plan interpolated between its knots
-           (``mpc_feedback="step"``) or each knot's command held over its finer steps
-           (``"knot"``)
+           (shrinking-horizon MPC towards the plan's final time), read at every finer step
+           against the plan interpolated between its knots (``mpc_feedback="step"``) or each
+           knot's command held over its finer steps (``"knot"``)
+
+The replans of ``mpc`` (knots k0 = 0, r, 2r, ... for r = ``replan_every``): replan k0 solves the
+plan's problem over knots k0..N from the state x the finer simulation reached there, at most
+``max_iterations`` iterations, starting at regularization ``replan_regularization``, warm-started
+from the previous replan's solution shifted to k0. ``warm_start="policy"`` rolls that solution's
+own feedback law u_t = u_bar_t - K_t diff(x_t, x_bar_t) out from x on the planning model (the
+trajectory the executed policy would follow), ``"inputs"`` replays its inputs open loop (a
+contact task's open-loop rollout from a slightly different start can end far from the plan:
+the Kinova lift's first warm start cost 21x its plan's). The plan itself is the solution of the
+replan at k0 = 0 when the run starts at its x_0, so that replan is skipped unless
+``replan_at_start``. Then the first ``replan_every`` knots of the newest solution's policy are
+executed (:func:`~hydroilqr.control.receding.execute`). ``solver_seconds`` counts the solves and
+the policy warm starts' rollouts.
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
@@ -21,15 +33,15 @@ the actuators' effort limits, as a real arm's drives would saturate.
 
 from __future__ import annotations
 
-import math
+import time
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from hydroilqr.control.receding import RecedingHorizon
-from hydroilqr.control.windows import FEEDBACK_RATES, RecedingHorizonConfig
-from hydroilqr.core.errors import InputError, check_choice, positive_int
+from hydroilqr.control.receding import _Budget, execute
+from hydroilqr.control.windows import FEEDBACK_RATES
+from hydroilqr.core.errors import DynamicsError, InputError, check_choice, positive_int
 from hydroilqr.core.result import SolveResult
 from hydroilqr.model.dynamics import DrakeDynamics
 
@@ -39,9 +51,14 @@ if TYPE_CHECKING:
 
 Controller = Literal["pd", "ilqr", "mpc"]
 CONTROLLERS = ("pd", "ilqr", "mpc")
+WarmStart = Literal["policy", "inputs"]
+WARM_STARTS = ("policy", "inputs")
 #: Plan knots between replans of ``mpc`` playback (10 replanned less often and missed the Kinova
 #: lift target by more: docs/gait_study.md).
 REPLAN_EVERY = 5
+#: ``mpc``'s replans by default (measured on the three Kinova targets: docs/gait_study.md): 3
+#: iterations from mu = 1 with the policy warm start (before: 5 from mu = 0, inputs).
+REPLAN_ITERATIONS, REPLAN_REGULARIZATION = 3, 1.0
 
 
 @dataclass(frozen=True)
@@ -63,6 +80,12 @@ class PlaybackConfig:
         mpc_feedback: ``mpc``: ``step`` or ``knot`` (see the module docstring).
         replan_budget: ``mpc``: solver seconds per replan (None: no budget; see
             :attr:`~hydroilqr.control.windows.RecedingHorizonConfig.resolve_budget`).
+        warm_start: ``mpc``: ``policy`` or ``inputs`` (see the module docstring).
+        replan_regularization: ``mpc``: mu at the start of each replan (>= 0; relative to
+            diag(Q_uu) under the solver's ``control`` regularization). 0 takes undamped Newton
+            steps, which on the Kinova replans were cut back to 1/16-1/4 by the line search.
+        replan_at_start: ``mpc``: replan at knot 0 too, although the plan already solves that
+            replan's problem (runs before this option existed did).
     """
 
     controller: Controller = "pd"
@@ -72,13 +95,27 @@ class PlaybackConfig:
     kd: float = 5.0
     clip_to_effort_limits: bool = True
     replan_every: int = REPLAN_EVERY
-    max_iterations: int = 5
+    max_iterations: int = REPLAN_ITERATIONS
     mpc_feedback: str = "step"
     replan_budget: float | None = None
+    warm_start: WarmStart = "policy"
+    replan_regularization: float = REPLAN_REGULARIZATION
+    replan_at_start: bool = False
 
     def __post_init__(self) -> None:
         check_choice("controller", self.controller, CONTROLLERS)
         check_choice("mpc feedback", self.mpc_feedback, FEEDBACK_RATES)
+        check_choice("warm start", self.warm_start, WARM_STARTS)
+        mu = self.replan_regularization
+        if isinstance(mu, bool) or not isinstance(mu, int | float | np.integer | np.floating) or (
+                not (np.isfinite(mu) and mu >= 0.0)):
+            raise InputError(f"replan_regularization must be a number >= 0, got {mu!r}")
+        budget = self.replan_budget
+        if budget is not None and (isinstance(budget, bool) or not isinstance(
+                budget, int | float | np.integer | np.floating) or not (
+                np.isfinite(budget) and budget > 0)):
+            raise InputError(f"replan_budget must be a positive number of seconds, got "
+                             f"{budget!r}")
         for name in ("replan_every", "max_iterations"):
             object.__setattr__(self, name, positive_int(name, getattr(self, name)))
         if self.controller == "mpc" and self.speed != 1.0:
@@ -219,25 +256,76 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
     n = plan.us.shape[0]
     if problem.horizon != n or problem.running_cost.horizon is not None:
         raise InputError("mpc playback needs the plan's problem with a knot-independent cost")
-    mpc_config = RecedingHorizonConfig(window=n, shift=min(config.replan_every, n),
-                                       resolves=math.ceil(n / config.replan_every),
-                                       max_iterations=config.max_iterations, shrinking=True,
-                                       resolve_budget=config.replan_budget)
-
-    def window_problem(k0: int, x_start: np.ndarray) -> Problem:
-        return replace(problem, x0=x_start, horizon=n - k0)
-
-    start = plan.xs[0] if x0 is None else x0
-    result = RecedingHorizon(solver, window_problem, mpc_config, system,
-                             feedback=config.mpc_feedback).run(start, plan.us)
-    saturated = np.any((result.us >= system.u_upper) | (result.us <= system.u_lower), axis=1)
+    # Each replan is warm-started from the last: one solver, not a portfolio (sharing the pool).
+    solver = solver.with_options(replace(solver.options, strategy="single"))
+    start = plan.xs[0] if x0 is None else np.asarray(x0, dtype=float)
+    current, seconds, longest = plan, 0.0, (0.0, 0.0)
+    xs, us = [start], []
+    for k0 in range(0, n, config.replan_every):
+        if k0 > 0 or config.replan_at_start or not np.array_equal(start, plan.xs[0]):
+            started = time.perf_counter()
+            window = replace(problem, x0=xs[-1], horizon=n - k0)
+            shift = current.us.shape[0] - window.horizon
+            guess = warm_start(current, shift, window, config.warm_start)
+            budget = None if config.replan_budget is None else _Budget(config.replan_budget,
+                                                                       *longest)
+            current = solver.solve(window, guess, budget, mu0=config.replan_regularization,
+                                   max_iterations=config.max_iterations)
+            seconds += time.perf_counter() - started
+            longest = (max([longest[0], *current.iteration_times().tolist()]),
+                       max([longest[1], *(h.time_derivatives for h in current.history)]))
+        # From current.xs[0]: the state reached (or the plan's start, which the run's is).
+        executed_xs, executed_us = execute(system, current, min(config.replan_every, n - k0),
+                                           feedback=config.mpc_feedback)
+        xs.extend(executed_xs)
+        us.extend(executed_us)
+    xs, us = np.array(xs), np.array(us)
+    saturated = np.any((us >= system.u_upper) | (us <= system.u_lower), axis=1)
     return PlaybackResult(
         times=np.arange(n + 1) * plan.time_step,
-        xs=result.xs,
-        us=result.us,
+        xs=xs,
+        us=us,
         plan_times=np.arange(n + 1) * plan.time_step,
         saturated_fraction=float(np.mean(saturated)),
         config=config,
-        solver_seconds=result.wall_time,
+        solver_seconds=seconds,
         reference=plan.xs,
     )
+
+
+def warm_start(previous: SolveResult, shift: int, window: Problem,
+               mode: WarmStart = "policy") -> np.ndarray:
+    """The initial inputs of a replan: ``previous`` from its knot ``shift`` on.
+
+    Args:
+        previous: The last solution (x_bar (M+1, nx), u_bar (M, nu), gains K (M, nu, ndx)).
+        shift: Knots of ``previous`` already executed; ``window.horizon`` must be M - shift.
+        window: The replan's problem (its x0 is the state reached).
+        mode: ``inputs``: u_bar[shift:] as they are; ``policy``: the inputs of previous's
+            feedback law rolled out from window.x0 on window's model, u_t = clip(u_bar_t -
+            K_t diff(x_t, x_bar_t)) for t >= shift (equal to ``inputs`` when x0 is on x_bar).
+            A Drake failure in that rollout falls back to ``inputs``.
+
+    Returns:
+        (M - shift, nu) inputs.
+    """
+    check_choice("warm start", mode, WARM_STARTS)
+    us_bar = previous.us[shift:]
+    if us_bar.shape[0] != window.horizon:
+        raise InputError(f"a warm start of {us_bar.shape[0]} knots for a window of "
+                         f"{window.horizon}")
+    if mode == "inputs":
+        return us_bar.copy()
+    dyn = window.dynamics
+    space = dyn.state_space
+    xs_bar, gains = previous.xs[shift:], previous.gains[shift:]
+    us = np.empty_like(us_bar)
+    x = window.x0
+    try:
+        for t in range(us.shape[0]):
+            u = us_bar[t] - gains[t] @ space.diff(x, xs_bar[t])
+            us[t] = np.clip(u, window.u_lower, window.u_upper)
+            x = dyn.step(x, us[t])
+    except DynamicsError:
+        return us_bar.copy()
+    return us
