@@ -74,6 +74,9 @@ def add_parser(subparsers) -> None:
                         help="mpc: each replan starts from the previous one's feedback policy "
                         "rolled out from the state reached (policy, default) or its inputs "
                         "replayed open loop (inputs, as before)")
+    play_p.add_argument("--mpc-carry-jacobians", action="store_true",
+                        help="mpc: a replan's first linearization is the previous replan's "
+                        "last, shifted (an approximation)")
     play_p.add_argument("--mpc-replan-start", action="store_true",
                         help="mpc: replan at the first knot too (as before; by default the "
                         "plan is that replan's solution)")
@@ -180,7 +183,8 @@ def _configs(args: argparse.Namespace) -> list:
                               mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget,
                               warm_start=args.mpc_warm_start,
                               replan_regularization=args.mpc_regularization,
-                              replan_at_start=args.mpc_replan_start)
+                              replan_at_start=args.mpc_replan_start,
+                              carry_jacobians=args.mpc_carry_jacobians)
 
     configs = ([("PD+ half speed", make_config("pd", 0.5)),
                 ("PD+ full speed", make_config("pd", 1.0)),
@@ -201,6 +205,7 @@ def _entry(args: argparse.Namespace, label: str, config, run, space) -> dict:
                 "mpc_iterations": config.max_iterations, "mpc_warm_start": config.warm_start,
                 "mpc_regularization": config.replan_regularization,
                 "mpc_replan_start": config.replan_at_start,
+                "mpc_carry_jacobians": config.carry_jacobians,
                 "mpc_keypoints": args.mpc_keypoints,
                 "mpc_keypoint_interval": args.mpc_keypoint_interval}
                if config.controller == "mpc" else {}),

@@ -1,7 +1,7 @@
 """Open-loop playback of a plan in a separate, finer simulation (the paper's hardware stand-in).
 
 The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepped at a finer
-``time_step`` (1 ms), possibly with a mismatched model, by one of two controllers:
+``time_step`` (1 ms), possibly with a mismatched model, by one of three controllers:
 
     pd:    u = u_bar - Kp (q_J - q_bar_J) - Kd (v_J - s v_bar_J)     (PD+, joints only)
     ilqr:  u = u_bar - K diff(x, x_ref),  x_ref = [q_bar; s v_bar]   (the plan's local policy)
@@ -43,6 +43,7 @@ from hydroilqr.control.receding import _Budget, execute
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import DynamicsError, InputError, check_choice, positive_int
 from hydroilqr.core.result import SolveResult
+from hydroilqr.derivatives.methods import Differentiator
 from hydroilqr.model.dynamics import DrakeDynamics
 
 if TYPE_CHECKING:
@@ -86,6 +87,11 @@ class PlaybackConfig:
             steps, which on the Kinova replans were cut back to 1/16-1/4 by the line search.
         replan_at_start: ``mpc``: replan at knot 0 too, although the plan already solves that
             replan's problem (runs before this option existed did).
+        carry_jacobians: ``mpc``: a replan's first linearization is the previous replan's
+            last (at its final trajectory) shifted to the window instead of one at the warm
+            start: first-order accurate as far as the warm start stays near that trajectory;
+            the line search still judges every step on the true dynamics and the executed
+            gains come from the final policy pass, at the replan's own trajectory.
     """
 
     controller: Controller = "pd"
@@ -101,6 +107,7 @@ class PlaybackConfig:
     warm_start: WarmStart = "policy"
     replan_regularization: float = REPLAN_REGULARIZATION
     replan_at_start: bool = False
+    carry_jacobians: bool = False
 
     def __post_init__(self) -> None:
         check_choice("controller", self.controller, CONTROLLERS)
@@ -140,10 +147,12 @@ class PlaybackResult:
         plan_times: (N+1,) plan knot times mapped to execution time (t_k / speed).
         saturated_fraction: Fraction of commands clipped at an effort limit.
         config: The playback settings.
-        solver_seconds: ``mpc``: time spent replanning (:attr:`real_time_factor`: per second
-            of motion).
+        solver_seconds: ``mpc``: time spent replanning, warm starts included
+            (:attr:`real_time_factor`: per second of motion).
         reference: (N+1, nx) the plan's states as this execution should follow them (velocities
             scaled by the speed); compare ``xs[-1]`` with ``reference[-1]``.
+        carried_knots: ``mpc``: knots whose Jacobians were carried from the previous replan
+            (:attr:`PlaybackConfig.carry_jacobians`).
 
     ``mpc`` records the states at the plan's knots only (its controller runs at that rate).
     """
@@ -156,6 +165,7 @@ class PlaybackResult:
     config: PlaybackConfig
     solver_seconds: float = 0.0
     reference: np.ndarray | None = None
+    carried_knots: int = 0
 
     @property
     def real_time_factor(self) -> float:
@@ -258,6 +268,9 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         raise InputError("mpc playback needs the plan's problem with a knot-independent cost")
     # Each replan is warm-started from the last: one solver, not a portfolio (sharing the pool).
     solver = solver.with_options(replace(solver.options, strategy="single"))
+    carried = None
+    if config.carry_jacobians:
+        solver.differentiator = carried = CarriedJacobians(solver.differentiator)
     start = plan.xs[0] if x0 is None else np.asarray(x0, dtype=float)
     current, seconds, longest = plan, 0.0, (0.0, 0.0)
     xs, us = [start], []
@@ -267,6 +280,8 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
             window = replace(problem, x0=xs[-1], horizon=n - k0)
             shift = current.us.shape[0] - window.horizon
             guess = warm_start(current, shift, window, config.warm_start)
+            if carried is not None:
+                carried.carry(shift)
             budget = None if config.replan_budget is None else _Budget(config.replan_budget,
                                                                        *longest)
             current = solver.solve(window, guess, budget, mu0=config.replan_regularization,
@@ -290,6 +305,7 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         config=config,
         solver_seconds=seconds,
         reference=plan.xs,
+        carried_knots=0 if carried is None else carried.carried,
     )
 
 
@@ -329,3 +345,43 @@ def warm_start(previous: SolveResult, shift: int, window: Problem,
     except DynamicsError:
         return us_bar.copy()
     return us
+
+
+class CarriedJacobians(Differentiator):
+    """The solver's Jacobians, except that a replan's first linearization may be the previous
+    replan's last one, shifted (an approximation: see :attr:`PlaybackConfig.carry_jacobians`).
+
+    Args:
+        inner: The solver's differentiator.
+
+    Attributes:
+        last: (A (M, ndx, ndx), B (M, ndx, nu)) of the latest call on a whole trajectory.
+        pending: What the next whole-trajectory call returns instead of computing (used once).
+        carried: Knots served from ``pending`` so far.
+    """
+
+    def __init__(self, inner: Differentiator) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.last: tuple[np.ndarray, np.ndarray] | None = None
+        self.pending: tuple[np.ndarray, np.ndarray] | None = None
+        self.carried = 0
+
+    def knot(self, dynamics, x, u, x_next):
+        return self.inner.knot(dynamics, x, u, x_next)
+
+    def carry(self, shift: int) -> None:
+        """Makes the next linearization the latest one from knot ``shift`` on."""
+        self.pending = None if self.last is None else (self.last[0][shift:],
+                                                       self.last[1][shift:])
+
+    def jacobians(self, dynamics, xs, us, knots=None):
+        if knots is not None:
+            return self.inner.jacobians(dynamics, xs, us, knots)
+        pending, self.pending = self.pending, None
+        if pending is not None and pending[0].shape[0] == us.shape[0]:
+            self.carried += us.shape[0]
+            self.last = pending
+            return pending[0].copy(), pending[1].copy()
+        self.last = self.inner.jacobians(dynamics, xs, us)
+        return self.last[0].copy(), self.last[1].copy()
