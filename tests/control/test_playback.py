@@ -84,8 +84,11 @@ def test_cli_mpc_playback_reports_its_replans(tmp_path, capsys):
     assert (kp["mpc_keypoints"], kp["mpc_keypoint_interval"], kp["mpc_feedback"]) == (
         "interval", 2, "step")
     assert kp["replan_every"] == 10 and runs["exact"]["mpc_keypoints"] == "off"
-    assert (kp["mpc_iterations"], kp["mpc_warm_start"], kp["mpc_regularization"],
-            kp["mpc_replan_start"]) == (1, "policy", 1.0, False)
+    assert (kp["mpc_iterations"], kp["mpc_early_iterations"], kp["mpc_warm_start"],
+            kp["mpc_regularization"], kp["mpc_replan_start"]) == (1, 2, "policy", 1.0, False)
+    # Replans at knots 10 and 20 of 30: the first in the plan's first half.
+    assert kp["replan_iterations"][1] == 1 and len(kp["replan_iterations"]) == 2
+    assert len(runs["before"]["replan_iterations"]) == 3  # and one at knot 0
     assert (runs["before"]["mpc_warm_start"], runs["before"]["mpc_regularization"],
             runs["before"]["mpc_replan_start"]) == ("inputs", 0.0, True)
     for bad in ("-1", "nan", "abc"):
@@ -153,8 +156,9 @@ def test_mpc_playback_with_the_previous_settings_is_the_receding_horizon_run():
     problem, plan = _hinge_plan()
     fine = problem.dynamics.with_config(time_step=0.005)
     n, every = problem.horizon, 4
-    config = PlaybackConfig("mpc", replan_every=every, max_iterations=2, warm_start="inputs",
-                            replan_regularization=0.0, replan_at_start=True)
+    config = PlaybackConfig("mpc", replan_every=every, max_iterations=2, early_iterations=None,
+                            warm_start="inputs", replan_regularization=0.0,
+                            replan_at_start=True)
     with ILQR(SolverOptions(strategy="single")) as solver:
         run = play(plan, fine, config, problem=problem, solver=solver)
         before = RecedingHorizon(
@@ -194,9 +198,10 @@ def test_mpc_replan_settings_are_checked():
     from hydroilqr import InputError
 
     config = PlaybackConfig("mpc")
-    assert (config.warm_start, config.max_iterations, config.replan_regularization,
-            config.replan_at_start) == ("policy", 3, 1.0, False)
+    assert (config.warm_start, config.max_iterations, config.early_iterations,
+            config.replan_regularization, config.replan_at_start) == ("policy", 3, 2, 1.0, False)
     for kwargs, message in (({"warm_start": "open"}, "warm start"),
+                            ({"early_iterations": 0}, "early_iterations"),
                             ({"replan_regularization": -1.0}, "replan_regularization"),
                             ({"replan_regularization": float("nan")}, "replan_regularization"),
                             ({"replan_regularization": True}, "replan_regularization"),
@@ -239,3 +244,22 @@ def test_carried_jacobians_are_the_previous_replans_where_the_warm_start_follows
     wrapper.carry(3)
     other, _ = wrapper.jacobians(dyn, plan.xs[1:], plan.us[1:])  # 8 knots, not the carried 3
     assert other.shape[0] == 8 and wrapper.carried == 6
+
+
+def test_replans_in_the_first_half_have_their_own_iteration_cap():
+    """The hinge plan of 9 knots replanned every 3: the replan at knot 3 (< 9 / 2) is capped at
+    ``early_iterations``, the one at knot 6 at ``max_iterations``."""
+    from hydroilqr import ILQR, SolverOptions
+
+    problem, plan = _hinge_plan()
+    fine = problem.dynamics.with_config(time_step=0.005)
+    with ILQR(SolverOptions(strategy="single")) as solver:
+        capped = play(plan, fine, PlaybackConfig("mpc", replan_every=3, max_iterations=3,
+                                                 early_iterations=1),
+                      problem=problem, solver=solver)
+        same = play(plan, fine, PlaybackConfig("mpc", replan_every=3, max_iterations=3,
+                                               early_iterations=None),
+                    problem=problem, solver=solver)
+    assert [k0 for k0, _ in capped.replans] == [3, 6]
+    assert capped.replans[0][1] == 1 and same.replans[0][1] > 1
+    assert not np.array_equal(capped.xs, same.xs)

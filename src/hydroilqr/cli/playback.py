@@ -20,6 +20,7 @@ from hydroilqr.cli.parser import (
     _workers,
 )
 from hydroilqr.control.playback import (
+    EARLY_ITERATIONS,
     REPLAN_EVERY,
     REPLAN_ITERATIONS,
     REPLAN_REGULARIZATION,
@@ -66,6 +67,9 @@ def add_parser(subparsers) -> None:
     play_p.add_argument("--mpc-iterations", type=_positive_int, default=REPLAN_ITERATIONS,
                         help=f"mpc: iteration cap of each replan ({REPLAN_ITERATIONS}; 5 "
                         "before)")
+    play_p.add_argument("--mpc-early-iterations", type=_positive_int, default=EARLY_ITERATIONS,
+                        help=f"mpc: iteration cap of the replans in the first half of the plan "
+                        f"({EARLY_ITERATIONS}; --mpc-iterations before)")
     play_p.add_argument("--mpc-regularization", type=_nonnegative_float,
                         default=REPLAN_REGULARIZATION, metavar="MU",
                         help=f"mpc: regularization at the start of each replan "
@@ -180,6 +184,7 @@ def _configs(args: argparse.Namespace) -> list:
         return PlaybackConfig(controller, speed, args.reference_period, args.kp, args.kd,
                               replan_every=args.replan_every,
                               max_iterations=args.mpc_iterations,
+                              early_iterations=args.mpc_early_iterations,
                               mpc_feedback=args.mpc_feedback, replan_budget=args.mpc_budget,
                               warm_start=args.mpc_warm_start,
                               replan_regularization=args.mpc_regularization,
@@ -202,10 +207,13 @@ def _entry(args: argparse.Namespace, label: str, config, run, space) -> dict:
             "saturated_fraction": run.saturated_fraction,
             **({"solver_seconds": run.solver_seconds, "real_time_factor": run.real_time_factor,
                 "replan_every": config.replan_every, "mpc_feedback": config.mpc_feedback,
-                "mpc_iterations": config.max_iterations, "mpc_warm_start": config.warm_start,
+                "mpc_iterations": config.max_iterations,
+                "mpc_early_iterations": config.early_iterations,
+                "mpc_warm_start": config.warm_start,
                 "mpc_regularization": config.replan_regularization,
                 "mpc_replan_start": config.replan_at_start,
                 "mpc_carry_jacobians": config.carry_jacobians,
+                "replan_iterations": [iterations for _, iterations in run.replans],
                 "mpc_keypoints": args.mpc_keypoints,
                 "mpc_keypoint_interval": args.mpc_keypoint_interval}
                if config.controller == "mpc" else {}),

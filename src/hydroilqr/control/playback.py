@@ -12,16 +12,17 @@ The plan (x_bar, u_bar, K at the planning step dt) is executed on a system stepp
 
 The replans of ``mpc`` (knots k0 = 0, r, 2r, ... for r = ``replan_every``): replan k0 solves the
 plan's problem over knots k0..N from the state x the finer simulation reached there, at most
-``max_iterations`` iterations, starting at regularization ``replan_regularization``, warm-started
-from the previous replan's solution shifted to k0. ``warm_start="policy"`` rolls that solution's
-own feedback law u_t = u_bar_t - K_t diff(x_t, x_bar_t) out from x on the planning model (the
-trajectory the executed policy would follow), ``"inputs"`` replays its inputs open loop (a
-contact task's open-loop rollout from a slightly different start can end far from the plan:
-the Kinova lift's first warm start cost 21x its plan's). The plan itself is the solution of the
-replan at k0 = 0 when the run starts at its x_0, so that replan is skipped unless
-``replan_at_start``. Then the first ``replan_every`` knots of the newest solution's policy are
-executed (:func:`~hydroilqr.control.receding.execute`). ``solver_seconds`` counts the solves and
-the policy warm starts' rollouts.
+``max_iterations`` iterations (``early_iterations`` while k0 < N / 2), starting at
+regularization ``replan_regularization``, warm-started from the previous replan's solution
+shifted to k0. ``warm_start="policy"`` rolls that solution's own feedback law
+u_t = u_bar_t - K_t diff(x_t, x_bar_t) out from x on the planning model (the trajectory the
+executed policy would follow), ``"inputs"`` replays its inputs open loop (a contact task's
+open-loop rollout from a slightly different start can end far from the plan: a Kinova lift
+replan's started at 21x the plan's cost). The plan itself is the solution of the replan at
+k0 = 0 when the run starts at its x_0, so that replan is skipped unless ``replan_at_start``.
+Then the first ``replan_every`` knots of the newest solution's policy are executed
+(:func:`~hydroilqr.control.receding.execute`). ``solver_seconds`` counts the solves and the
+policy warm starts' rollouts.
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
@@ -58,8 +59,9 @@ WARM_STARTS = ("policy", "inputs")
 #: lift target by more: docs/gait_study.md).
 REPLAN_EVERY = 5
 #: ``mpc``'s replans by default (measured on the three Kinova targets: docs/gait_study.md): 3
-#: iterations from mu = 1 with the policy warm start (before: 5 from mu = 0, inputs).
-REPLAN_ITERATIONS, REPLAN_REGULARIZATION = 3, 1.0
+#: iterations (2 in the first half of the plan) from mu = 1 with the policy warm start (before:
+#: 5 from mu = 0, inputs).
+REPLAN_ITERATIONS, EARLY_ITERATIONS, REPLAN_REGULARIZATION = 3, 2, 1.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,9 @@ class PlaybackConfig:
             always does).
         replan_every: ``mpc``: plan knots executed between replans (>= 1).
         max_iterations: ``mpc``: iteration cap of each replan (>= 1).
+        early_iterations: ``mpc``: iteration cap of the replans in the first half of the plan
+            (k0 < N / 2; >= 1), whose windows are the longest and whose errors the later
+            replans still correct (None: ``max_iterations``).
         mpc_feedback: ``mpc``: ``step`` or ``knot`` (see the module docstring).
         replan_budget: ``mpc``: solver seconds per replan (None: no budget; see
             :attr:`~hydroilqr.control.windows.RecedingHorizonConfig.resolve_budget`).
@@ -102,6 +107,7 @@ class PlaybackConfig:
     clip_to_effort_limits: bool = True
     replan_every: int = REPLAN_EVERY
     max_iterations: int = REPLAN_ITERATIONS
+    early_iterations: int | None = EARLY_ITERATIONS
     mpc_feedback: str = "step"
     replan_budget: float | None = None
     warm_start: WarmStart = "policy"
@@ -123,8 +129,9 @@ class PlaybackConfig:
                 np.isfinite(budget) and budget > 0)):
             raise InputError(f"replan_budget must be a positive number of seconds, got "
                              f"{budget!r}")
-        for name in ("replan_every", "max_iterations"):
-            object.__setattr__(self, name, positive_int(name, getattr(self, name)))
+        for name in ("replan_every", "max_iterations", "early_iterations"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, positive_int(name, getattr(self, name)))
         if self.controller == "mpc" and self.speed != 1.0:
             raise InputError("mpc playback runs at speed 1 only")
         if not (np.isfinite(self.speed) and 0.0 < self.speed <= 1.0):
@@ -153,6 +160,7 @@ class PlaybackResult:
             scaled by the speed); compare ``xs[-1]`` with ``reference[-1]``.
         carried_knots: ``mpc``: knots whose Jacobians were carried from the previous replan
             (:attr:`PlaybackConfig.carry_jacobians`).
+        replans: ``mpc``: (k0, iterations) of each replan.
 
     ``mpc`` records the states at the plan's knots only (its controller runs at that rate).
     """
@@ -166,6 +174,7 @@ class PlaybackResult:
     solver_seconds: float = 0.0
     reference: np.ndarray | None = None
     carried_knots: int = 0
+    replans: tuple[tuple[int, int], ...] = ()
 
     @property
     def real_time_factor(self) -> float:
@@ -273,7 +282,7 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         solver.differentiator = carried = CarriedJacobians(solver.differentiator)
     start = plan.xs[0] if x0 is None else np.asarray(x0, dtype=float)
     current, seconds, longest = plan, 0.0, (0.0, 0.0)
-    xs, us = [start], []
+    xs, us, replans = [start], [], []
     for k0 in range(0, n, config.replan_every):
         if k0 > 0 or config.replan_at_start or not np.array_equal(start, plan.xs[0]):
             started = time.perf_counter()
@@ -284,9 +293,12 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
                 carried.carry(shift)
             budget = None if config.replan_budget is None else _Budget(config.replan_budget,
                                                                        *longest)
+            early = config.early_iterations is not None and 2 * k0 < n
             current = solver.solve(window, guess, budget, mu0=config.replan_regularization,
-                                   max_iterations=config.max_iterations)
+                                   max_iterations=config.early_iterations if early
+                                   else config.max_iterations)
             seconds += time.perf_counter() - started
+            replans.append((k0, current.iterations))
             longest = (max([longest[0], *current.iteration_times().tolist()]),
                        max([longest[1], *(h.time_derivatives for h in current.history)]))
         # From current.xs[0]: the state reached (or the plan's start, which the run's is).
@@ -306,6 +318,7 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         solver_seconds=seconds,
         reference=plan.xs,
         carried_knots=0 if carried is None else carried.carried,
+        replans=tuple(replans),
     )
 
 
