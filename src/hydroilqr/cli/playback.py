@@ -47,9 +47,9 @@ def _nonnegative_float(text: str) -> float:
 def add_parser(subparsers) -> None:
     """Declare ``playback``."""
     play_p = subparsers.add_parser("playback", help="execute a saved plan in a finer simulation",
-                                   description="Execute a saved plan open loop in a separate "
-                                   "simulation (1 ms steps by default) with PD+ or the plan's "
-                                   "iLQR policy.")
+                                   description="Execute a saved plan in a separate "
+                                   "simulation (1 ms steps by default): open loop with PD+, with "
+                                   "the plan's iLQR policy, or replanning as it goes (mpc).")
     play_p.add_argument("result", type=Path,
                         help="result directory written by 'solve' or 'mpc' (an mpc run replays "
                         "its executed trajectory with the gains it applied)")
