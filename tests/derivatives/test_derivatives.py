@@ -279,3 +279,25 @@ def test_auto_chooses_again_when_one_solver_is_reused_on_another_system():
     fresh = ILQR(SolverOptions(strategy="single", max_iterations=2)).solve(large)
     reused = solver.solve(large)
     assert np.array_equal(fresh.us, reused.us) and fresh.cost == reused.cost
+
+
+def test_known_steps_repeat_a_rollout_and_simulate_only_what_is_new(monkeypatch):
+    """A rollout through a plan's steps (a shifted warm start) gives the bits of a fresh rollout
+    and simulates only the steps that leave the plan; on another system it simulates them all."""
+    from hydroilqr.derivatives.reuse import KnownSteps
+
+    dyn = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.01))
+    rng = np.random.default_rng(3)
+    us = rng.uniform(-1.0, 1.0, (8, dyn.nu))
+    xs = dyn.rollout(dyn.default_state(), us)
+    known = KnownSteps(dyn, xs, us)
+    shifted = np.concatenate([us[2:], us[-1:], us[-1:]])  # the warm start after 2 steps
+    fresh = dyn.rollout(xs[2], shifted)
+    calls = []
+    step = dyn.step
+    monkeypatch.setattr(dyn, "step", lambda x, u: calls.append(1) or step(x, u))
+    again = known.rollout(dyn, xs[2], shifted)
+    np.testing.assert_array_equal(again, fresh)
+    assert (len(calls), known.reused, known.simulated) == (2, 6, 2)
+    other = DrakeDynamics(FloatingBodyOnGround(), DynamicsConfig(0.005))
+    assert not np.array_equal(known.rollout(other, xs[2], shifted)[1], fresh[1])

@@ -8,6 +8,10 @@ linearization are knots the previous resolve's final policy pass has just linear
 (x_k, u_k, x_{k+1}) and the system, and hands only the other knots to its inner method. A
 reused Jacobian is the one the inner method computed at the same knot, so results are identical
 bit for bit to computing every knot (for any deterministic inner method: all of this package's).
+
+The same holds for the steps themselves: :class:`KnownSteps` remembers a plan's steps
+x_{k+1} = f(x_k, u_k), keyed by the exact bytes of (x_k, u_k), and a rollout through it
+simulates only the steps it has not seen (a resolve's first rollout: its last ``shift`` steps).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from hydroilqr.core.errors import positive_int
+from hydroilqr.core.errors import InputError, as_vector, positive_int
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import Differentiator
 
@@ -76,6 +80,51 @@ class ReuseJacobians(Differentiator):
 
     def __repr__(self) -> str:
         return f"ReuseJacobians({self.inner!r}, windows={self.windows})"
+
+
+class KnownSteps:
+    """The steps of one trajectory on one system, for a later rollout that repeats some of them.
+
+    Drake's discrete step is a function of the state and input alone, so a step from the same
+    bits of (x_k, u_k) on the same system gives the same bits of x_{k+1}: :meth:`rollout` takes
+    such steps from here and simulates the others, with the same result as
+    :meth:`DrakeDynamics.rollout <hydroilqr.model.dynamics.DrakeDynamics.rollout>`.
+
+    Args:
+        dynamics: The system ``xs`` was simulated on.
+        xs: (N+1, nx) states with xs[k+1] = dynamics.step(xs[k], us[k]) (a rollout or a solve's
+            trajectory). us: (N, nu) inputs.
+
+    Attributes:
+        reused: Steps taken from here so far. simulated: Steps simulated by :meth:`rollout`.
+    """
+
+    def __init__(self, dynamics, xs: np.ndarray, us: np.ndarray) -> None:
+        self.recipe = dynamics.recipe
+        self._next = {(xs[k].tobytes(), us[k].tobytes()): xs[k + 1].copy()
+                      for k in range(us.shape[0])}
+        self.reused = 0
+        self.simulated = 0
+
+    def rollout(self, dynamics, x0, us: np.ndarray) -> np.ndarray:
+        """``dynamics.rollout(x0, us)``, (N+1, nx), taking the steps remembered here."""
+        if dynamics.recipe != self.recipe:
+            return dynamics.rollout(x0, us)
+        x0 = as_vector("x0", x0, dynamics.nx)
+        us = np.ascontiguousarray(us, dtype=float)
+        if us.ndim != 2 or us.shape[1] != dynamics.nu:
+            raise InputError(f"inputs must have shape (N, {dynamics.nu}), got {us.shape}")
+        xs = np.empty((us.shape[0] + 1, dynamics.nx))
+        xs[0] = dynamics.state_space.normalize(x0)
+        for k, u in enumerate(us):
+            found = self._next.get((xs[k].tobytes(), u.tobytes()))
+            if found is None:
+                xs[k + 1] = dynamics.step(xs[k], u)
+                self.simulated += 1
+            else:
+                xs[k + 1] = found
+                self.reused += 1
+        return xs
 
 
 def with_reuse(differentiator: Differentiator, windows: int = 2) -> Differentiator:
