@@ -28,6 +28,7 @@ from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import Differentiator, make_differentiator, method_name
 from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize
+from hydroilqr.derivatives.reuse import KnownSteps
 from hydroilqr.ilqr.backward import backward_pass
 from hydroilqr.ilqr.diagnosis import diagnose
 from hydroilqr.ilqr.line_search import _line_search
@@ -130,6 +131,7 @@ class ILQR:
         max_iterations: int | None = None,
         workers: int | None = None,
         time_limit: float | None = None,
+        known: KnownSteps | None = None,
     ) -> SolverState:
         """Rolls out the initial guess and returns the state :meth:`step` advances.
 
@@ -141,6 +143,9 @@ class ILQR:
             workers: Pool workers this solve may use at once (1 <= workers <= pool size);
                 all of the pool by default. Results do not depend on it.
             time_limit: Seconds (>= 0, 0: none) instead of ``options.time_limit``.
+            known: Steps simulated before (a receding horizon's previous plan), which the
+                rollout of the guess takes instead of simulating them again; the same
+                trajectory either way.
 
         Raises:
             InputError: Bad initial guess, mu0, max_iterations, workers or time_limit.
@@ -164,7 +169,8 @@ class ILQR:
         N, nu = problem.horizon, problem.nu
         us = problem.check_inputs(np.zeros((N, nu)) if us0 is None else us0)
         try:
-            xs = dyn.rollout(problem.x0, us)
+            xs = dyn.rollout(problem.x0, us) if known is None else known.rollout(
+                dyn, problem.x0, us)
         except DynamicsError as exc:
             raise HydroIlqrError(f"the initial guess cannot be simulated: {exc}") from exc
         cost = problem.cost(xs, us)
