@@ -183,6 +183,30 @@ def test_reuse_gives_the_windows_of_recomputation(workers):
         assert [s.reused for s in hinge_run(options, plant=fine).stats] == [0] * 4
 
 
+def test_a_resolve_simulates_only_the_steps_the_previous_plan_did_not(monkeypatch):
+    """With reuse, a resolve's first rollout takes the previous plan's steps and simulates only
+    its last ``shift`` (the windows are those of recomputation: the test above)."""
+    steps = []
+    start = ILQR.start
+
+    def counting_start(self, problem, *args, **kwargs):
+        calls = []
+        step = problem.dynamics.step
+        monkeypatch.setattr(problem.dynamics, "step", lambda x, u: calls.append(1) or step(x, u))
+        try:
+            return start(self, problem, *args, **kwargs)
+        finally:
+            monkeypatch.delattr(problem.dynamics, "step")
+            steps.append(len(calls))
+
+    monkeypatch.setattr(ILQR, "start", counting_start)
+    hinge_run()
+    assert steps == [HINGE.window] + [HINGE.shift] * 3
+    steps.clear()
+    hinge_run(reuse=False)
+    assert steps == [HINGE.window] * 4
+
+
 def test_a_tiny_budget_executes_the_first_iterate(monkeypatch):
     """With no time left after the first iteration every resolve stops there and executes
     that iterate (iLQR only accepts decreases: the best so far), as a cap of one would."""

@@ -13,7 +13,9 @@ Reuse: on the planning model, step 2's first rollout repeats the previous plan f
 ``shift`` on bit for bit, so the first linearization of the window finds all but its last
 ``shift`` knots already linearized by the previous resolve's final policy pass; the driver
 wraps the solver's differentiator in :class:`~hydroilqr.derivatives.reuse.ReuseJacobians`,
-which passes those exact Jacobians on (results are identical with ``reuse=False``). Each
+which passes those exact Jacobians on, and hands the rollout the previous plan's steps
+(:class:`~hydroilqr.derivatives.reuse.KnownSteps`: it simulates only the last ``shift``);
+results are identical with ``reuse=False``. Each
 resolve's :class:`ResolveStats` counts its linearized and reused knots and its real-time factor
 (solver seconds per second executed).
 
@@ -62,7 +64,7 @@ from hydroilqr.control.windows import (
 from hydroilqr.core.errors import InputError, check_choice
 from hydroilqr.core.result import IterationRecord, SolveResult
 from hydroilqr.derivatives.methods import AutoSelect, innermost, make_differentiator, method_name
-from hydroilqr.derivatives.reuse import reuse_of, with_reuse
+from hydroilqr.derivatives.reuse import KnownSteps, reuse_of, with_reuse
 from hydroilqr.ilqr.solver import ILQR
 from hydroilqr.model.dynamics import DrakeDynamics
 from hydroilqr.problem import Problem
@@ -94,8 +96,8 @@ class RecedingHorizon:
             running at the plant's rate) or ``knot`` (at the planning
             knots, the command held over the plant steps in between; what runs before this
             option existed did).
-        reuse: Pass each resolve's exact Jacobians on to the next (see module docstring);
-            results are identical either way.
+        reuse: Pass each resolve's exact Jacobians and steps on to the next (see module
+            docstring); results are identical either way.
     """
 
     def __init__(self, solver: ILQR, make_problem: Callable[[int, np.ndarray], Problem],
@@ -116,6 +118,7 @@ class RecedingHorizon:
         self.reuse = reuse_of(solver.differentiator)
         # Seconds of the longest iteration and linearization so far (for the budget).
         self._longest = (0.0, 0.0)
+        self._known: KnownSteps | None = None  # the last plan's steps (with reuse)
 
     def run(
         self,
@@ -178,8 +181,15 @@ class RecedingHorizon:
                                                                  *self._longest)
         before = (0, 0) if self.reuse is None else (self.reuse.computed, self.reuse.reused)
         deviation = state.stats[-1].deviation if state.stats else 0.0
-        result = self.solver.solve(problem, state.guess, budget, mu0=mu0,
-                                   max_iterations=cfg.iterations(r, deviation))
+        solver = self.solver
+        # One configuration, warm-started (what solve() runs here), with the known steps.
+        run = solver.start(problem, state.guess, mu0=mu0, known=self._known,
+                           max_iterations=cfg.iterations(r, deviation))
+        while solver.iterate(run, budget) is None:
+            pass
+        result = solver.finish(run)
+        if self.reuse is not None:
+            self._known = KnownSteps(problem.dynamics, result.xs, result.us)
         counts = (0, 0) if self.reuse is None else (self.reuse.computed - before[0],
                                                     self.reuse.reused - before[1])
         self._longest = (max([self._longest[0], *result.iteration_times().tolist()]),
