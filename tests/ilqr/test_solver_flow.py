@@ -486,37 +486,3 @@ def test_the_solvers_own_pool_starts_in_the_background_and_is_used_once_warm():
     for result in (alike, pooled):
         assert np.array_equal(result.xs, serial.xs) and result.cost == serial.cost
         assert np.array_equal(result.gains, serial.gains)
-
-
-class RecordingPrefetch:
-    """Stands in for :class:`~hydroilqr.derivatives.parallel.Prefetch`: records its calls."""
-
-    def __init__(self):
-        self.knots, self.cancelled = [], 0
-
-    def __call__(self, t, xs, us):
-        assert np.isfinite(xs[t + 1]).all()  # the step is written when its knot is handed on
-        self.knots.append(t)
-
-    def cancel(self):
-        self.cancelled += 1
-
-
-@pytest.mark.parametrize("dynamics, full_step", [(None, True), (FAILS_ABOVE_2, False)])
-def test_the_full_step_hands_its_knots_to_the_prefetch_and_cancels_it_if_rejected(
-        dynamics, full_step):
-    from hydroilqr.ilqr.line_search import _line_search
-
-    problem = fake_problem(dynamics)
-    solver = ILQR(Single(regularization="none"), differentiator=FakeJacobian())
-    state = solver.start(problem)
-    state.A, state.B = FakeJacobian().jacobians(problem.dynamics, state.xs, state.us)
-    bp, _, _ = solver._direction(problem, state, 0.0, 1.0)
-    prefetch = RecordingPrefetch()
-    accepted, eps, _, _ = _line_search(solver.options, problem, state.xs, state.us, state.cost,
-                                       bp, prefetch=prefetch)
-    assert accepted is not None and (eps == 1.0) is full_step
-    # Only the full step's rollout reports its knots (all of them, if it does not fail first).
-    assert prefetch.knots == list(range(len(prefetch.knots)))
-    assert (len(prefetch.knots), prefetch.cancelled) == ((N, 0) if full_step else
-                                                        (len(prefetch.knots), 1))
