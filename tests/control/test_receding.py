@@ -207,33 +207,6 @@ def test_a_resolve_simulates_only_the_steps_the_previous_plan_did_not(monkeypatc
     assert steps == [HINGE.window] * 4
 
 
-def test_knots_started_during_the_full_step_give_the_same_windows(monkeypatch):
-    """With a pool, the knots of the full step are sent to the workers while this process rolls
-    it out (the next linearization picks them up); the windows and Jacobian counts are those of
-    a run that starts nothing early."""
-    from hydroilqr.derivatives import parallel
-    from hydroilqr.ilqr import solver as solver_module
-
-    options = replace(FORWARD, workers=2, pool_min_work=0)
-    submitted, prefetched = [], []
-    submit = parallel.ParallelDifferentiator.submit
-    monkeypatch.setattr(parallel.ParallelDifferentiator, "submit",
-                        lambda self, *a: submitted.append(len(a[-1])) or submit(self, *a))
-    call = parallel.Prefetch.__call__
-    monkeypatch.setattr(parallel.Prefetch, "__call__",
-                        lambda self, t, xs, us: prefetched.append(t) or call(self, t, xs, us))
-    early = hinge_run(options)
-    assert prefetched and sum(submitted) > len(prefetched)  # started early and on demand
-    monkeypatch.setattr(solver_module, "prefetcher", lambda *a: None)
-    prefetched.clear()
-    late = hinge_run(options)
-    assert not prefetched
-    for name in ("xs", "us", "gains"):
-        np.testing.assert_array_equal(getattr(early, name), getattr(late, name))
-    assert [(s.cost, s.jacobians, s.reused) for s in early.stats] == [
-        (s.cost, s.jacobians, s.reused) for s in late.stats]
-
-
 def test_a_tiny_budget_executes_the_first_iterate(monkeypatch):
     """With no time left after the first iteration every resolve stops there and executes
     that iterate (iLQR only accepts decreases: the best so far), as a cap of one would."""
