@@ -27,7 +27,7 @@ from hydroilqr.core.errors import DynamicsError, HydroIlqrError, InputError
 from hydroilqr.core.result import IterationRecord, SolveResult, SolveStatus
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import Differentiator, make_differentiator, method_name
-from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize, prefetcher
+from hydroilqr.derivatives.parallel import ParallelDifferentiator, parallelize
 from hydroilqr.derivatives.reuse import KnownSteps
 from hydroilqr.ilqr.backward import backward_pass
 from hydroilqr.ilqr.diagnosis import diagnose
@@ -242,11 +242,9 @@ class ILQR:
                     iteration, cost, full_expected, 0.0, 0.0, mu, False, 0, t1 - t0, t2 - t1, 0.0
                 )
             )
-        pool = self.pool_for(problem)
         accepted, eps, expected, trials = _line_search(
-            opts, problem, state.xs, state.us, cost, bp, pool,
+            opts, problem, state.xs, state.us, cost, bp, self.pool_for(problem),
             speculate=state.last_step < 1.0, workers=workers,
-            prefetch=None if pool is None else prefetcher(self.differentiator, problem.dynamics),
         )
         t3 = time.perf_counter()
         if accepted is None:
