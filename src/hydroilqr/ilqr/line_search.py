@@ -32,7 +32,6 @@ def _line_search(
     pool: WorkerPool | None = None,
     speculate: bool = False,
     workers: int | None = None,
-    prefetch=None,
 ):
     """Backtracking over eps = 1, d, d^2, ... (d = ``step_decrease``) down to ``min_step``.
 
@@ -41,9 +40,7 @@ def _line_search(
     rolled out ``workers`` (default ``pool.size``) at a time and the same rule picks among them,
     so the outcome equals the serial one. ``speculate`` batches the full step with the next ones
     too (worth it when the previous step was cut back, as it then often is again); the outcome is
-    the same either way. ``prefetch`` (a
-    :class:`~hydroilqr.derivatives.parallel.Prefetch`) is handed the knots of the full step
-    as this process rolls it out alone (not speculating) and cancelled if that step fails.
+    the same either way.
 
     Returns:
         ((xs, us, cost) or None, eps, expected reduction at eps, number of trials).
@@ -60,11 +57,9 @@ def _line_search(
     groups = [steps[:first]] + [steps[i : i + batch] for i in range(first, len(steps), batch)]
     trial = _Trial(problem, xs, us, bp, pool.batch() if pool else 0)
     trials, expected, last_eps = 0, -(bp.dV1 + bp.dV2), 1.0
-    if first > 1:
-        prefetch = None  # the workers are rolling out the other trials
     for group in groups:
         futures = [pool.executor.submit(trial, eps) for eps in group[1:]] if pool else []
-        outcomes = _lazy_outcomes(trial(group[0], prefetch), futures)
+        outcomes = _lazy_outcomes(trial(group[0]), futures)
         for eps, (new_xs, new_us, new_cost) in zip(group, outcomes, strict=True):
             trials += 1
             exp_eps = -(eps * bp.dV1 + eps**2 * bp.dV2)
@@ -78,9 +73,6 @@ def _line_search(
                 if futures:
                     pool.cancel(trial.batch, futures)
                 return (new_xs, new_us, new_cost), eps, exp_eps, trials
-            if prefetch is not None:
-                prefetch.cancel()
-                prefetch = None
     return None, last_eps, expected, trials
 
 
@@ -108,11 +100,11 @@ class _Trial:
     bp: BackwardPassResult
     batch: int = 0
 
-    def __call__(self, eps: float, on_step=None):
+    def __call__(self, eps: float):
         cancelled = (lambda: batch_cancelled(self.batch)) if self.batch else None
         try:
             new_xs, new_us = rollout_policy(
-                self.problem, self.xs, self.us, self.bp.k, self.bp.K, eps, cancelled, on_step
+                self.problem, self.xs, self.us, self.bp.k, self.bp.K, eps, cancelled
             )
             return new_xs, new_us, self.problem.cost(new_xs, new_us)
         except DynamicsError:
@@ -127,12 +119,11 @@ def rollout_policy(
     K: np.ndarray,
     eps: float,
     cancelled=None,
-    on_step=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Simulates u = clip(u_bar + eps k + K diff(x, x_bar)); raises DynamicsError on failure.
 
     ``cancelled``: polled before each step; once it returns True the rollout stops with
-    :class:`TrialCancelled`. ``on_step(t, xs, us)``: called once step t is written.
+    :class:`TrialCancelled`.
     """
     dyn = problem.dynamics
     space = dyn.state_space
@@ -150,6 +141,4 @@ def rollout_policy(
         us[t] = np.clip(u, lower, upper) if bounded else u
         # step checks its input and refuses a next state that overflowed (DynamicsError).
         xs[t + 1] = dyn.step(xs[t], us[t])
-        if on_step is not None:
-            on_step(t, xs, us)
     return xs, us
