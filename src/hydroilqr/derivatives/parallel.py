@@ -7,14 +7,13 @@ path, so results are identical bit for bit whatever the number of workers.
 from __future__ import annotations
 
 import time
-from concurrent.futures import Future
 
 import numpy as np
 
 from hydroilqr.core.errors import check_choice
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import AutoSelect, Differentiator
-from hydroilqr.derivatives.reuse import ReuseJacobians, knot_key
+from hydroilqr.derivatives.reuse import ReuseJacobians
 from hydroilqr.model.recipes import system_from_recipe
 from hydroilqr.parallel.chunks import balanced_chunks, contiguous_chunks, guided_chunks
 from hydroilqr.parallel.pool import WorkerPool
@@ -87,25 +86,22 @@ class ParallelDifferentiator(Differentiator):
         return (guided_chunks(cost, workers) if self.split == "guided" else
                 balanced_chunks(cost, workers))
 
-    def submit(self, dynamics, xs, us, chunk: np.ndarray) -> Future:
-        """Starts the Jacobians of the knots ``chunk`` on the pool: a future of their (A, B,
-        seconds per knot)."""
-        # An AutoSelect decides here, in this process, so every worker runs the same method.
-        inner = self.inner.choose(dynamics, xs, us) if isinstance(self.inner, AutoSelect) else (
-            self.inner)
-        lo, hi = int(chunk.min()), int(chunk.max())
-        return self.pool.executor.submit(_jacobian_chunk, dynamics.recipe, inner,
-                                         xs[lo : hi + 2].copy(), us[lo : hi + 1].copy(),
-                                         chunk - lo)
-
     def jacobians(self, dynamics, xs, us, knots=None):
         knots = np.arange(us.shape[0]) if knots is None else np.asarray(knots, dtype=int)
         if not len(knots):
             return np.empty((0, dynamics.ndx, dynamics.ndx)), np.empty((0, dynamics.ndx,
                                                                          dynamics.nu))
+        recipe = dynamics.recipe
+        # An AutoSelect decides here, once, so every worker runs the same method.
+        inner = self.inner.choose(dynamics, xs, us) if isinstance(self.inner, AutoSelect) else (
+            self.inner)
         workers = self.pool.size if self.workers is None else self.workers
-        futures = [self.submit(dynamics, xs, us, knots[start:stop])
-                   for start, stop in self.chunks(knots, workers)]
+        futures = []
+        for start, stop in self.chunks(knots, workers):
+            chunk = knots[start:stop]
+            lo, hi = int(chunk.min()), int(chunk.max())
+            futures.append(self.pool.executor.submit(
+                _jacobian_chunk, recipe, inner, xs[lo : hi + 2], us[lo : hi + 1], chunk - lo))
         results = [f.result() for f in futures]
         self._remember(knots, np.concatenate([r[2] for r in results]))
         return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
@@ -121,53 +117,6 @@ class ParallelDifferentiator(Differentiator):
 
     def __repr__(self) -> str:
         return f"ParallelDifferentiator({self.inner!r}, workers={self.pool.size})"
-
-
-class Prefetch:
-    """Starts the Jacobians of a rollout's knots on the pool while the rollout runs.
-
-    A line search's first trial (the full step, usually accepted) is rolled out in this process
-    while the workers wait; handed to :func:`~hydroilqr.ilqr.line_search.rollout_policy` as its
-    ``on_step``, this object sends every ``chunk`` finished knots to the workers, so the next
-    linearization finds them started (or done) if the trial is accepted. The Jacobians are the
-    method's own at the same knots (:meth:`ReuseJacobians.expect`): results do not change.
-    :meth:`cancel` drops them when the trial is rejected.
-
-    Args:
-        reuse: The :class:`ReuseJacobians` the next linearization goes through.
-        parallel: Its inner :class:`ParallelDifferentiator`.
-        dynamics: The system rolled out.
-        chunk: Knots per task (>= 1).
-    """
-
-    def __init__(self, reuse: ReuseJacobians, parallel: ParallelDifferentiator, dynamics,
-                 chunk: int = 2) -> None:
-        self.reuse, self.parallel, self.dynamics, self.chunk = reuse, parallel, dynamics, chunk
-        self._waiting: list[int] = []
-
-    def __call__(self, t: int, xs: np.ndarray, us: np.ndarray) -> None:
-        """Knot t is finished (xs[t + 1] = f(xs[t], us[t]) is written)."""
-        self._waiting.append(t)
-        if len(self._waiting) >= self.chunk or t == us.shape[0] - 1:
-            knots = np.asarray(self._waiting)
-            self._waiting = []
-            future = self.parallel.submit(self.dynamics, xs, us, knots)
-            for i, k in enumerate(knots):
-                self.reuse.expect(knot_key(self.dynamics.recipe, xs, us, int(k)), future, i)
-
-    def cancel(self) -> None:
-        """The trial was rejected: its knots are not needed."""
-        self._waiting = []
-        self.reuse.forget_started()
-
-
-def prefetcher(differentiator: Differentiator, dynamics) -> Prefetch | None:
-    """A :class:`Prefetch` for ``differentiator`` if it is a :class:`ReuseJacobians` around a
-    :class:`ParallelDifferentiator` (where started knots can be picked up), else None."""
-    if isinstance(differentiator, ReuseJacobians) and isinstance(differentiator.inner,
-                                                                 ParallelDifferentiator):
-        return Prefetch(differentiator, differentiator.inner, dynamics)
-    return None
 
 
 def parallelize(differentiator: Differentiator, pool: WorkerPool) -> Differentiator:

@@ -17,7 +17,6 @@ simulates only the steps it has not seen (a resolve's first rollout: its last ``
 from __future__ import annotations
 
 from collections import OrderedDict
-from concurrent.futures import Future
 
 import numpy as np
 
@@ -46,9 +45,6 @@ class ReuseJacobians(Differentiator):
         self.computed = 0
         self._capacity = 0
         self._entries: OrderedDict[tuple, tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        # Knots started ahead (:func:`~hydroilqr.derivatives.parallel.prefetcher`): key ->
-        # (future of a chunk's (A, B, seconds), index in the chunk).
-        self._pending: dict[tuple, tuple[Future, int]] = {}
 
     def knot(self, dynamics, x, u, x_next):
         return self.inner.knot(dynamics, x, u, x_next)
@@ -56,57 +52,34 @@ class ReuseJacobians(Differentiator):
     def jacobians(self, dynamics, xs, us, knots=None):
         knots = np.arange(us.shape[0]) if knots is None else np.asarray(knots, dtype=int)
         self._capacity = max(self._capacity, self.windows * us.shape[0])
-        keys = [knot_key(dynamics.recipe, xs, us, k) for k in knots]
+        system = dynamics.recipe
+        keys = [(system, xs[k].tobytes(), us[k].tobytes(), xs[k + 1].tobytes()) for k in knots]
         A = np.empty((len(knots), dynamics.ndx, dynamics.ndx))
         B = np.empty((len(knots), dynamics.ndx, dynamics.nu))
-        missing, started = [], []
+        missing = []
         for i, key in enumerate(keys):
             found = self._entries.get(key)
-            if found is not None:
+            if found is None:
+                missing.append(i)
+            else:
                 A[i], B[i] = found
                 self._entries.move_to_end(key)
-            elif key in self._pending:
-                started.append(i)
-            else:
-                missing.append(i)
         if missing:
             A[missing], B[missing] = self.inner.jacobians(dynamics, xs, us, knots[missing])
-        for i in started:  # computed by the same method at the same knot, only earlier
-            future, j = self._pending[keys[i]]
-            chunk = future.result()
-            A[i], B[i] = chunk[0][j], chunk[1][j]
-        self.forget_started()
-        for i in missing + started:
-            self._entries[keys[i]] = (A[i].copy(), B[i].copy())
-        self.reused += len(knots) - len(missing) - len(started)
-        self.computed += len(missing) + len(started)
+            for i in missing:
+                self._entries[keys[i]] = (A[i].copy(), B[i].copy())
+        self.reused += len(knots) - len(missing)
+        self.computed += len(missing)
         while len(self._entries) > self._capacity:
             self._entries.popitem(last=False)
         return A, B
 
-    def expect(self, key: tuple, future: Future, index: int) -> None:
-        """Notes that ``future`` (a chunk's (A, B, seconds)) computes the knot ``key``
-        (:func:`knot_key`) at ``index``: the next :meth:`jacobians` call takes it from there."""
-        self._pending[key] = (future, index)
-
-    def forget_started(self) -> None:
-        """Drops the knots started ahead (not yet started ones are cancelled)."""
-        for future, _ in self._pending.values():
-            future.cancel()
-        self._pending.clear()
-
     def clear(self) -> None:
         """Forgets every remembered knot (the counters stay)."""
         self._entries.clear()
-        self.forget_started()
 
     def __repr__(self) -> str:
         return f"ReuseJacobians({self.inner!r}, windows={self.windows})"
-
-
-def knot_key(recipe: bytes, xs: np.ndarray, us: np.ndarray, k: int) -> tuple:
-    """What identifies knot k of a trajectory on a system: the exact bytes of x_k, u_k, x_k+1."""
-    return (recipe, xs[k].tobytes(), us[k].tobytes(), xs[k + 1].tobytes())
 
 
 class KnownSteps:
