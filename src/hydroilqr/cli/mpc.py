@@ -90,9 +90,9 @@ def _add_run_arguments(ex_p: argparse.ArgumentParser) -> None:
                       help="that distance: the norm of the tangent-space difference of the "
                       "executed and planned states (0.5)")
     ex_p.add_argument("--no-reuse", action="store_true",
-                      help="linearize every knot of every resolve instead of passing the "
-                      "previous resolve's exact Jacobians on (same results, slower; for "
-                      "measurements)")
+                      help="linearize every knot and simulate every first-rollout step of "
+                      "every resolve instead of passing the previous resolve's exact "
+                      "Jacobians and steps on (same results, slower; for measurements)")
     ex_p.add_argument("--resume", action="store_true",
                       help="continue an interrupted run from its checkpoint in --output")
     ex_p.add_argument("--no-progress", action="store_true", help="no progress bar")
