@@ -324,9 +324,7 @@ def test_every_summary_key_of_a_spec_run_is_documented(tmp_path):
     assert "|u| / effort limit" in section  # a ratio, not an excess
 
 
-def test_drake_messages_name_the_users_file_not_the_converted_copy(tmp_path, capsys, caplog):
-    import logging
-
+def test_drake_messages_name_the_users_file_not_the_converted_copy(tmp_path, capsys):
     import trimesh
 
     spec = write_bare(tmp_path)
@@ -334,10 +332,10 @@ def test_drake_messages_name_the_users_file_not_the_converted_copy(tmp_path, cap
     urdf.write_text(urdf.read_text().replace("knob.obj", "knob.stl").replace(
         "<limit ", '<calibration rising="0"/><limit '))
     trimesh.creation.box((0.04, 0.04, 0.04)).export(tmp_path / "arm_description" / "knob.stl")
-    with caplog.at_level(logging.WARNING, logger="drake"):
-        run_spec(capsys, tmp_path, spec)
-    warned = [r.getMessage() for r in caplog.records if "calibration" in r.getMessage()]
-    assert warned and all(str(urdf) in m and ".cache" not in m for m in warned), warned
+    _, err, _ = run_spec(capsys, tmp_path, spec)
+    warned = [line for line in err.splitlines() if "calibration" in line]
+    assert warned and all(line.startswith("hydroilqr: warning: drake: ") and str(urdf) in line
+                          and ".cache" not in line for line in warned), err
     urdf.write_text(urdf.read_text().replace("<limit ", '<mimic joint="nope"/><limit '))
     code, err, _ = run_spec(capsys, tmp_path, spec)
     assert code == 2 and f"{urdf}:" in err and "hydroilqr/meshes" not in err, err
