@@ -192,6 +192,25 @@ class SpinningBody:
         plant.AddJointActuator("hinge_motor", plant.GetJointByName("hinge"))
 
 
+def tiny_problem(k0: int, x_start: np.ndarray):
+    """A 6-knot window on :class:`DoubleIntegrator` (dt 50 ms) towards a target that moves with
+    the absolute knot ``k0``: the checkpoint and run-record tests' receding horizon."""
+    from hydroilqr import (
+        DrakeDynamics,
+        DynamicsConfig,
+        Problem,
+        QuadraticRunningCost,
+        QuadraticTerminalCost,
+    )
+
+    dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
+    space = dynamics.state_space
+    target = np.array([1.0 + 0.01 * k0, 0.0])
+    return Problem(dynamics, x_start, 6,
+                   QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), target),
+                   QuadraticTerminalCost(space, 10 * np.eye(2), target))
+
+
 def hinge_problem(k0: int, x_start: np.ndarray, window: int = 8):
     """A window of a receding horizon on :class:`FloatingBodyOnGround` (dt 10 ms): the box on
     the ground swings its arm towards an angle that moves with the absolute knot ``k0``. In

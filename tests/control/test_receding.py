@@ -12,6 +12,7 @@ from systems import (
     SpinningBody,
     hinge_problem,
     hinge_start,
+    tiny_problem,
 )
 
 from hydroilqr import (
@@ -19,9 +20,6 @@ from hydroilqr import (
     DrakeDynamics,
     DynamicsConfig,
     InputError,
-    Problem,
-    QuadraticRunningCost,
-    QuadraticTerminalCost,
     SolverOptions,
 )
 from hydroilqr.control.checkpoint import CHECKPOINT_JSON
@@ -83,15 +81,6 @@ def test_step_feedback_interpolates_rotations_on_the_manifold():
 
 
 # ---- what a checkpoint records of the run ---------------------------------------------------
-
-def tiny_problem(k0, x_start):
-    dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
-    space = dynamics.state_space
-    target = np.array([1.0 + 0.01 * k0, 0.0])
-    return Problem(dynamics, x_start, 6,
-                   QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), target),
-                   QuadraticTerminalCost(space, 10 * np.eye(2), target))
-
 
 CONFIG = RecedingHorizonConfig(window=6, shift=2, resolves=3, max_iterations=3)
 FORWARD = SolverOptions(derivative_method="forward")

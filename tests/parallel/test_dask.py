@@ -67,17 +67,24 @@ def test_receding_horizon_on_dask_equals_the_local_pool(dask_executor):
     assert [s.reused for s in runs["dask"].stats] == [0, 6, 6]
 
 
+def _run_on_dask_and_locally(main, command, dask_cluster, tmp_path, capsys) -> str:
+    """Runs the CLI ``command`` on the cluster (into tmp_path/dask) and on the local pool
+    (tmp_path/local); returns the scheduler's address."""
+    address = dask_cluster.scheduler.address
+    assert main([*command, "--executor", "dask", "--scheduler", address, "-o",
+                 str(tmp_path / "dask")]) == 0
+    assert main([*command, "-o", str(tmp_path / "local")]) == 0
+    capsys.readouterr()
+    return address
+
+
 def test_cli_mpc_on_a_dask_scheduler_equals_local(dask_cluster, tmp_path, capsys):
     from hydroilqr.cli.app import main
 
     common = ("mpc", "mini-cheetah", "--window", "6", "--resolves", "2", "--shift", "2",
               "--iterations-per-resolve", "2", "--derivatives", "forward", "--no-progress",
               "--workers", "2")
-    address = dask_cluster.scheduler.address
-    assert main([*common, "--executor", "dask", "--scheduler", address, "-o",
-                 str(tmp_path / "dask")]) == 0
-    assert main([*common, "-o", str(tmp_path / "local")]) == 0
-    capsys.readouterr()
+    address = _run_on_dask_and_locally(main, common, dask_cluster, tmp_path, capsys)
     dask, local = (np.load(tmp_path / name / "mpc.npz") for name in ("dask", "local"))
     for key in ("xs", "us", "gains"):
         np.testing.assert_array_equal(dask[key], local[key])
@@ -100,11 +107,7 @@ def test_cli_solve_on_a_dask_scheduler_equals_local(dask_cluster, tmp_path, caps
 
     common = ("solve", "cart-pole-wall", "--horizon", "20", "--max-iterations", "6",
               "--workers", "2")
-    address = dask_cluster.scheduler.address
-    assert main([*common, "--executor", "dask", "--scheduler", address, "-o",
-                 str(tmp_path / "dask")]) == 0
-    assert main([*common, "-o", str(tmp_path / "local")]) == 0
-    capsys.readouterr()
+    address = _run_on_dask_and_locally(main, common, dask_cluster, tmp_path, capsys)
     dask, local = (np.load(tmp_path / name / "result.npz") for name in ("dask", "local"))
     for key in ("xs", "us", "gains", "feedforward", "history_cost"):
         np.testing.assert_array_equal(dask[key], local[key])

@@ -10,16 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from systems import DoubleIntegrator
+from systems import tiny_problem
 
 from hydroilqr import (
     ILQR,
-    DrakeDynamics,
-    DynamicsConfig,
     InputError,
     Problem,
-    QuadraticRunningCost,
-    QuadraticTerminalCost,
     SolverOptions,
 )
 from hydroilqr.cli.app import main
@@ -228,15 +224,6 @@ def test_an_mpc_directory_missing_its_npz(tmp_path, capsys):
 
 
 # ---- checkpoints ----------------------------------------------------------------------------
-
-def tiny_problem(k0, x_start):
-    dynamics = DrakeDynamics(DoubleIntegrator(), DynamicsConfig(0.05))
-    space = dynamics.state_space
-    target = np.array([1.0 + 0.01 * k0, 0.0])
-    return Problem(dynamics, x_start, 6,
-                   QuadraticRunningCost(space, 1, np.eye(2), 0.1 * np.eye(1), target),
-                   QuadraticTerminalCost(space, 10 * np.eye(2), target))
-
 
 CONFIG = RecedingHorizonConfig(window=6, shift=2, resolves=4, max_iterations=3)
 

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from hydroilqr.control.receding import _Budget, execute
+from hydroilqr.control.receding import IterationBudget, execute, longest_times
 from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import DynamicsError, InputError, check_choice, positive_int
 from hydroilqr.core.result import SolveResult
@@ -291,16 +291,15 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
             guess = warm_start(current, shift, window, config.warm_start)
             if carried is not None:
                 carried.carry(shift)
-            budget = None if config.replan_budget is None else _Budget(config.replan_budget,
-                                                                       *longest)
+            budget = (None if config.replan_budget is None
+                      else IterationBudget(config.replan_budget, *longest))
             early = config.early_iterations is not None and 2 * k0 < n
             current = solver.solve(window, guess, budget, mu0=config.replan_regularization,
                                    max_iterations=config.early_iterations if early
                                    else config.max_iterations)
             seconds += time.perf_counter() - started
             replans.append((k0, current.iterations))
-            longest = (max([longest[0], *current.iteration_times().tolist()]),
-                       max([longest[1], *(h.time_derivatives for h in current.history)]))
+            longest = longest_times(longest, current)
         # From current.xs[0]: the state reached (or the plan's start, which the run's is).
         executed_xs, executed_us = execute(system, current, min(config.replan_every, n - k0),
                                            feedback=config.mpc_feedback)

@@ -177,8 +177,8 @@ class RecedingHorizon:
         if self.plant is not None:
             _substeps(self.plant, problem.dynamics.time_step)  # fail before solving
         mu0 = state.mu if cfg.regularization is None else cfg.regularization
-        budget = None if cfg.resolve_budget is None else _Budget(cfg.resolve_budget,
-                                                                 *self._longest)
+        budget = None if cfg.resolve_budget is None else IterationBudget(cfg.resolve_budget,
+                                                                         *self._longest)
         before = (0, 0) if self.reuse is None else (self.reuse.computed, self.reuse.reused)
         deviation = state.stats[-1].deviation if state.stats else 0.0
         solver = self.solver
@@ -192,8 +192,7 @@ class RecedingHorizon:
             self._known = KnownSteps(problem.dynamics, result.xs, result.us)
         counts = (0, 0) if self.reuse is None else (self.reuse.computed - before[0],
                                                     self.reuse.reused - before[1])
-        self._longest = (max([self._longest[0], *result.iteration_times().tolist()]),
-                         max([self._longest[1], *(h.time_derivatives for h in result.history)]))
+        self._longest = longest_times(self._longest, result)
         steps = cfg.executed(r)
         kick = self._kick(k0, steps, result.time_step)
         plant = self.plant if self.plant is not None or kick is None else problem.dynamics
@@ -302,9 +301,10 @@ def execute(plant: DrakeDynamics, plan: SolveResult, steps: int,
 
 
 @dataclass
-class _Budget:
-    """The solver callback of :attr:`RecedingHorizonConfig.resolve_budget`: stop once another
-    iteration and the final policy pass would not fit in the seconds left.
+class IterationBudget:
+    """The solver callback of :attr:`RecedingHorizonConfig.resolve_budget` (and of the
+    playback's replan budget): stop once another iteration and the final policy pass would not
+    fit in the seconds left.
 
     Attributes:
         seconds: The budget. longest_iteration, longest_linearization: Seconds of the longest
@@ -326,6 +326,13 @@ class _Budget:
         spent = time.perf_counter() - self.started
         # A plain bool: the solver stops on ``True`` itself, not on a numpy True.
         return bool(spent + self.longest_iteration + self.longest_linearization > self.seconds)
+
+
+def longest_times(longest: tuple[float, float], result) -> tuple[float, float]:
+    """(longest iteration, longest Jacobian phase) in seconds over ``longest`` and the
+    iterations of ``result``: what the next :class:`IterationBudget` starts from."""
+    return (max([longest[0], *result.iteration_times().tolist()]),
+            max([longest[1], *(h.time_derivatives for h in result.history)]))
 
 
 def _substeps(plant: DrakeDynamics, time_step: float) -> int:

@@ -20,7 +20,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, as_vector, positive_int
+from hydroilqr.core.errors import positive_int
 from hydroilqr.derivatives.keypoints import KeypointDifferentiator
 from hydroilqr.derivatives.methods import Differentiator
 
@@ -110,21 +110,16 @@ class KnownSteps:
         """``dynamics.rollout(x0, us)``, (N+1, nx), taking the steps remembered here."""
         if dynamics.recipe != self.recipe:
             return dynamics.rollout(x0, us)
-        x0 = as_vector("x0", x0, dynamics.nx)
-        us = np.ascontiguousarray(us, dtype=float)
-        if us.ndim != 2 or us.shape[1] != dynamics.nu:
-            raise InputError(f"inputs must have shape (N, {dynamics.nu}), got {us.shape}")
-        xs = np.empty((us.shape[0] + 1, dynamics.nx))
-        xs[0] = dynamics.state_space.normalize(x0)
-        for k, u in enumerate(us):
-            found = self._next.get((xs[k].tobytes(), u.tobytes()))
+
+        def step(x, u):
+            found = self._next.get((x.tobytes(), u.tobytes()))
             if found is None:
-                xs[k + 1] = dynamics.step(xs[k], u)
                 self.simulated += 1
-            else:
-                xs[k + 1] = found
-                self.reused += 1
-        return xs
+                return dynamics.step(x, u)
+            self.reused += 1
+            return found
+
+        return dynamics.rollout(x0, us, step=step)
 
 
 def with_reuse(differentiator: Differentiator, windows: int = 2) -> Differentiator:

@@ -310,16 +310,20 @@ class DrakeDynamics:
             x_next[s : s + 4] /= np.linalg.norm(x_next[s : s + 4], axis=-1, keepdims=True)
         return x_next
 
-    def rollout(self, x0, us) -> np.ndarray:
-        """Open-loop simulation: states (N+1, nx) for inputs ``us`` (N, nu)."""
+    def rollout(self, x0, us, step=None) -> np.ndarray:
+        """Open-loop simulation: states (N+1, nx) for inputs ``us`` (N, nu).
+
+        ``step(x, u)`` replaces :meth:`step` (e.g. one that takes steps remembered from an
+        earlier rollout: :class:`~hydroilqr.derivatives.reuse.KnownSteps`)."""
         x0 = as_vector("x0", x0, self.nx)
         us = np.asarray(us, dtype=float)
         if us.ndim != 2 or us.shape[1] != self.nu:
             raise InputError(f"inputs must have shape (N, {self.nu}), got {us.shape}")
+        step = self.step if step is None else step
         xs = np.empty((us.shape[0] + 1, self.nx))
         xs[0] = self.state_space.normalize(x0)
         for k, u in enumerate(us):
-            xs[k + 1] = self.step(xs[k], u)
+            xs[k + 1] = step(xs[k], u)
         return xs
 
     def step_autodiff(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
