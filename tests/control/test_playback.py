@@ -7,6 +7,7 @@ from systems import DoubleIntegrator
 from hydroilqr import DrakeDynamics, DynamicsConfig
 from hydroilqr.control.playback import PlaybackConfig, play
 from hydroilqr.core.result import SolveResult, SolveStatus
+from hydroilqr.derivatives.methods import Differentiator, make_differentiator
 
 DT, N, V, KD = 0.1, 10, 1.0, 8.0
 
@@ -73,7 +74,7 @@ def test_cli_mpc_playback_reports_its_replans(tmp_path, capsys):
     runs = {}
     for name, flags in (("kp", []), ("exact", ["--mpc-keypoints", "off"]),
                         ("before", ["--mpc-warm-start", "inputs", "--mpc-regularization", "0",
-                                    "--mpc-replan-start"])):
+                                    "--mpc-replan-start", "--mpc-retry-rejected"])):
         out = tmp_path / name
         assert main(["playback", str(plan), "--controller", "mpc", "--mpc-iterations", "1",
                      "--time-step", "0.005", "--workers", "1", "--replan-every", "10", *flags,
@@ -91,6 +92,8 @@ def test_cli_mpc_playback_reports_its_replans(tmp_path, capsys):
     assert len(runs["before"]["replan_iterations"]) == 3  # and one at knot 0
     assert (runs["before"]["mpc_warm_start"], runs["before"]["mpc_regularization"],
             runs["before"]["mpc_replan_start"]) == ("inputs", 0.0, True)
+    assert kp["mpc_stop_on_rejection"] and not runs["before"]["mpc_stop_on_rejection"]
+    assert kp["setup_seconds"] == 0.0  # one worker: nothing to start
     for bad in ("-1", "nan", "abc"):
         with pytest.raises(SystemExit) as exit_:
             main(["playback", str(plan), "--controller", "mpc", "--mpc-regularization", bad])
@@ -144,7 +147,8 @@ def _hinge_plan():
 
 
 def test_mpc_playback_with_the_previous_settings_is_the_receding_horizon_run():
-    """``warm_start="inputs"``, mu 0, a replan at knot 0: exactly the shrinking-horizon
+    """``warm_start="inputs"``, mu 0, a replan at knot 0, replans that iterate on after a
+    rejected step: exactly the shrinking-horizon
     receding horizon that mpc playback ran before its own loop (the previous default)."""
     import math
     from dataclasses import replace
@@ -158,7 +162,7 @@ def test_mpc_playback_with_the_previous_settings_is_the_receding_horizon_run():
     n, every = problem.horizon, 4
     config = PlaybackConfig("mpc", replan_every=every, max_iterations=2, early_iterations=None,
                             warm_start="inputs", replan_regularization=0.0,
-                            replan_at_start=True)
+                            replan_at_start=True, stop_on_rejection=False)
     with ILQR(SolverOptions(strategy="single")) as solver:
         run = play(plan, fine, config, problem=problem, solver=solver)
         before = RecedingHorizon(
@@ -263,3 +267,68 @@ def test_replans_in_the_first_half_have_their_own_iteration_cap():
     assert [k0 for k0, _ in capped.replans] == [3, 6]
     assert capped.replans[0][1] == 1 and same.replans[0][1] > 1
     assert not np.array_equal(capped.xs, same.xs)
+
+
+class _Uphill(Differentiator):
+    """The true Jacobians with B negated: the backward pass's steps go the wrong way, so line
+    searches fail (the hinge replans' first steps still happen to lower the cost)."""
+
+    def __init__(self) -> None:
+        self.inner = make_differentiator("auto")
+        self.name = "uphill"
+
+    def knot(self, dynamics, x, u, x_next):
+        A, B = self.inner.knot(dynamics, x, u, x_next)
+        return A, -B
+
+
+def test_a_replan_ends_at_its_first_rejected_step_and_keeps_its_trajectory(monkeypatch):
+    """A replan of the default stops at its first rejected step; ``stop_on_rejection=False``
+    tries again, at more regularization, up to the cap."""
+    from hydroilqr import ILQR, SolverOptions
+    from hydroilqr.ilqr import solver as solver_module
+
+    problem, plan = _hinge_plan()
+    histories = []
+    solve = solver_module.ILQR.solve
+
+    def recording(self, *args, **kwargs):
+        result = solve(self, *args, **kwargs)
+        histories.append([record.accepted for record in result.history])
+        return result
+
+    monkeypatch.setattr(solver_module.ILQR, "solve", recording)
+    runs = {}
+    with ILQR(SolverOptions(strategy="single"), differentiator=_Uphill()) as solver:
+        for stop in (True, False):
+            histories.clear()
+            config = PlaybackConfig("mpc", replan_every=3, max_iterations=3,
+                                    early_iterations=None, stop_on_rejection=stop)
+            runs[stop] = (play(plan, problem.dynamics, config, problem=problem, solver=solver),
+                          list(histories))
+    (stopped, stopped_histories), (retried, retried_histories) = runs[True], runs[False]
+    # Replans at knots 3 and 6: a lucky first step, then rejections.
+    assert stopped_histories == [[True, False], [True, False]]
+    assert retried_histories == [[True, False, False], [True, False, False]]
+    assert stopped.replans == ((3, 2), (6, 2))
+    # A rejected step leaves the trajectory, and on the planning model the executed states are
+    # the replans' own whatever their gains.
+    np.testing.assert_array_equal(stopped.xs, retried.xs)
+
+
+def test_mpc_playback_arms_its_workers_before_the_motion():
+    """With a pool the workers build the system before the first replan (``setup_seconds``,
+    outside the solver seconds) and then take even the last, shortest windows; the run is the
+    serial one bit for bit."""
+    from hydroilqr import ILQR, SolverOptions
+
+    problem, plan = _hinge_plan()
+    fine = problem.dynamics.with_config(time_step=0.005)
+    config = PlaybackConfig("mpc", replan_every=3)
+    runs = {}
+    for workers in (1, 2):
+        with ILQR(SolverOptions(strategy="single", workers=workers, pool_min_work=0)) as solver:
+            runs[workers] = play(plan, fine, config, problem=problem, solver=solver)
+    np.testing.assert_array_equal(runs[2].xs, runs[1].xs)
+    np.testing.assert_array_equal(runs[2].us, runs[1].us)
+    assert runs[1].setup_seconds == 0.0 < runs[2].setup_seconds

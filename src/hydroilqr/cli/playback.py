@@ -84,6 +84,10 @@ def add_parser(subparsers) -> None:
     play_p.add_argument("--mpc-replan-start", action="store_true",
                         help="mpc: replan at the first knot too (as before; by default the "
                         "plan is that replan's solution)")
+    play_p.add_argument("--mpc-retry-rejected", action="store_true",
+                        help="mpc: a replan whose step is rejected iterates on with more "
+                        "regularization up to its cap (as before; by default it keeps its "
+                        "trajectory)")
     play_p.add_argument("--mpc-feedback", choices=FEEDBACK_RATES, default="step",
                         help="mpc: the policy reads the state at every simulated step against "
                         "the plan interpolated between knots (step, default) or at each knot, "
@@ -189,7 +193,8 @@ def _configs(args: argparse.Namespace) -> list:
                               warm_start=args.mpc_warm_start,
                               replan_regularization=args.mpc_regularization,
                               replan_at_start=args.mpc_replan_start,
-                              carry_jacobians=args.mpc_carry_jacobians)
+                              carry_jacobians=args.mpc_carry_jacobians,
+                              stop_on_rejection=not args.mpc_retry_rejected)
 
     configs = ([("PD+ half speed", make_config("pd", 0.5)),
                 ("PD+ full speed", make_config("pd", 1.0)),
@@ -213,6 +218,8 @@ def _entry(args: argparse.Namespace, label: str, config, run, space) -> dict:
                 "mpc_regularization": config.replan_regularization,
                 "mpc_replan_start": config.replan_at_start,
                 "mpc_carry_jacobians": config.carry_jacobians,
+                "mpc_stop_on_rejection": config.stop_on_rejection,
+                "setup_seconds": run.setup_seconds,
                 "replan_iterations": [iterations for _, iterations in run.replans],
                 "mpc_keypoints": args.mpc_keypoints,
                 "mpc_keypoint_interval": args.mpc_keypoint_interval}

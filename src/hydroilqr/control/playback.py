@@ -22,7 +22,8 @@ replan's started at 21x the plan's cost). The plan itself is the solution of the
 k0 = 0 when the run starts at its x_0, so that replan is skipped unless ``replan_at_start``.
 Then the first ``replan_every`` knots of the newest solution's policy are executed
 (:func:`~hydroilqr.control.receding.execute`). ``solver_seconds`` counts the solves and the
-policy warm starts' rollouts.
+policy warm starts' rollouts; a pool's workers build the system before the motion starts
+(``setup_seconds``).
 
 References (u_bar, x_bar, K) are read from the plan at plan time s * t for execution time t and
 speed s, and updated every ``reference_period`` seconds of execution time (by default once per
@@ -45,6 +46,7 @@ from hydroilqr.control.windows import FEEDBACK_RATES
 from hydroilqr.core.errors import DynamicsError, InputError, check_choice, positive_int
 from hydroilqr.core.result import SolveResult
 from hydroilqr.derivatives.methods import Differentiator
+from hydroilqr.ilqr.options import problem_work
 from hydroilqr.model.dynamics import DrakeDynamics
 
 if TYPE_CHECKING:
@@ -97,6 +99,11 @@ class PlaybackConfig:
             start: first-order accurate as far as the warm start stays near that trajectory;
             the line search still judges every step on the true dynamics and the executed
             gains come from the final policy pass, at the replan's own trajectory.
+        stop_on_rejection: ``mpc``: a replan ends at the first step its line search rejects
+            and keeps its trajectory (the warm start, or its last accepted step): near the
+            optimum a replan's model predicts almost nothing (relative reductions of 1e-5 on
+            the Kinova) and further tries at higher regularization rarely find it. False
+            iterates on with more regularization up to the cap (runs before this option).
     """
 
     controller: Controller = "pd"
@@ -114,21 +121,17 @@ class PlaybackConfig:
     replan_regularization: float = REPLAN_REGULARIZATION
     replan_at_start: bool = False
     carry_jacobians: bool = False
+    stop_on_rejection: bool = True
 
     def __post_init__(self) -> None:
         check_choice("controller", self.controller, CONTROLLERS)
         check_choice("mpc feedback", self.mpc_feedback, FEEDBACK_RATES)
         check_choice("warm start", self.warm_start, WARM_STARTS)
-        mu = self.replan_regularization
-        if isinstance(mu, bool) or not isinstance(mu, int | float | np.integer | np.floating) or (
-                not (np.isfinite(mu) and mu >= 0.0)):
-            raise InputError(f"replan_regularization must be a number >= 0, got {mu!r}")
-        budget = self.replan_budget
-        if budget is not None and (isinstance(budget, bool) or not isinstance(
-                budget, int | float | np.integer | np.floating) or not (
-                np.isfinite(budget) and budget > 0)):
-            raise InputError(f"replan_budget must be a positive number of seconds, got "
-                             f"{budget!r}")
+        _check_number("replan_regularization", self.replan_regularization,
+                      lambda mu: mu >= 0.0, "a number >= 0")
+        if self.replan_budget is not None:
+            _check_number("replan_budget", self.replan_budget, lambda s: s > 0.0,
+                          "a positive number of seconds")
         for name in ("replan_every", "max_iterations", "early_iterations"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, positive_int(name, getattr(self, name)))
@@ -143,6 +146,13 @@ class PlaybackConfig:
         for name in ("kp", "kd"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 raise InputError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+def _check_number(name: str, value, valid, what: str) -> None:
+    """InputError unless ``value`` is a finite real number (not a bool) that ``valid`` accepts."""
+    if (isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating)
+            or not (np.isfinite(value) and valid(value))):
+        raise InputError(f"{name} must be {what}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -161,6 +171,8 @@ class PlaybackResult:
         carried_knots: ``mpc``: knots whose Jacobians were carried from the previous replan
             (:attr:`PlaybackConfig.carry_jacobians`).
         replans: ``mpc``: (k0, iterations) of each replan.
+        setup_seconds: ``mpc``: time the solver's workers took to build the system before
+            the motion started (not in ``solver_seconds``).
 
     ``mpc`` records the states at the plan's knots only (its controller runs at that rate).
     """
@@ -175,6 +187,7 @@ class PlaybackResult:
     reference: np.ndarray | None = None
     carried_knots: int = 0
     replans: tuple[tuple[int, int], ...] = ()
+    setup_seconds: float = 0.0
 
     @property
     def real_time_factor(self) -> float:
@@ -276,7 +289,16 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
     if problem.horizon != n or problem.running_cost.horizon is not None:
         raise InputError("mpc playback needs the plan's problem with a knot-independent cost")
     # Each replan is warm-started from the last: one solver, not a portfolio (sharing the pool).
-    solver = solver.with_options(replace(solver.options, strategy="single"))
+    options = replace(solver.options, strategy="single")
+    setup = 0.0
+    if solver.pool is not None and problem_work(problem) >= options.pool_min_work:
+        # A controller's workers are up before the motion starts (setup_seconds, not solver
+        # time); the shorter windows near the end then keep them, since starting them is paid.
+        started = time.perf_counter()
+        solver.pool.warm_up(problem.dynamics)
+        setup = time.perf_counter() - started
+        options = replace(options, pool_min_work=0)
+    solver = solver.with_options(options)
     carried = None
     if config.carry_jacobians:
         solver.differentiator = carried = CarriedJacobians(solver.differentiator)
@@ -294,7 +316,8 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
             budget = (None if config.replan_budget is None
                       else IterationBudget(config.replan_budget, *longest))
             early = config.early_iterations is not None and 2 * k0 < n
-            current = solver.solve(window, guess, budget, mu0=config.replan_regularization,
+            current = solver.solve(window, guess, _replan_callback(budget, config),
+                                   mu0=config.replan_regularization,
                                    max_iterations=config.early_iterations if early
                                    else config.max_iterations)
             seconds += time.perf_counter() - started
@@ -318,7 +341,21 @@ def _play_mpc(plan: SolveResult, system: DrakeDynamics, config: PlaybackConfig,
         reference=plan.xs,
         carried_knots=0 if carried is None else carried.carried,
         replans=tuple(replans),
+        setup_seconds=setup,
     )
+
+
+def _replan_callback(budget: IterationBudget | None, config: PlaybackConfig):
+    """A replan's solver callback: its budget, and (``stop_on_rejection``) a stop at the
+    first step the line search rejects."""
+    if not config.stop_on_rejection:
+        return budget
+
+    def callback(record) -> bool:
+        stop = budget(record) if budget is not None else False
+        return bool(stop or not record.accepted)
+
+    return callback
 
 
 def warm_start(previous: SolveResult, shift: int, window: Problem,
