@@ -67,12 +67,20 @@ def _too_many_workers(value: int) -> str:
 
 
 def _positive_float(text: str) -> float:
+    return _finite_float(text, lambda v: v > 0, "a positive number")
+
+
+def _nonnegative_float(text: str) -> float:
+    return _finite_float(text, lambda v: v >= 0, "a number >= 0")
+
+
+def _finite_float(text: str, valid, what: str) -> float:
     try:
         value = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from exc
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and valid(value)):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return value
 
 

@@ -15,6 +15,7 @@ from hydroilqr.cli.parser import (
     DEFAULT_WORKERS,
     FIGURE_FORMATS,
     _mismatch,
+    _nonnegative_float,
     _positive_float,
     _positive_int,
     _workers,
@@ -32,16 +33,6 @@ from hydroilqr.ilqr.solver import ILQR
 
 #: The replans' keypoints by default (measured on the Kinova targets: docs/gait_study.md).
 MPC_KEYPOINTS, MPC_KEYPOINT_INTERVAL = "interval", 2
-
-
-def _nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (np.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-    return value
 
 
 def add_parser(subparsers) -> None:

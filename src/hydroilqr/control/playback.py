@@ -37,13 +37,19 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 
 from hydroilqr.control.receding import IterationBudget, execute, longest_times
 from hydroilqr.control.windows import FEEDBACK_RATES
-from hydroilqr.core.errors import DynamicsError, InputError, check_choice, positive_int
+from hydroilqr.core.errors import (
+    DynamicsError,
+    InputError,
+    check_choice,
+    positive_int,
+    real_number,
+)
 from hydroilqr.core.result import SolveResult
 from hydroilqr.derivatives.methods import Differentiator
 from hydroilqr.ilqr.options import problem_work
@@ -56,7 +62,7 @@ if TYPE_CHECKING:
 Controller = Literal["pd", "ilqr", "mpc"]
 CONTROLLERS = ("pd", "ilqr", "mpc")
 WarmStart = Literal["policy", "inputs"]
-WARM_STARTS = ("policy", "inputs")
+WARM_STARTS: tuple[str, ...] = get_args(WarmStart)
 #: Plan knots between replans of ``mpc`` playback (10 replanned less often and missed the Kinova
 #: lift target by more: docs/gait_study.md).
 REPLAN_EVERY = 5
@@ -149,9 +155,8 @@ class PlaybackConfig:
 
 
 def _check_number(name: str, value, valid, what: str) -> None:
-    """InputError unless ``value`` is a finite real number (not a bool) that ``valid`` accepts."""
-    if (isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating)
-            or not (np.isfinite(value) and valid(value))):
+    """InputError unless ``value`` is a finite real number that ``valid`` accepts."""
+    if not (np.isfinite(real_number(name, value)) and valid(value)):
         raise InputError(f"{name} must be {what}, got {value!r}")
 
 
@@ -381,16 +386,13 @@ def warm_start(previous: SolveResult, shift: int, window: Problem,
                          f"{window.horizon}")
     if mode == "inputs":
         return us_bar.copy()
-    dyn = window.dynamics
-    space = dyn.state_space
-    xs_bar, gains = previous.xs[shift:], previous.gains[shift:]
+    policy = replace(previous.policy(), u_lower=window.u_lower, u_upper=window.u_upper)
     us = np.empty_like(us_bar)
     x = window.x0
     try:
         for t in range(us.shape[0]):
-            u = us_bar[t] - gains[t] @ space.diff(x, xs_bar[t])
-            us[t] = np.clip(u, window.u_lower, window.u_upper)
-            x = dyn.step(x, us[t])
+            us[t] = policy(shift + t, x)
+            x = window.dynamics.step(x, us[t])
     except DynamicsError:
         return us_bar.copy()
     return us

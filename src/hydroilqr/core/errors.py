@@ -130,6 +130,15 @@ def as_weight(name: str, value, size: int, *, definite: bool = False) -> np.ndar
     return arr
 
 
+def real_number(name: str, value) -> float:
+    """``value`` as a float; InputError for anything but a real number (bool excluded)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
+        raise InputError(f"{name} must be a number, got {brief(value)}")
+    return float(value)
+
+
 def positive_int(name: str, value) -> int:
     """``value`` as an int >= 1 (a numpy integer too, never a bool); else a one-line error.
 

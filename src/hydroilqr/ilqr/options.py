@@ -12,7 +12,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from hydroilqr.core.errors import InputError, brief, check_choice
+from hydroilqr.core.errors import InputError, brief, check_choice, real_number
 from hydroilqr.derivatives.methods import DERIVATIVE_METHODS, DerivativeMethod
 
 Regularization = Literal["control", "state", "none"]
@@ -124,7 +124,7 @@ class SolverOptions:
         for name in _INT_FIELDS:
             object.__setattr__(self, name, _integer(name, getattr(self, name)))
         for name in _FLOAT_FIELDS:
-            _number(name, getattr(self, name))
+            real_number(name, getattr(self, name))
         if self.max_iterations < 1:
             raise InputError(
                 f"max_iterations must be a positive integer, got {brief(self.max_iterations)}"
@@ -212,15 +212,6 @@ def _integer(name: str, value) -> int:
     return int(value)
 
 
-def _number(name: str, value) -> float:
-    """``value`` as a float; InputError for anything but a real number (bool excluded)."""
-    if isinstance(value, bool | np.bool_) or not isinstance(
-        value, int | float | np.integer | np.floating
-    ):
-        raise InputError(f"{name} must be a number, got {brief(value)}")
-    return float(value)
-
-
 def _positive_int(name: str, value) -> int:
     value = _integer(name, value)
     if value < 1:
@@ -229,7 +220,7 @@ def _positive_int(name: str, value) -> int:
 
 
 def _nonnegative(name: str, value) -> float:
-    value = _number(name, value)
+    value = real_number(name, value)
     if not (np.isfinite(value) and value >= 0.0):
         raise InputError(f"{name} must be a finite number >= 0, got {brief(value)}")
     return value
